@@ -1,0 +1,10 @@
+//! gonio: drive a goniospectrophotometer, simulate one, sweep, replay and fit.
+//!
+//! Data flows one way: plan → driver ⇄ transport ⇄ (instrument | simulator |
+//! replay) → sweep events → session files → fit → report. See
+//! `ARCHITECTURE.md` for the layering each module keeps.
+#![deny(clippy::unwrap_used, clippy::expect_used)]
+#![cfg_attr(test, allow(clippy::unwrap_used, clippy::expect_used))]
+#![warn(missing_docs)]
+
+pub mod protocol;
