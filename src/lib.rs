@@ -7,4 +7,7 @@
 #![cfg_attr(test, allow(clippy::unwrap_used, clippy::expect_used))]
 #![warn(missing_docs)]
 
+pub mod brdf;
 pub mod protocol;
+pub mod transport;
+pub mod units;

@@ -1,0 +1,149 @@
+//! Angles, directions and the instrument ↔ sample-frame geometry.
+//!
+//! Layer 0: pure arithmetic. Lab frame: sample normal +z, source arm on the
+//! −x side, signed viewing angle θv positive on the specular side. The sample
+//! frame is the lab frame rotated by the sample orientation ψ about z.
+
+/// A 3-vector.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Vec3 {
+    /// x
+    pub x: f64,
+    /// y
+    pub y: f64,
+    /// z
+    pub z: f64,
+}
+
+impl Vec3 {
+    /// A vector from components.
+    pub const fn new(x: f64, y: f64, z: f64) -> Self {
+        Vec3 { x, y, z }
+    }
+
+    /// Dot product.
+    pub fn dot(self, o: Vec3) -> f64 {
+        self.x * o.x + self.y * o.y + self.z * o.z
+    }
+
+    /// Sum.
+    pub fn add(self, o: Vec3) -> Vec3 {
+        Vec3::new(self.x + o.x, self.y + o.y, self.z + o.z)
+    }
+
+    /// Euclidean length.
+    pub fn norm(self) -> f64 {
+        self.dot(self).sqrt()
+    }
+
+    /// Unit vector in the same direction (the zero vector stays zero).
+    pub fn normalized(self) -> Vec3 {
+        let n = self.norm();
+        if n > 0.0 {
+            Vec3::new(self.x / n, self.y / n, self.z / n)
+        } else {
+            self
+        }
+    }
+
+    /// Rotated by `deg` degrees about z.
+    pub fn rotate_z(self, deg: f64) -> Vec3 {
+        let (s, c) = deg.to_radians().sin_cos();
+        Vec3::new(self.x * c - self.y * s, self.x * s + self.y * c, self.z)
+    }
+
+    /// Unit direction with polar angle `theta` and azimuth `phi`, in degrees.
+    pub fn from_polar_deg(theta: f64, phi: f64) -> Vec3 {
+        let (st, ct) = theta.to_radians().sin_cos();
+        let (sp, cp) = phi.to_radians().sin_cos();
+        Vec3::new(st * cp, st * sp, ct)
+    }
+
+    /// Polar angle and azimuth in degrees, azimuth in [0, 360).
+    pub fn to_polar_deg(self) -> (f64, f64) {
+        let theta = self.z.clamp(-1.0, 1.0).acos().to_degrees();
+        let phi = if self.x == 0.0 && self.y == 0.0 {
+            0.0
+        } else {
+            self.y.atan2(self.x).to_degrees().rem_euclid(360.0)
+        };
+        (theta, phi)
+    }
+}
+
+/// Directions to source and detector in the lab frame for incidence `inc`,
+/// signed viewing angle `rcv` and receiver tilt `tilt` (degrees).
+pub fn lab_directions(inc: f64, rcv: f64, tilt: f64) -> (Vec3, Vec3) {
+    let (si, ci) = inc.to_radians().sin_cos();
+    let (sv, cv) = rcv.to_radians().sin_cos();
+    let (st, ct) = tilt.to_radians().sin_cos();
+    (Vec3::new(-si, 0.0, ci), Vec3::new(sv * ct, st, cv * ct))
+}
+
+/// Sample-frame light and view directions for an instrument pose.
+pub fn sample_directions(inc: f64, rcv: f64, tilt: f64, rot: f64) -> (Vec3, Vec3) {
+    let (l, v) = lab_directions(inc, rcv, tilt);
+    (l.rotate_z(-rot), v.rotate_z(-rot))
+}
+
+/// Sample-frame angles of a measured geometry, degrees.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleAngles {
+    /// Polar angle of the light.
+    pub theta_i: f64,
+    /// Azimuth of the light.
+    pub phi_i: f64,
+    /// Polar angle of the view.
+    pub theta_o: f64,
+    /// Azimuth of the view.
+    pub phi_o: f64,
+}
+
+/// Sample-frame angles of an instrument pose.
+pub fn sample_angles(inc: f64, rcv: f64, tilt: f64, rot: f64) -> SampleAngles {
+    let (l, v) = sample_directions(inc, rcv, tilt, rot);
+    let (theta_i, phi_i) = l.to_polar_deg();
+    let (theta_o, phi_o) = v.to_polar_deg();
+    SampleAngles {
+        theta_i,
+        phi_i,
+        theta_o,
+        phi_o,
+    }
+}
+
+/// Angle between source and detector as seen from the sample, degrees
+/// (|θv + θi| in plane); 0 is retro-reflection.
+pub fn phase_angle(inc: f64, rcv: f64, tilt: f64) -> f64 {
+    let (l, v) = lab_directions(inc, rcv, tilt);
+    l.dot(v).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: f64, b: f64) -> bool {
+        (a - b).abs() < 1e-9
+    }
+
+    #[test]
+    fn specular_pose_mirrors_the_light_about_the_normal() {
+        let a = sample_angles(60.0, 60.0, 0.0, 0.0);
+        assert!(close(a.theta_i, 60.0) && close(a.theta_o, 60.0));
+        assert!(close((a.phi_o - a.phi_i).rem_euclid(360.0), 180.0));
+    }
+
+    #[test]
+    fn rotating_the_sample_turns_both_azimuths_back() {
+        let a = sample_angles(45.0, 30.0, 0.0, 90.0);
+        assert!(close(a.phi_i, 90.0) && close(a.phi_o, 270.0), "{a:?}");
+    }
+
+    #[test]
+    fn phase_angle_is_the_in_plane_separation() {
+        assert!(close(phase_angle(30.0, -20.0, 0.0), 10.0));
+        assert!(close(phase_angle(0.0, 0.0, 0.0), 0.0));
+        assert!(close(phase_angle(45.0, 45.0, 0.0), 90.0));
+    }
+}
