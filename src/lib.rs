@@ -9,5 +9,6 @@
 
 pub mod brdf;
 pub mod protocol;
+pub mod sim;
 pub mod transport;
 pub mod units;

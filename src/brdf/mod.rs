@@ -6,9 +6,11 @@
 
 pub mod silk;
 pub mod ward;
+pub mod white;
 
 pub use silk::SilkWard;
 pub use ward::WardAniso;
+pub use white::PtfeWhite;
 
 use crate::units::Vec3;
 

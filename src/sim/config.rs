@@ -1,0 +1,337 @@
+//! Settings of the simulated instrument (`config/sim.toml`); every field has the brief's default.
+
+use serde::Deserialize;
+
+/// The whole simulator configuration.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Seed of the physics and fault streams.
+    pub seed: u64,
+    /// What `get id` answers.
+    pub identity: IdentityConfig,
+    /// Axes.
+    pub motion: MotionConfig,
+    /// Halogen source.
+    pub lamp: LampConfig,
+    /// Spectrometer detector.
+    pub detector: DetectorConfig,
+    /// The sample under test.
+    pub sample: SampleConfig,
+    /// Injected faults.
+    pub faults: FaultConfig,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            seed: 1,
+            identity: IdentityConfig::default(),
+            motion: MotionConfig::default(),
+            lamp: LampConfig::default(),
+            detector: DetectorConfig::default(),
+            sample: SampleConfig::default(),
+            faults: FaultConfig::default(),
+        }
+    }
+}
+
+/// Identity strings.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IdentityConfig {
+    /// Model.
+    pub model: String,
+    /// Firmware version.
+    pub version: String,
+    /// Serial number.
+    pub serial: String,
+}
+
+impl Default for IdentityConfig {
+    fn default() -> Self {
+        IdentityConfig {
+            model: "GSP-SIM".into(),
+            version: "1.0.0".into(),
+            serial: "SN0001".into(),
+        }
+    }
+}
+
+/// Axis dynamics and geometry limits.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotionConfig {
+    /// Arm (inc, rcv, tilt) top speed, °/s.
+    pub arm_speed_dps: f64,
+    /// Arm acceleration, °/s².
+    pub arm_accel_dps2: f64,
+    /// Rotation stage top speed, °/s.
+    pub rot_speed_dps: f64,
+    /// Rotation stage acceleration, °/s².
+    pub rot_accel_dps2: f64,
+    /// Arm settle time, ms.
+    pub arm_settle_ms: f64,
+    /// Rotation settle time, ms.
+    pub rot_settle_ms: f64,
+    /// Standard deviation of the read-back error, degrees.
+    pub readback_sigma_deg: f64,
+    /// Closest the detector may come to the source, degrees (3–10).
+    pub occlusion_min_deg: f64,
+    /// Where the axes are at power-on (inc, rcv, tilt, rot), degrees.
+    pub power_on: [f64; 4],
+}
+
+impl Default for MotionConfig {
+    fn default() -> Self {
+        MotionConfig {
+            arm_speed_dps: 20.0,
+            arm_accel_dps2: 40.0,
+            rot_speed_dps: 30.0,
+            rot_accel_dps2: 60.0,
+            arm_settle_ms: 150.0,
+            rot_settle_ms: 300.0,
+            readback_sigma_deg: 0.007,
+            occlusion_min_deg: 5.0,
+            power_on: [12.0, 40.0, 0.0, 123.0],
+        }
+    }
+}
+
+/// Lamp warm-up and drift.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LampConfig {
+    /// Seconds after `lamp on` until the lamp reports READY.
+    pub warmup_s: f64,
+    /// Time constant of L(t) = 1 − depth·e^(−t/τ), s.
+    pub warmup_tau_s: f64,
+    /// Depth of the warm-up deficit.
+    pub warmup_depth: f64,
+    /// Relative drift per hour once warm (negative: dimming).
+    pub drift_per_hour: f64,
+    /// Relative RMS flicker from one scan to the next.
+    pub flicker: f64,
+    /// Colour temperature of the halogen filament, K.
+    pub color_temp_k: f64,
+}
+
+impl Default for LampConfig {
+    fn default() -> Self {
+        LampConfig {
+            warmup_s: 900.0,
+            warmup_tau_s: 300.0,
+            warmup_depth: 0.05,
+            drift_per_hour: -0.002,
+            flicker: 0.0005,
+            color_temp_k: 3000.0,
+        }
+    }
+}
+
+/// Detector noise and response.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectorConfig {
+    /// Photo-electrons per count (shot noise).
+    pub electrons_per_count: f64,
+    /// Read noise, counts RMS.
+    pub read_noise: f64,
+    /// Dark current at 25 °C, counts/s.
+    pub dark_rate: f64,
+    /// Dark current doubles every this many °C.
+    pub dark_doubling_c: f64,
+    /// Electronic offset, counts.
+    pub offset: f64,
+    /// Relative non-linearity at full scale.
+    pub nonlinearity: f64,
+    /// Stray light as a fraction of the white signal.
+    pub stray: f64,
+    /// Peak white signal at normal incidence, range ×1, counts/s.
+    pub white_peak_counts_per_s: f64,
+    /// Readout time per exposure, ms.
+    pub readout_ms: f64,
+    /// Detector temperature at power-on, °C.
+    pub temp_start_c: f64,
+    /// Warming of the detector over the first hour, °C (exponential, τ = 30 min).
+    pub temp_rise_c: f64,
+    /// Darks older than this (instrument seconds) are flagged `WD`.
+    pub dark_max_age_s: f64,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        DetectorConfig {
+            electrons_per_count: 4.0,
+            read_noise: 8.0,
+            dark_rate: 20.0,
+            dark_doubling_c: 6.0,
+            offset: 1500.0,
+            nonlinearity: 0.01,
+            stray: 0.0005,
+            white_peak_counts_per_s: 400_000.0,
+            readout_ms: 10.0,
+            temp_start_c: 25.0,
+            temp_rise_c: 1.2,
+            dark_max_age_s: 1800.0,
+        }
+    }
+}
+
+/// The sample: `silk-ward` parameters and a spectral diffuse albedo.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SampleConfig {
+    /// Minnaert exponent k.
+    pub k: f64,
+    /// Retro-reflection strength.
+    pub c_r: f64,
+    /// Retro-reflection width.
+    pub w_r: f64,
+    /// Specular albedo (spectrally flat: silk's sheen is uncoloured).
+    pub rho_s: f64,
+    /// Lobe width along the warp.
+    pub alpha_x: f64,
+    /// Lobe width across the warp.
+    pub alpha_y: f64,
+    /// Yarn-axis offset from the warp, degrees.
+    pub phi0_deg: f64,
+    /// Diffuse albedo ρd(λ) as `[nm, value]` points, linearly interpolated.
+    pub rho_d: Vec<[f64; 2]>,
+}
+
+impl Default for SampleConfig {
+    fn default() -> Self {
+        // A dusty-rose dyed silk whose luminance-weighted ρd is close to the reference 0.5.
+        SampleConfig {
+            k: 0.8,
+            c_r: 1.5,
+            w_r: 0.3,
+            rho_s: 0.05,
+            alpha_x: 0.15,
+            alpha_y: 0.35,
+            phi0_deg: 10.0,
+            rho_d: vec![
+                [380.0, 0.30],
+                [450.0, 0.34],
+                [500.0, 0.40],
+                [550.0, 0.48],
+                [600.0, 0.60],
+                [650.0, 0.66],
+                [700.0, 0.68],
+                [780.0, 0.70],
+            ],
+        }
+    }
+}
+
+/// Fault kinds the simulator can inject.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// A message is never sent.
+    Timeout,
+    /// One digit of a message has a bit flipped; its checksum fails.
+    Garble,
+    /// A message arrives in two pieces.
+    Split,
+    /// A message is cut short and never completed.
+    Truncate,
+    /// A message is sent twice.
+    Duplicate,
+    /// A message is sent after the host's time-out.
+    Late,
+    /// A host command arrives with a flipped bit (answered `RJ BADCRC`).
+    GarbleIn,
+    /// The goniometer reboots instead of answering.
+    Reset,
+    /// A move stops on a limit switch.
+    Limit,
+    /// The lamp fails at a scan.
+    Lamp,
+    /// A scan saturates.
+    Saturation,
+}
+
+/// One fault at a fixed place, for deterministic tests and golden transcripts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduledFault {
+    /// The n-th opportunity (1-based) of the fault's kind: outgoing message for
+    /// wire faults, incoming command for `garble_in` and `reset`, accepted move
+    /// for `limit`, accepted scan for `lamp` and `saturation`.
+    pub at: u64,
+    /// What happens there.
+    pub fault: FaultKind,
+}
+
+/// Fault rates (probability per opportunity) and schedule; all off by default.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FaultConfig {
+    /// Reply never sent.
+    pub timeout: f64,
+    /// Bit flipped in a reply.
+    pub garble: f64,
+    /// Reply in two pieces.
+    pub split: f64,
+    /// Reply cut short.
+    pub truncate: f64,
+    /// Reply sent twice.
+    pub duplicate: f64,
+    /// Reply sent late.
+    pub late: f64,
+    /// Command corrupted on its way in.
+    pub garble_in: f64,
+    /// Goniometer reboot per command.
+    pub reset: f64,
+    /// Limit switch per move.
+    pub limit: f64,
+    /// Lamp failure per scan.
+    pub lamp: f64,
+    /// Saturation per scan.
+    pub saturation: f64,
+    /// Delay of a late reply, ms (longer than the host's time-out).
+    pub late_ms: f64,
+    /// Gap between the pieces of a split reply, ms.
+    pub split_ms: f64,
+    /// Faults at fixed places.
+    pub schedule: Vec<ScheduledFault>,
+}
+
+impl Default for FaultConfig {
+    fn default() -> Self {
+        FaultConfig {
+            timeout: 0.0,
+            garble: 0.0,
+            split: 0.0,
+            truncate: 0.0,
+            duplicate: 0.0,
+            late: 0.0,
+            garble_in: 0.0,
+            reset: 0.0,
+            limit: 0.0,
+            lamp: 0.0,
+            saturation: 0.0,
+            late_ms: 1500.0,
+            split_ms: 20.0,
+            schedule: Vec::new(),
+        }
+    }
+}
+
+impl FaultConfig {
+    /// Every wire fault (not the physical ones) at the same rate.
+    pub fn wire(rate: f64) -> FaultConfig {
+        FaultConfig {
+            timeout: rate,
+            garble: rate,
+            split: rate,
+            truncate: rate,
+            duplicate: rate,
+            late: rate,
+            garble_in: rate,
+            ..FaultConfig::default()
+        }
+    }
+}

@@ -1,0 +1,62 @@
+//! Runs a [`Simulator`] over a byte stream on the tokio clock.
+//!
+//! Under a paused runtime the clock jumps to the next event whenever every
+//! task waits, so moves and integrations take no wall time; under a normal
+//! runtime they take real time (`gonio sim --realtime`).
+
+use std::io;
+use std::time::Duration;
+
+use tokio::io::{AsyncRead, AsyncWrite, DuplexStream};
+use tokio::task::JoinHandle;
+use tokio::time::Instant;
+
+use super::{SimConfig, Simulator};
+use crate::protocol::{Frame, FramedIo, HOST_STARTS};
+use crate::transport::memory;
+
+fn secs_since(origin: Instant) -> f64 {
+    origin.elapsed().as_secs_f64()
+}
+
+async fn sleep_until_wake(origin: Instant, wake: Option<f64>) {
+    match wake {
+        Some(t) => tokio::time::sleep_until(origin + Duration::from_secs_f64(t.max(0.0))).await,
+        None => std::future::pending().await,
+    }
+}
+
+/// Serves `sim` over `io` until the host closes the stream. `origin` is the
+/// instant the simulator's clock reads zero, kept across connections.
+pub async fn serve<S: AsyncRead + AsyncWrite + Unpin>(sim: &mut Simulator, origin: Instant, io: S) -> io::Result<()> {
+    let mut framed = FramedIo::new(io, HOST_STARTS);
+    loop {
+        for chunk in sim.take_due(secs_since(origin)) {
+            framed.write_all(&chunk).await?;
+        }
+        let wake = sim.next_wake();
+        tokio::select! {
+            biased;
+            frame = framed.read_frame() => match frame? {
+                None => return Ok(()),
+                Some(Frame::Line(line)) => sim.receive(secs_since(origin), &line),
+                Some(Frame::Noise { kind, bytes }) => {
+                    tracing::debug!(?kind, bytes = %String::from_utf8_lossy(&bytes), "simulator discarded noise");
+                }
+            },
+            () = sleep_until_wake(origin, wake) => sim.advance(secs_since(origin)),
+        }
+    }
+}
+
+/// Starts a simulator on an in-memory pipe; returns the host end and the task,
+/// which yields the simulator when the host end is dropped.
+pub fn spawn_in_memory(cfg: SimConfig) -> (DuplexStream, JoinHandle<io::Result<Simulator>>) {
+    let (host, device) = memory::pair();
+    let task = tokio::spawn(async move {
+        let mut sim = Simulator::new(cfg);
+        serve(&mut sim, Instant::now(), device).await?;
+        Ok(sim)
+    });
+    (host, task)
+}
