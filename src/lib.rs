@@ -8,6 +8,7 @@
 #![warn(missing_docs)]
 
 pub mod brdf;
+pub mod driver;
 pub mod protocol;
 pub mod sim;
 pub mod transport;

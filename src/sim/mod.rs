@@ -79,6 +79,7 @@ pub struct Simulator {
     checksum_required: [bool; 2],
     last_command: [Option<(u8, String, Vec<u8>)>; 2],
     gonio_latched: BTreeSet<Warning>,
+    job_id: u8,
     phys: f64,
     last_update: f64,
     idle: bool,
@@ -113,6 +114,7 @@ impl Simulator {
             checksum_required: [false; 2],
             last_command: [None, None],
             gonio_latched: BTreeSet::new(),
+            job_id: 0,
             phys: 0.0,
             last_update: 0.0,
             idle: true,
@@ -195,11 +197,11 @@ impl Simulator {
                 if kind == JobKind::Home {
                     self.gonio_latched.remove(&Warning::WL);
                 }
-                (kind, self.gonio_warning(&[]), "0".to_string())
+                (kind, self.gonio_warning(&[]), format!("{:02}", self.job_id))
             }
             JobEnd::Limit(kind, axis) => {
                 self.gonio_latched.insert(Warning::WL);
-                (kind, Some(Warning::WL), (axis + 1).to_string())
+                (kind, Some(Warning::WL), format!("{:02} {}", self.job_id, axis + 1))
             }
         };
         if self.alerts_on[0] {
@@ -486,6 +488,7 @@ impl Simulator {
                 }
                 self.gonio.home(now).map_err(|_| Rejection::StatusBusy)?;
                 self.gonio_latched.remove(&Warning::NI);
+                self.job_id = req.id.unwrap_or(0);
                 self.ok(req, "0")
             }
             ["move", "abs", v] => {
@@ -531,7 +534,7 @@ impl Simulator {
                         axis,
                         busy: false,
                         warning: self.gonio_warning(&[]),
-                        data: "0".into(),
+                        data: format!("{:02}", self.job_id),
                     }));
                 }
                 Ok(lines)
@@ -642,6 +645,7 @@ impl Simulator {
             MoveError::Busy => Rejection::StatusBusy,
         })?;
         self.gonio_latched.remove(&Warning::NI);
+        self.job_id = req.id.unwrap_or(0);
         if let Some(fraction) = self.faults.on_move() {
             self.gonio.arm_limit_trip(fraction);
         }

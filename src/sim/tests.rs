@@ -56,7 +56,7 @@ fn homing_ends_with_an_alert_and_clears_not_homed() {
     assert!(reply(&r).busy);
     let (t, out) = run_until_idle(&mut sim, 0.0);
     assert!(t > 1.0, "homing takes time: {t}");
-    assert!(matches!(&out[..], [DeviceMessage::Alert(a)] if a.warning.is_none() && a.data == "0"));
+    assert!(matches!(&out[..], [DeviceMessage::Alert(a)] if a.warning.is_none() && a.data == "01"));
     let r = send(&mut sim, t, "/01 0 02 get status");
     assert_eq!(reply(&r).data, "READY");
 }

@@ -1,0 +1,94 @@
+//! What can go wrong talking to an instrument; every variant names the command.
+
+use std::time::Duration;
+
+use crate::protocol::Rejection;
+use crate::protocol::command::ResponseError;
+
+/// A failed driver operation.
+#[derive(Debug, thiserror::Error)]
+pub enum DriverError {
+    /// The device refused the command.
+    #[error("`{command}` rejected: {reason} (device said {reply:?})")]
+    Rejected {
+        /// The command line sent.
+        command: String,
+        /// The reason given.
+        reason: Rejection,
+        /// The whole reply.
+        reply: String,
+    },
+    /// No usable reply after every attempt.
+    #[error("`{command}`: no reply within {per_attempt:?} after {attempts} attempts{}", detail_suffix(.detail))]
+    Timeout {
+        /// The command line sent.
+        command: String,
+        /// Time allowed per attempt.
+        per_attempt: Duration,
+        /// Attempts made.
+        attempts: u32,
+        /// What was seen instead (garbled lines, noise), if anything.
+        detail: String,
+    },
+    /// The device rebooted (banner, `RESET` alert or an unexpected not-homed flag).
+    #[error("`{command}`: the instrument reset and lost its reference; re-home before going on")]
+    DeviceReset {
+        /// The command during which it was seen.
+        command: String,
+    },
+    /// A motion stopped on a limit switch.
+    #[error("`{command}`: axis {axis} hit a limit switch and stopped")]
+    LimitHit {
+        /// The motion command.
+        command: String,
+        /// The axis (1–4) that tripped, 0 if unknown.
+        axis: u8,
+    },
+    /// The lamp reports a failure.
+    #[error("`{command}`: lamp failure (FL): replace or restart the lamp")]
+    LampFault {
+        /// The command that saw it.
+        command: String,
+    },
+    /// A wait for completion ran out of time.
+    #[error("{what}: not finished after {after:?}")]
+    WaitTimeout {
+        /// What was awaited.
+        what: String,
+        /// How long.
+        after: Duration,
+    },
+    /// An accepted reply did not have the promised form.
+    #[error("`{command}`: {source}")]
+    BadResponse {
+        /// The command line sent.
+        command: String,
+        /// What was wrong.
+        source: ResponseError,
+    },
+    /// Reading or writing failed.
+    #[error("`{command}`: transport failed: {source}")]
+    Io {
+        /// The command in progress.
+        command: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The transport closed (port unplugged, peer gone).
+    #[error("`{command}`: the connection to the instrument closed")]
+    Closed {
+        /// The command in progress.
+        command: String,
+    },
+}
+
+fn detail_suffix(d: &str) -> String {
+    if d.is_empty() { String::new() } else { format!("; {d}") }
+}
+
+impl DriverError {
+    /// True if the instrument can no longer be reached (rather than it refusing something).
+    pub fn is_link_lost(&self) -> bool {
+        matches!(self, DriverError::Closed { .. } | DriverError::Io { .. } | DriverError::Timeout { .. })
+    }
+}

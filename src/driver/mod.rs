@@ -1,0 +1,595 @@
+//! The async instrument driver, generic over any transport.
+//!
+//! Layer 3. Sends typed [`Command`]s with message ids, flushes stale input
+//! before each, drops replies whose id is not the one awaited, never acts on a
+//! line whose checksum fails, retries what may be retried, and turns every
+//! failure into a [`DriverError`] naming the command. It cannot tell hardware,
+//! the simulator, a scripted mock or a replay apart, and does not try to.
+
+mod error;
+
+use std::collections::VecDeque;
+use std::future::Future;
+use std::task::Poll;
+use std::time::Duration;
+
+use tokio::time::Instant;
+
+pub use error::DriverError;
+
+use crate::protocol::command::{
+    AxisState, Command, ErrorWord, FetchScan, GONIO, GetAxisStatus, GetError, GetId, GetLamp, GetPositions,
+    GetSpectroStatus, GetTemperature, GetWavelengths, Holder, HolderSlot, Home, Identity, LampOff, LampOn,
+    LampState, MoveAbs, MoveGeometry, Pose, Retry, SPECTRO, Scan, Set, Shutter, SpectroState, StartScan, Stop,
+    Wavelengths,
+};
+use crate::protocol::{Alert, DEVICE_STARTS, DeviceMessage, Frame, FramedIo, Info, Rejection, Reply, Request, Warning};
+use crate::transport::Transport;
+
+/// Timing and retry policy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriverConfig {
+    /// Time allowed for a reply to arrive.
+    pub reply_timeout: Duration,
+    /// Attempts after the first for a command whose reply was lost.
+    pub retries: u32,
+    /// After a garbled line, how long to wait for more before asking again.
+    pub garble_grace: Duration,
+    /// Poll the status if no completion alert came within this long.
+    pub poll_after: Duration,
+    /// Longest a move or homing may take.
+    pub move_timeout: Duration,
+    /// Extra time allowed beyond a scan's nominal duration.
+    pub scan_margin: Duration,
+    /// How often to ask the lamp whether it is warm.
+    pub lamp_poll: Duration,
+}
+
+impl Default for DriverConfig {
+    fn default() -> Self {
+        DriverConfig {
+            reply_timeout: Duration::from_millis(1000),
+            retries: 3,
+            garble_grace: Duration::from_millis(100),
+            poll_after: Duration::from_millis(1000),
+            move_timeout: Duration::from_secs(120),
+            scan_margin: Duration::from_secs(5),
+            lamp_poll: Duration::from_secs(5),
+        }
+    }
+}
+
+/// Counters of what the link had to cope with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LinkStats {
+    /// Commands completed or failed.
+    pub commands: u64,
+    /// Commands sent again after a lost or damaged reply.
+    pub retries: u64,
+    /// Lines whose checksum or form was wrong.
+    pub garbled: u64,
+    /// Replies dropped because their id was not awaited.
+    pub stale: u64,
+    /// Pieces of input that were not lines (torn, stray, too long).
+    pub noise: u64,
+    /// Completion polls made because no alert came.
+    pub polls: u64,
+}
+
+/// An accepted command: its parsed response, the raw reply and the id used.
+#[derive(Debug, Clone)]
+pub struct Completed<R> {
+    /// The parsed response.
+    pub response: R,
+    /// The reply line.
+    pub reply: Reply,
+    /// The message id it went out with.
+    pub id: u8,
+}
+
+enum WaitError {
+    Lost { detail: String },
+    Reset,
+    Closed,
+    Io(std::io::Error),
+}
+
+/// A driver for one GSP instrument over transport `T`.
+pub struct Driver<T> {
+    io: FramedIo<T>,
+    cfg: DriverConfig,
+    next_id: u8,
+    alerts: VecDeque<Alert>,
+    reset_seen: bool,
+    homed: bool,
+    stats: LinkStats,
+}
+
+impl<T: Transport> Driver<T> {
+    /// A driver with the default policy.
+    pub fn new(transport: T) -> Self {
+        Self::with_config(transport, DriverConfig::default())
+    }
+
+    /// A driver with the given policy.
+    pub fn with_config(transport: T, cfg: DriverConfig) -> Self {
+        Driver {
+            io: FramedIo::new(transport, DEVICE_STARTS),
+            cfg,
+            next_id: 0,
+            alerts: VecDeque::new(),
+            reset_seen: false,
+            homed: false,
+            stats: LinkStats::default(),
+        }
+    }
+
+    /// What the link has coped with so far.
+    pub fn stats(&self) -> LinkStats {
+        self.stats
+    }
+
+    /// The policy in force.
+    pub fn config(&self) -> &DriverConfig {
+        &self.cfg
+    }
+
+    /// Gives back the transport.
+    pub fn into_transport(self) -> T {
+        self.io.into_inner()
+    }
+
+    fn take_id(&mut self) -> u8 {
+        self.next_id = self.next_id % 99 + 1;
+        self.next_id
+    }
+
+    /// Polls the read side once: a frame that has already arrived, or nothing.
+    async fn read_now(&mut self) -> Option<std::io::Result<Option<Frame>>> {
+        let fut = self.io.read_frame();
+        let mut fut = std::pin::pin!(fut);
+        std::future::poll_fn(|cx| match fut.as_mut().poll(cx) {
+            Poll::Ready(r) => Poll::Ready(Some(r)),
+            Poll::Pending => Poll::Ready(None),
+        })
+        .await
+    }
+
+    /// Files one device line that is not the awaited reply. Returns true if it
+    /// announces a reset.
+    fn file_unsolicited(&mut self, msg: DeviceMessage) -> bool {
+        match msg {
+            DeviceMessage::Alert(a) if a.data == "RESET" => true,
+            DeviceMessage::Alert(a) => {
+                self.alerts.push_back(a);
+                false
+            }
+            DeviceMessage::Info(i) if i.id.is_none() && i.text.starts_with("BOOT") => true,
+            DeviceMessage::Info(_) | DeviceMessage::Reply(_) => {
+                self.stats.stale += 1;
+                false
+            }
+        }
+    }
+
+    /// Reads a frame and files it; `Some(line)` for a decoded line to consider.
+    fn classify(&mut self, frame: Frame) -> Result<DeviceMessage, Option<String>> {
+        match frame {
+            Frame::Noise { kind, bytes } => {
+                self.stats.noise += 1;
+                Err(Some(format!("{kind:?} input {:?}", String::from_utf8_lossy(&bytes))))
+            }
+            Frame::Line(line) => match DeviceMessage::decode(&line) {
+                Ok(m) => Ok(m),
+                Err(e) => {
+                    self.stats.garbled += 1;
+                    tracing::debug!(%line, error = %e, "discarded a damaged line");
+                    Err(Some(format!("damaged line {line:?} ({e})")))
+                }
+            },
+        }
+    }
+
+    /// After a reset is seen, takes in what arrived with it (banner and `RESET`
+    /// alert come together), so one reset is reported once.
+    async fn absorb_reset(&mut self) {
+        while let Some(Ok(Some(frame))) = self.read_now().await {
+            if let Ok(m) = self.classify(frame) {
+                let _ = self.file_unsolicited(m);
+            }
+        }
+        self.reset_seen = false;
+        self.homed = false;
+    }
+
+    /// Drops input that arrived before a command is sent (alerts are kept).
+    async fn flush_stale(&mut self) {
+        while let Some(Ok(Some(frame))) = self.read_now().await {
+            if let Ok(m) = self.classify(frame)
+                && self.file_unsolicited(m)
+            {
+                self.reset_seen = true;
+            }
+        }
+    }
+
+    async fn await_reply(&mut self, id: u8, device: u8, multi_line: bool) -> Result<(Reply, Vec<Info>), WaitError> {
+        let mut deadline = Instant::now() + self.cfg.reply_timeout;
+        let mut info = Vec::new();
+        let mut damage = String::new();
+        loop {
+            let frame = match tokio::time::timeout_at(deadline, self.io.read_frame()).await {
+                Err(_) => return Err(WaitError::Lost { detail: damage }),
+                Ok(Err(e)) => return Err(WaitError::Io(e)),
+                Ok(Ok(None)) => return Err(WaitError::Closed),
+                Ok(Ok(Some(f))) => f,
+            };
+            let msg = match self.classify(frame) {
+                Ok(m) => m,
+                Err(what) => {
+                    damage = what.unwrap_or_default();
+                    // Our reply may have been the damaged line: do not wait the full time-out.
+                    deadline = deadline.min(Instant::now() + self.cfg.garble_grace);
+                    continue;
+                }
+            };
+            match msg {
+                DeviceMessage::Reply(r) if r.id == Some(id) && r.device == device => {
+                    if r.device == GONIO && self.homed && r.warning == Some(Warning::WH) {
+                        return Err(WaitError::Reset);
+                    }
+                    if multi_line && !damage.is_empty() {
+                        // Part of the data was lost: the whole fetch is asked again.
+                        return Err(WaitError::Lost { detail: damage });
+                    }
+                    return Ok((r, info));
+                }
+                DeviceMessage::Info(i) if i.id == Some(id) && i.device == device => info.push(i),
+                other => {
+                    if self.file_unsolicited(other) {
+                        return Err(WaitError::Reset);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Sends `cmd` and returns its parsed response, retrying per its [`Retry`] class.
+    pub async fn execute<C: Command>(&mut self, cmd: &C) -> Result<Completed<C::Response>, DriverError> {
+        let id = self.take_id();
+        let request = Request::new(cmd.device(), cmd.axis(), Some(id), cmd.words());
+        let line = request.encode();
+        let shown = line.trim_end().to_string();
+        self.stats.commands += 1;
+        let mut attempts = 0;
+        let mut accepted_by_readback = false;
+        loop {
+            attempts += 1;
+            self.flush_stale().await;
+            if self.reset_seen {
+                self.absorb_reset().await;
+                return Err(DriverError::DeviceReset { command: shown });
+            }
+            if let Err(source) = self.io.write_all(line.as_bytes()).await {
+                return Err(DriverError::Io { command: shown, source });
+            }
+            match self.await_reply(id, cmd.device(), cmd.multi_line()).await {
+                Ok((reply, info)) => {
+                    if !reply.accepted {
+                        match reply.rejection() {
+                            Some(Rejection::BadCrc) if attempts <= self.cfg.retries => {
+                                self.stats.retries += 1;
+                                continue;
+                            }
+                            Some(Rejection::StatusBusy) if accepted_by_readback => {}
+                            reason => {
+                                return Err(DriverError::Rejected {
+                                    command: shown,
+                                    reason: reason.unwrap_or(Rejection::BadCommand),
+                                    reply: DeviceMessage::Reply(reply).encode().trim_end().to_string(),
+                                });
+                            }
+                        }
+                    }
+                    if reply.device == SPECTRO && reply.warning == Some(Warning::FL) && cmd.words() != "get lamp" {
+                        tracing::warn!(command = %shown, "lamp failure flagged");
+                    }
+                    let ack = Reply {
+                        accepted: true,
+                        ..reply.clone()
+                    };
+                    return match cmd.parse(&ack, &info) {
+                        Ok(response) => Ok(Completed { response, reply, id }),
+                        Err(source) => Err(DriverError::BadResponse { command: shown, source }),
+                    };
+                }
+                Err(WaitError::Reset) => {
+                    self.absorb_reset().await;
+                    return Err(DriverError::DeviceReset { command: shown });
+                }
+                Err(WaitError::Closed) => return Err(DriverError::Closed { command: shown }),
+                Err(WaitError::Io(source)) => return Err(DriverError::Io { command: shown, source }),
+                Err(WaitError::Lost { detail }) => {
+                    if attempts > self.cfg.retries {
+                        return Err(DriverError::Timeout {
+                            command: shown,
+                            per_attempt: self.cfg.reply_timeout,
+                            attempts,
+                            detail,
+                        });
+                    }
+                    self.stats.retries += 1;
+                    tracing::debug!(command = %shown, attempt = attempts, "reply lost; asking again");
+                    if cmd.retry() == Retry::Motion {
+                        // Find out whether the motion started before asking again.
+                        accepted_by_readback = self.motion_in_progress().await?;
+                    }
+                }
+            }
+        }
+    }
+
+    async fn motion_in_progress(&mut self) -> Result<bool, DriverError> {
+        let state = Box::pin(self.execute(&GetAxisStatus { axis: 0 })).await?.response;
+        let pose = Box::pin(self.execute(&GetPositions)).await?.response;
+        tracing::debug!(?state, ?pose, "read back before re-issuing a move");
+        Ok(matches!(state, AxisState::Moving | AxisState::Homing | AxisState::Settling))
+    }
+
+    fn take_alert(&mut self, device: u8, id: u8) -> Option<Alert> {
+        let want = format!("{id:02}");
+        let pos = self
+            .alerts
+            .iter()
+            .position(|a| a.device == device && a.data.split_whitespace().next() == Some(want.as_str()))?;
+        self.alerts.remove(pos)
+    }
+
+    /// Waits for the completion alert of command `id` on `device`, polling its
+    /// status when no alert comes.
+    async fn wait_done(&mut self, device: u8, id: u8, what: &str, limit: Duration) -> Result<Alert, DriverError> {
+        let give_up = Instant::now() + limit;
+        let mut next_poll = Instant::now() + self.cfg.poll_after;
+        loop {
+            if let Some(a) = self.take_alert(device, id) {
+                return Ok(a);
+            }
+            if self.reset_seen {
+                self.absorb_reset().await;
+                return Err(DriverError::DeviceReset { command: what.to_string() });
+            }
+            let until = next_poll.min(give_up);
+            match tokio::time::timeout_at(until, self.io.read_frame()).await {
+                Ok(Ok(Some(frame))) => {
+                    if let Ok(m) = self.classify(frame)
+                        && self.file_unsolicited(m)
+                    {
+                        self.reset_seen = true;
+                    }
+                }
+                Ok(Ok(None)) => return Err(DriverError::Closed { command: what.to_string() }),
+                Ok(Err(source)) => return Err(DriverError::Io { command: what.to_string(), source }),
+                Err(_) if Instant::now() >= give_up => {
+                    return Err(DriverError::WaitTimeout { what: what.to_string(), after: limit });
+                }
+                Err(_) => {
+                    self.stats.polls += 1;
+                    let (done, warning) = if device == GONIO {
+                        let c = self.execute(&GetAxisStatus { axis: 0 }).await?;
+                        (!matches!(c.response, AxisState::Moving | AxisState::Homing | AxisState::Settling), c.reply.warning)
+                    } else {
+                        let c = self.execute(&GetSpectroStatus).await?;
+                        (c.response == SpectroState::Ready, c.reply.warning)
+                    };
+                    if done {
+                        // The alert was lost; make one up from what the poll saw.
+                        return Ok(Alert {
+                            device,
+                            axis: 0,
+                            busy: false,
+                            warning,
+                            data: format!("{id:02}"),
+                        });
+                    }
+                    next_poll = Instant::now() + self.cfg.poll_after;
+                }
+            }
+        }
+    }
+
+    async fn finish_motion(&mut self, what: String, id: u8) -> Result<(), DriverError> {
+        let alert = self.wait_done(GONIO, id, &what, self.cfg.move_timeout).await?;
+        if alert.warning == Some(Warning::WL) {
+            let axis = alert.data.split_whitespace().nth(1).and_then(|a| a.parse().ok()).unwrap_or(0);
+            return Err(DriverError::LimitHit { command: what, axis });
+        }
+        Ok(())
+    }
+
+    /// `get id` of a device.
+    pub async fn identify(&mut self, device: u8) -> Result<Identity, DriverError> {
+        Ok(self.execute(&GetId { device }).await?.response)
+    }
+
+    /// Homes every axis and waits until it is done.
+    pub async fn home(&mut self) -> Result<(), DriverError> {
+        let c = self.execute(&Home).await?;
+        self.finish_motion("home".into(), c.id).await?;
+        self.homed = true;
+        Ok(())
+    }
+
+    /// Moves one axis (1–4) to `deg` and waits until it has settled.
+    pub async fn move_axis(&mut self, axis: u8, deg: f64) -> Result<(), DriverError> {
+        let cmd = MoveAbs { axis, deg };
+        let c = self.execute(&cmd).await?;
+        self.finish_motion(format!("move axis {axis} to {deg}°"), c.id).await
+    }
+
+    /// Moves all four axes together to `pose` and waits until they have settled.
+    pub async fn move_to(&mut self, pose: Pose) -> Result<(), DriverError> {
+        let c = self.execute(&MoveGeometry(pose)).await?;
+        self.finish_motion(format!("move to {pose:?}"), c.id).await
+    }
+
+    /// Starts a move to `pose` without waiting; returns the id whose alert ends it.
+    pub async fn start_move(&mut self, pose: Pose) -> Result<u8, DriverError> {
+        Ok(self.execute(&MoveGeometry(pose)).await?.id)
+    }
+
+    /// Waits for the motion started by command `id`.
+    pub async fn wait_motion(&mut self, id: u8) -> Result<(), DriverError> {
+        self.finish_motion(format!("motion of command {id:02}"), id).await
+    }
+
+    /// Stops all axes.
+    pub async fn stop(&mut self) -> Result<(), DriverError> {
+        self.execute(&Stop { axis: 0 }).await.map(|_| ())
+    }
+
+    /// Read-back positions of all axes.
+    pub async fn positions(&mut self) -> Result<Pose, DriverError> {
+        Ok(self.execute(&GetPositions).await?.response)
+    }
+
+    /// State of one goniometer axis (0 = all).
+    pub async fn status(&mut self, axis: u8) -> Result<AxisState, DriverError> {
+        Ok(self.execute(&GetAxisStatus { axis }).await?.response)
+    }
+
+    /// Error word of one axis (0 = all ORed).
+    pub async fn error_word(&mut self, axis: u8) -> Result<ErrorWord, DriverError> {
+        Ok(self.execute(&GetError { axis }).await?.response)
+    }
+
+    /// Switches the lamp on (or off).
+    pub async fn lamp(&mut self, on: bool) -> Result<(), DriverError> {
+        if on {
+            self.execute(&LampOn).await.map(|_| ())
+        } else {
+            self.execute(&LampOff).await.map(|_| ())
+        }
+    }
+
+    /// The lamp's state.
+    pub async fn lamp_state(&mut self) -> Result<LampState, DriverError> {
+        Ok(self.execute(&GetLamp).await?.response)
+    }
+
+    /// Waits until the lamp is warm, asking every `lamp_poll`; fails on a lamp fault.
+    pub async fn wait_lamp_ready(&mut self, limit: Duration) -> Result<(), DriverError> {
+        let give_up = Instant::now() + limit;
+        loop {
+            match self.lamp_state().await? {
+                LampState::Ready => return Ok(()),
+                LampState::Fault => return Err(DriverError::LampFault { command: "get lamp".into() }),
+                LampState::Off => {
+                    return Err(DriverError::Rejected {
+                        command: "get lamp".into(),
+                        reason: Rejection::LampOff,
+                        reply: "OFF".into(),
+                    });
+                }
+                LampState::Warmup(left) => {
+                    if Instant::now() >= give_up {
+                        return Err(DriverError::WaitTimeout { what: "lamp warm-up".into(), after: limit });
+                    }
+                    let step = self.cfg.lamp_poll.min(Duration::from_secs_f64(left.max(0.001)));
+                    tokio::time::sleep(step.min(give_up.saturating_duration_since(Instant::now()))).await;
+                }
+            }
+        }
+    }
+
+    /// Opens or closes the shutter.
+    pub async fn shutter(&mut self, open: bool) -> Result<(), DriverError> {
+        self.execute(&Shutter { open }).await.map(|_| ())
+    }
+
+    /// Slides the sample or the white standard into the beam.
+    pub async fn holder(&mut self, slot: HolderSlot) -> Result<(), DriverError> {
+        self.execute(&Holder(slot)).await.map(|_| ())
+    }
+
+    /// Sets a device setting.
+    pub async fn set(&mut self, device: u8, axis: u8, name: &str, value: impl ToString) -> Result<(), DriverError> {
+        let cmd = Set {
+            device,
+            axis,
+            name: name.to_string(),
+            value: value.to_string(),
+        };
+        self.execute(&cmd).await.map(|_| ())
+    }
+
+    /// Reads a device setting (raw data field).
+    pub async fn get(&mut self, device: u8, axis: u8, name: &str) -> Result<String, DriverError> {
+        let cmd = crate::protocol::command::Get {
+            device,
+            axis,
+            name: name.to_string(),
+        };
+        Ok(self.execute(&cmd).await?.response)
+    }
+
+    /// Sets integration time (ms), averages and gain range.
+    pub async fn set_exposure(&mut self, int_ms: u32, avg: u32, range: u8) -> Result<(), DriverError> {
+        self.set(SPECTRO, 0, "int", int_ms).await?;
+        self.set(SPECTRO, 0, "avg", avg).await?;
+        self.set(SPECTRO, 0, "range", range).await
+    }
+
+    /// Starts a scan; returns its id.
+    pub async fn start_scan(&mut self) -> Result<u8, DriverError> {
+        Ok(self.execute(&StartScan).await?.id)
+    }
+
+    /// Waits for scan `id` to finish; `nominal` is its expected duration.
+    pub async fn wait_scan(&mut self, id: u8, nominal: Duration) -> Result<Option<Warning>, DriverError> {
+        let limit = nominal + self.cfg.scan_margin;
+        Ok(self.wait_done(SPECTRO, id, &format!("scan {id:02}"), limit).await?.warning)
+    }
+
+    /// Fetches the last completed scan.
+    pub async fn fetch_scan(&mut self) -> Result<Scan, DriverError> {
+        Ok(self.execute(&FetchScan).await?.response)
+    }
+
+    /// Takes one scan with the current exposure and returns it: scan, wait, fetch.
+    pub async fn scan(&mut self, nominal: Duration) -> Result<Scan, DriverError> {
+        let id = self.start_scan().await?;
+        self.wait_scan(id, nominal).await?;
+        let scan = self.fetch_scan().await?;
+        if scan.scan_id != id {
+            return Err(DriverError::BadResponse {
+                command: "get scan".into(),
+                source: crate::protocol::command::ResponseError {
+                    data: format!("scan={:02}", scan.scan_id),
+                    reason: "the scan just taken",
+                },
+            });
+        }
+        if scan.warning == Some(Warning::FL) {
+            return Err(DriverError::LampFault { command: "get scan".into() });
+        }
+        Ok(scan)
+    }
+
+    /// The spectrometer's wavelength grid.
+    pub async fn wavelengths(&mut self) -> Result<Wavelengths, DriverError> {
+        Ok(self.execute(&GetWavelengths).await?.response)
+    }
+
+    /// Detector temperature, °C.
+    pub async fn temperature(&mut self) -> Result<f64, DriverError> {
+        Ok(self.execute(&GetTemperature).await?.response)
+    }
+
+    /// True once homed through this driver (and no reset seen since).
+    pub fn is_homed(&self) -> bool {
+        self.homed
+    }
+}
+
+#[cfg(test)]
+mod tests;
