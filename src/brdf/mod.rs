@@ -22,12 +22,12 @@ pub trait Brdf {
 
 /// Half vector of two unit directions.
 pub fn half(l: Vec3, v: Vec3) -> Vec3 {
-    l.add(v).normalized()
+    l.plus(v).normalized()
 }
 
 /// Back vector B = normalize(L + V̄), V̄ = V mirrored through the normal; B = N at retro-reflection.
 pub fn back(l: Vec3, v: Vec3) -> Vec3 {
-    l.add(Vec3::new(-v.x, -v.y, v.z)).normalized()
+    l.plus(Vec3::new(-v.x, -v.y, v.z)).normalized()
 }
 
 /// `ρ/π`: the Lambertian term.
@@ -49,11 +49,18 @@ pub(crate) mod reference {
     ];
 
     pub fn dirs(g: [f64; 4]) -> (Vec3, Vec3) {
-        (Vec3::from_polar_deg(g[0], g[1]), Vec3::from_polar_deg(g[2], g[3]))
+        (
+            Vec3::from_polar_deg(g[0], g[1]),
+            Vec3::from_polar_deg(g[2], g[3]),
+        )
     }
 
     pub fn assert_rel(got: f64, want: f64) {
-        let rel = if want == 0.0 { got.abs() } else { ((got - want) / want).abs() };
+        let rel = if want == 0.0 {
+            got.abs()
+        } else {
+            ((got - want) / want).abs()
+        };
         assert!(rel < 1e-9, "got {got:e}, want {want:e} (rel {rel:e})");
     }
 }

@@ -56,7 +56,13 @@ mod tests {
 
     #[test]
     fn ward_aniso_matches_the_reference_values() {
-        let m = WardAniso { rho_d: 0.0, rho_s: 1.0, alpha_x: 0.1, alpha_y: 0.3, phi0_deg: 0.0 };
+        let m = WardAniso {
+            rho_d: 0.0,
+            rho_s: 1.0,
+            alpha_x: 0.1,
+            alpha_y: 0.3,
+            phi0_deg: 0.0,
+        };
         let want = [0.002171748221, 5.30516477, 8.917164418e-62, 1.854200774e-09];
         for (g, w) in GEOMETRIES.into_iter().zip(want) {
             let (l, v) = dirs(g);

@@ -83,12 +83,19 @@ pub enum DriverError {
 }
 
 fn detail_suffix(d: &str) -> String {
-    if d.is_empty() { String::new() } else { format!("; {d}") }
+    if d.is_empty() {
+        String::new()
+    } else {
+        format!("; {d}")
+    }
 }
 
 impl DriverError {
     /// True if the instrument can no longer be reached (rather than it refusing something).
     pub fn is_link_lost(&self) -> bool {
-        matches!(self, DriverError::Closed { .. } | DriverError::Io { .. } | DriverError::Timeout { .. })
+        matches!(
+            self,
+            DriverError::Closed { .. } | DriverError::Io { .. } | DriverError::Timeout { .. }
+        )
     }
 }

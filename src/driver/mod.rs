@@ -18,12 +18,14 @@ use tokio::time::Instant;
 pub use error::DriverError;
 
 use crate::protocol::command::{
-    AxisState, Command, ErrorWord, FetchScan, GONIO, GetAxisStatus, GetError, GetId, GetLamp, GetPositions,
-    GetSpectroStatus, GetTemperature, GetWavelengths, Holder, HolderSlot, Home, Identity, LampOff, LampOn,
-    LampState, MoveAbs, MoveGeometry, Pose, Retry, SPECTRO, Scan, Set, Shutter, SpectroState, StartScan, Stop,
-    Wavelengths,
+    AxisState, Command, ErrorWord, FetchScan, GONIO, GetAxisStatus, GetError, GetId, GetLamp,
+    GetPositions, GetSpectroStatus, GetTemperature, GetWavelengths, Holder, HolderSlot, Home,
+    Identity, LampOff, LampOn, LampState, Motion, MoveAbs, MoveGeometry, Pose, SPECTRO, Scan, Set,
+    Shutter, SpectroState, StartScan, Stop, Wavelengths,
 };
-use crate::protocol::{Alert, DEVICE_STARTS, DeviceMessage, Frame, FramedIo, Info, Rejection, Reply, Request, Warning};
+use crate::protocol::{
+    Alert, DEVICE_STARTS, DeviceMessage, Frame, FramedIo, Info, Rejection, Reply, Request, Warning,
+};
 use crate::transport::Transport;
 
 /// Timing and retry policy.
@@ -177,7 +179,10 @@ impl<T: Transport> Driver<T> {
         match frame {
             Frame::Noise { kind, bytes } => {
                 self.stats.noise += 1;
-                Err(Some(format!("{kind:?} input {:?}", String::from_utf8_lossy(&bytes))))
+                Err(Some(format!(
+                    "{kind:?} input {:?}",
+                    String::from_utf8_lossy(&bytes)
+                )))
             }
             Frame::Line(line) => match DeviceMessage::decode(&line) {
                 Ok(m) => Ok(m),
@@ -213,7 +218,12 @@ impl<T: Transport> Driver<T> {
         }
     }
 
-    async fn await_reply(&mut self, id: u8, device: u8, multi_line: bool) -> Result<(Reply, Vec<Info>), WaitError> {
+    async fn await_reply(
+        &mut self,
+        id: u8,
+        device: u8,
+        multi_line: bool,
+    ) -> Result<(Reply, Vec<Info>), WaitError> {
         let mut deadline = Instant::now() + self.cfg.reply_timeout;
         let mut info = Vec::new();
         let mut damage = String::new();
@@ -255,14 +265,16 @@ impl<T: Transport> Driver<T> {
     }
 
     /// Sends `cmd` and returns its parsed response, retrying per its [`Retry`] class.
-    pub async fn execute<C: Command>(&mut self, cmd: &C) -> Result<Completed<C::Response>, DriverError> {
-        let id = self.take_id();
-        let request = Request::new(cmd.device(), cmd.axis(), Some(id), cmd.words());
-        let line = request.encode();
-        let shown = line.trim_end().to_string();
+    pub async fn execute<C: Command>(
+        &mut self,
+        cmd: &C,
+    ) -> Result<Completed<C::Response>, DriverError> {
+        let mut id = self.take_id();
+        let mut line = Request::new(cmd.device(), cmd.axis(), Some(id), cmd.words()).encode();
+        let mut shown = line.trim_end().to_string();
         self.stats.commands += 1;
         let mut attempts = 0;
-        let mut accepted_by_readback = false;
+        let mut fresh = true;
         loop {
             attempts += 1;
             self.flush_stale().await;
@@ -270,10 +282,22 @@ impl<T: Transport> Driver<T> {
                 self.absorb_reset().await;
                 return Err(DriverError::DeviceReset { command: shown });
             }
-            if let Err(source) = self.io.write_all(line.as_bytes()).await {
-                return Err(DriverError::Io { command: shown, source });
+            if fresh {
+                // Alerts still queued under this id belong to its previous use (ids cycle).
+                let tag = format!("{id:02}");
+                self.alerts.retain(|a| {
+                    !(a.device == cmd.device()
+                        && a.data.split_whitespace().next() == Some(tag.as_str()))
+                });
+                fresh = false;
             }
-            match self.await_reply(id, cmd.device(), cmd.multi_line()).await {
+            if let Err(source) = self.io.write_all(line.as_bytes()).await {
+                return Err(DriverError::Io {
+                    command: shown,
+                    source,
+                });
+            }
+            let lost = match self.await_reply(id, cmd.device(), cmd.multi_line()).await {
                 Ok((reply, info)) => {
                     if !reply.accepted {
                         match reply.rejection() {
@@ -281,26 +305,28 @@ impl<T: Transport> Driver<T> {
                                 self.stats.retries += 1;
                                 continue;
                             }
-                            Some(Rejection::StatusBusy) if accepted_by_readback => {}
                             reason => {
                                 return Err(DriverError::Rejected {
                                     command: shown,
                                     reason: reason.unwrap_or(Rejection::BadCommand),
-                                    reply: DeviceMessage::Reply(reply).encode().trim_end().to_string(),
+                                    reply: DeviceMessage::Reply(reply)
+                                        .encode()
+                                        .trim_end()
+                                        .to_string(),
                                 });
                             }
                         }
                     }
-                    if reply.device == SPECTRO && reply.warning == Some(Warning::FL) && cmd.words() != "get lamp" {
-                        tracing::warn!(command = %shown, "lamp failure flagged");
-                    }
-                    let ack = Reply {
-                        accepted: true,
-                        ..reply.clone()
-                    };
-                    return match cmd.parse(&ack, &info) {
-                        Ok(response) => Ok(Completed { response, reply, id }),
-                        Err(source) => Err(DriverError::BadResponse { command: shown, source }),
+                    return match cmd.parse(&reply, &info) {
+                        Ok(response) => Ok(Completed {
+                            response,
+                            reply,
+                            id,
+                        }),
+                        Err(source) => Err(DriverError::BadResponse {
+                            command: shown,
+                            source,
+                        }),
                     };
                 }
                 Err(WaitError::Reset) => {
@@ -308,46 +334,100 @@ impl<T: Transport> Driver<T> {
                     return Err(DriverError::DeviceReset { command: shown });
                 }
                 Err(WaitError::Closed) => return Err(DriverError::Closed { command: shown }),
-                Err(WaitError::Io(source)) => return Err(DriverError::Io { command: shown, source }),
-                Err(WaitError::Lost { detail }) => {
-                    if attempts > self.cfg.retries {
-                        return Err(DriverError::Timeout {
-                            command: shown,
-                            per_attempt: self.cfg.reply_timeout,
-                            attempts,
-                            detail,
+                Err(WaitError::Io(source)) => {
+                    return Err(DriverError::Io {
+                        command: shown,
+                        source,
+                    });
+                }
+                Err(WaitError::Lost { detail }) => detail,
+            };
+            if attempts > self.cfg.retries {
+                return Err(DriverError::Timeout {
+                    command: shown,
+                    per_attempt: self.cfg.reply_timeout,
+                    attempts,
+                    detail: lost,
+                });
+            }
+            self.stats.retries += 1;
+            tracing::debug!(command = %shown, attempt = attempts, "reply lost; asking again");
+            if let Some(motion) = cmd.motion() {
+                // Never send a move twice blindly: read back first. If the axes
+                // are moving or already there, the move was taken.
+                let (state, pose) = self.read_back().await?;
+                let taken = matches!(
+                    state,
+                    AxisState::Moving | AxisState::Homing | AxisState::Settling
+                ) || (state == AxisState::Ready
+                    && (motion == Motion::Home || motion.reached(&pose, 0.05)));
+                if taken {
+                    if state == AxisState::Ready {
+                        // Already finished: its completion alert may be lost, so do not wait for it.
+                        self.alerts.push_back(Alert {
+                            device: cmd.device(),
+                            axis: cmd.axis(),
+                            busy: false,
+                            warning: None,
+                            data: format!("{id:02}"),
                         });
                     }
-                    self.stats.retries += 1;
-                    tracing::debug!(command = %shown, attempt = attempts, "reply lost; asking again");
-                    if cmd.retry() == Retry::Motion {
-                        // Find out whether the motion started before asking again.
-                        accepted_by_readback = self.motion_in_progress().await?;
-                    }
+                    let reply = Reply {
+                        device: cmd.device(),
+                        axis: cmd.axis(),
+                        id: Some(id),
+                        accepted: true,
+                        busy: state != AxisState::Ready,
+                        warning: None,
+                        data: "0".into(),
+                    };
+                    return match cmd.parse(&reply, &[]) {
+                        Ok(response) => Ok(Completed {
+                            response,
+                            reply,
+                            id,
+                        }),
+                        Err(source) => Err(DriverError::BadResponse {
+                            command: shown,
+                            source,
+                        }),
+                    };
                 }
+                // Not taken: a new attempt under a new id.
+                id = self.take_id();
+                line = Request::new(cmd.device(), cmd.axis(), Some(id), cmd.words()).encode();
+                shown = line.trim_end().to_string();
+                fresh = true;
             }
         }
     }
 
-    async fn motion_in_progress(&mut self) -> Result<bool, DriverError> {
-        let state = Box::pin(self.execute(&GetAxisStatus { axis: 0 })).await?.response;
+    async fn read_back(&mut self) -> Result<(AxisState, Pose), DriverError> {
+        let state = Box::pin(self.execute(&GetAxisStatus { axis: 0 }))
+            .await?
+            .response;
         let pose = Box::pin(self.execute(&GetPositions)).await?.response;
         tracing::debug!(?state, ?pose, "read back before re-issuing a move");
-        Ok(matches!(state, AxisState::Moving | AxisState::Homing | AxisState::Settling))
+        Ok((state, pose))
     }
 
     fn take_alert(&mut self, device: u8, id: u8) -> Option<Alert> {
         let want = format!("{id:02}");
-        let pos = self
-            .alerts
-            .iter()
-            .position(|a| a.device == device && a.data.split_whitespace().next() == Some(want.as_str()))?;
+        let pos = self.alerts.iter().position(|a| {
+            a.device == device && a.data.split_whitespace().next() == Some(want.as_str())
+        })?;
         self.alerts.remove(pos)
     }
 
     /// Waits for the completion alert of command `id` on `device`, polling its
     /// status when no alert comes.
-    async fn wait_done(&mut self, device: u8, id: u8, what: &str, limit: Duration) -> Result<Alert, DriverError> {
+    async fn wait_done(
+        &mut self,
+        device: u8,
+        id: u8,
+        what: &str,
+        limit: Duration,
+    ) -> Result<Alert, DriverError> {
         let give_up = Instant::now() + limit;
         let mut next_poll = Instant::now() + self.cfg.poll_after;
         loop {
@@ -356,7 +436,9 @@ impl<T: Transport> Driver<T> {
             }
             if self.reset_seen {
                 self.absorb_reset().await;
-                return Err(DriverError::DeviceReset { command: what.to_string() });
+                return Err(DriverError::DeviceReset {
+                    command: what.to_string(),
+                });
             }
             let until = next_poll.min(give_up);
             match tokio::time::timeout_at(until, self.io.read_frame()).await {
@@ -367,16 +449,34 @@ impl<T: Transport> Driver<T> {
                         self.reset_seen = true;
                     }
                 }
-                Ok(Ok(None)) => return Err(DriverError::Closed { command: what.to_string() }),
-                Ok(Err(source)) => return Err(DriverError::Io { command: what.to_string(), source }),
+                Ok(Ok(None)) => {
+                    return Err(DriverError::Closed {
+                        command: what.to_string(),
+                    });
+                }
+                Ok(Err(source)) => {
+                    return Err(DriverError::Io {
+                        command: what.to_string(),
+                        source,
+                    });
+                }
                 Err(_) if Instant::now() >= give_up => {
-                    return Err(DriverError::WaitTimeout { what: what.to_string(), after: limit });
+                    return Err(DriverError::WaitTimeout {
+                        what: what.to_string(),
+                        after: limit,
+                    });
                 }
                 Err(_) => {
                     self.stats.polls += 1;
                     let (done, warning) = if device == GONIO {
                         let c = self.execute(&GetAxisStatus { axis: 0 }).await?;
-                        (!matches!(c.response, AxisState::Moving | AxisState::Homing | AxisState::Settling), c.reply.warning)
+                        (
+                            !matches!(
+                                c.response,
+                                AxisState::Moving | AxisState::Homing | AxisState::Settling
+                            ),
+                            c.reply.warning,
+                        )
                     } else {
                         let c = self.execute(&GetSpectroStatus).await?;
                         (c.response == SpectroState::Ready, c.reply.warning)
@@ -398,10 +498,20 @@ impl<T: Transport> Driver<T> {
     }
 
     async fn finish_motion(&mut self, what: String, id: u8) -> Result<(), DriverError> {
-        let alert = self.wait_done(GONIO, id, &what, self.cfg.move_timeout).await?;
+        let alert = self
+            .wait_done(GONIO, id, &what, self.cfg.move_timeout)
+            .await?;
         if alert.warning == Some(Warning::WL) {
-            let axis = alert.data.split_whitespace().nth(1).and_then(|a| a.parse().ok()).unwrap_or(0);
-            return Err(DriverError::LimitHit { command: what, axis });
+            let axis = alert
+                .data
+                .split_whitespace()
+                .nth(1)
+                .and_then(|a| a.parse().ok())
+                .unwrap_or(0);
+            return Err(DriverError::LimitHit {
+                command: what,
+                axis,
+            });
         }
         Ok(())
     }
@@ -423,7 +533,8 @@ impl<T: Transport> Driver<T> {
     pub async fn move_axis(&mut self, axis: u8, deg: f64) -> Result<(), DriverError> {
         let cmd = MoveAbs { axis, deg };
         let c = self.execute(&cmd).await?;
-        self.finish_motion(format!("move axis {axis} to {deg}°"), c.id).await
+        self.finish_motion(format!("move axis {axis} to {deg}°"), c.id)
+            .await
     }
 
     /// Moves all four axes together to `pose` and waits until they have settled.
@@ -439,7 +550,8 @@ impl<T: Transport> Driver<T> {
 
     /// Waits for the motion started by command `id`.
     pub async fn wait_motion(&mut self, id: u8) -> Result<(), DriverError> {
-        self.finish_motion(format!("motion of command {id:02}"), id).await
+        self.finish_motion(format!("motion of command {id:02}"), id)
+            .await
     }
 
     /// Stops all axes.
@@ -482,7 +594,11 @@ impl<T: Transport> Driver<T> {
         loop {
             match self.lamp_state().await? {
                 LampState::Ready => return Ok(()),
-                LampState::Fault => return Err(DriverError::LampFault { command: "get lamp".into() }),
+                LampState::Fault => {
+                    return Err(DriverError::LampFault {
+                        command: "get lamp".into(),
+                    });
+                }
                 LampState::Off => {
                     return Err(DriverError::Rejected {
                         command: "get lamp".into(),
@@ -492,10 +608,17 @@ impl<T: Transport> Driver<T> {
                 }
                 LampState::Warmup(left) => {
                     if Instant::now() >= give_up {
-                        return Err(DriverError::WaitTimeout { what: "lamp warm-up".into(), after: limit });
+                        return Err(DriverError::WaitTimeout {
+                            what: "lamp warm-up".into(),
+                            after: limit,
+                        });
                     }
-                    let step = self.cfg.lamp_poll.min(Duration::from_secs_f64(left.max(0.001)));
-                    tokio::time::sleep(step.min(give_up.saturating_duration_since(Instant::now()))).await;
+                    let step = self
+                        .cfg
+                        .lamp_poll
+                        .min(Duration::from_secs_f64(left.max(0.001)));
+                    tokio::time::sleep(step.min(give_up.saturating_duration_since(Instant::now())))
+                        .await;
                 }
             }
         }
@@ -512,7 +635,13 @@ impl<T: Transport> Driver<T> {
     }
 
     /// Sets a device setting.
-    pub async fn set(&mut self, device: u8, axis: u8, name: &str, value: impl ToString) -> Result<(), DriverError> {
+    pub async fn set(
+        &mut self,
+        device: u8,
+        axis: u8,
+        name: &str,
+        value: impl ToString,
+    ) -> Result<(), DriverError> {
         let cmd = Set {
             device,
             axis,
@@ -533,7 +662,12 @@ impl<T: Transport> Driver<T> {
     }
 
     /// Sets integration time (ms), averages and gain range.
-    pub async fn set_exposure(&mut self, int_ms: u32, avg: u32, range: u8) -> Result<(), DriverError> {
+    pub async fn set_exposure(
+        &mut self,
+        int_ms: u32,
+        avg: u32,
+        range: u8,
+    ) -> Result<(), DriverError> {
         self.set(SPECTRO, 0, "int", int_ms).await?;
         self.set(SPECTRO, 0, "avg", avg).await?;
         self.set(SPECTRO, 0, "range", range).await
@@ -545,9 +679,16 @@ impl<T: Transport> Driver<T> {
     }
 
     /// Waits for scan `id` to finish; `nominal` is its expected duration.
-    pub async fn wait_scan(&mut self, id: u8, nominal: Duration) -> Result<Option<Warning>, DriverError> {
+    pub async fn wait_scan(
+        &mut self,
+        id: u8,
+        nominal: Duration,
+    ) -> Result<Option<Warning>, DriverError> {
         let limit = nominal + self.cfg.scan_margin;
-        Ok(self.wait_done(SPECTRO, id, &format!("scan {id:02}"), limit).await?.warning)
+        Ok(self
+            .wait_done(SPECTRO, id, &format!("scan {id:02}"), limit)
+            .await?
+            .warning)
     }
 
     /// Fetches the last completed scan.
@@ -570,7 +711,9 @@ impl<T: Transport> Driver<T> {
             });
         }
         if scan.warning == Some(Warning::FL) {
-            return Err(DriverError::LampFault { command: "get scan".into() });
+            return Err(DriverError::LampFault {
+                command: "get scan".into(),
+            });
         }
         Ok(scan)
     }

@@ -8,7 +8,15 @@ fn cmd(device: u8, axis: u8, id: u8, words: &str) -> String {
     Request::new(device, axis, Some(id), words).encode()
 }
 
-fn reply(device: u8, axis: u8, id: u8, ok: bool, busy: bool, w: Option<Warning>, data: &str) -> String {
+fn reply(
+    device: u8,
+    axis: u8,
+    id: u8,
+    ok: bool,
+    busy: bool,
+    w: Option<Warning>,
+    data: &str,
+) -> String {
     DeviceMessage::Reply(Reply {
         device,
         axis,
@@ -22,14 +30,29 @@ fn reply(device: u8, axis: u8, id: u8, ok: bool, busy: bool, w: Option<Warning>,
 }
 
 fn alert(device: u8, axis: u8, w: Option<Warning>, data: &str) -> String {
-    DeviceMessage::Alert(Alert { device, axis, busy: false, warning: w, data: data.into() }).encode()
+    DeviceMessage::Alert(Alert {
+        device,
+        axis,
+        busy: false,
+        warning: w,
+        data: data.into(),
+    })
+    .encode()
 }
 
 #[tokio::test(start_paused = true)]
 async fn identify_sends_an_id_and_a_checksum() {
     let (t, h) = Script::new()
         .expect(cmd(1, 0, 1, "get id"))
-        .send(reply(1, 0, 1, true, false, Some(Warning::WH), "GSP-SIM 1.0.0 SN0001"))
+        .send(reply(
+            1,
+            0,
+            1,
+            true,
+            false,
+            Some(Warning::WH),
+            "GSP-SIM 1.0.0 SN0001",
+        ))
         .build();
     let mut d = Driver::new(t);
     let id = d.identify(1).await.unwrap();
@@ -116,7 +139,10 @@ async fn duplicated_and_late_replies_are_dropped_by_id() {
 
 #[tokio::test(start_paused = true)]
 async fn every_rejection_reason_becomes_a_typed_error_naming_the_command() {
-    for reason in Rejection::ALL.into_iter().filter(|r| *r != Rejection::BadCrc) {
+    for reason in Rejection::ALL
+        .into_iter()
+        .filter(|r| *r != Rejection::BadCrc)
+    {
         let (t, h) = Script::new()
             .expect(cmd(1, 0, 1, "move geom 0 0 0 0"))
             .send(reply(1, 0, 1, false, false, None, reason.word()))
@@ -124,7 +150,11 @@ async fn every_rejection_reason_becomes_a_typed_error_naming_the_command() {
         let mut d = Driver::new(t);
         let e = d.move_to(Pose::default()).await.unwrap_err();
         match &e {
-            DriverError::Rejected { command, reason: r, reply } => {
+            DriverError::Rejected {
+                command,
+                reason: r,
+                reply,
+            } => {
                 assert_eq!(*r, reason);
                 assert!(command.contains("move geom 0 0 0 0"));
                 assert!(reply.contains(reason.word()));
@@ -150,19 +180,70 @@ async fn badcrc_means_the_command_was_not_executed_and_is_sent_again() {
 }
 
 #[tokio::test(start_paused = true)]
-async fn a_lost_move_reply_is_followed_by_a_read_back_before_the_move_is_sent_again() {
+async fn a_lost_move_reply_is_followed_by_a_read_back_and_a_moving_axis_means_taken() {
     let (t, h) = Script::new()
         .expect(cmd(1, 0, 1, "move geom 30000 10000 0 0"))
         .expect(cmd(1, 0, 2, "get status"))
         .send(reply(1, 0, 2, true, true, None, "MOVING"))
         .expect(cmd(1, 0, 3, "get pos"))
         .send(reply(1, 0, 3, true, true, None, "20000 15000 0 0"))
-        .expect(cmd(1, 0, 1, "move geom 30000 10000 0 0"))
-        .send(reply(1, 0, 1, false, true, None, "STATUSBUSY"))
         .send(alert(1, 0, None, "01"))
         .build();
     let mut d = Driver::new(t);
-    d.move_to(Pose { inc: 30.0, rcv: 10.0, tilt: 0.0, rot: 0.0 }).await.unwrap();
+    d.move_to(Pose {
+        inc: 30.0,
+        rcv: 10.0,
+        tilt: 0.0,
+        rot: 0.0,
+    })
+    .await
+    .unwrap();
+    h.finish().unwrap();
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_lost_move_that_was_not_taken_is_re_issued_under_a_new_id() {
+    let (t, h) = Script::new()
+        .expect(cmd(1, 0, 1, "move geom 30000 10000 0 0"))
+        .expect(cmd(1, 0, 2, "get status"))
+        .send(reply(1, 0, 2, true, false, None, "READY"))
+        .expect(cmd(1, 0, 3, "get pos"))
+        .send(reply(1, 0, 3, true, false, None, "0 30000 0 0"))
+        .expect(cmd(1, 0, 4, "move geom 30000 10000 0 0"))
+        .send(reply(1, 0, 4, true, true, None, "0"))
+        .send(alert(1, 0, None, "04"))
+        .build();
+    let mut d = Driver::new(t);
+    d.move_to(Pose {
+        inc: 30.0,
+        rcv: 10.0,
+        tilt: 0.0,
+        rot: 0.0,
+    })
+    .await
+    .unwrap();
+    h.finish().unwrap();
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_lost_move_reply_with_the_axes_already_there_means_done() {
+    let (t, h) = Script::new()
+        .expect(cmd(1, 0, 1, "move geom 30000 10000 0 0"))
+        .send(alert(1, 0, None, "01"))
+        .expect(cmd(1, 0, 2, "get status"))
+        .send(reply(1, 0, 2, true, false, None, "READY"))
+        .expect(cmd(1, 0, 3, "get pos"))
+        .send(reply(1, 0, 3, true, false, None, "29996 10004 -3 359998"))
+        .build();
+    let mut d = Driver::new(t);
+    d.move_to(Pose {
+        inc: 30.0,
+        rcv: 10.0,
+        tilt: 0.0,
+        rot: 0.0,
+    })
+    .await
+    .unwrap();
     h.finish().unwrap();
 }
 
@@ -213,7 +294,13 @@ async fn a_limit_switch_alert_stops_the_move_with_a_typed_error() {
 
 #[tokio::test(start_paused = true)]
 async fn a_boot_banner_is_reported_as_a_device_reset() {
-    let banner = DeviceMessage::Info(Info { device: 1, axis: 0, id: None, text: "BOOT GSP-SIM 1.0.0 SN0001".into() }).encode();
+    let banner = DeviceMessage::Info(Info {
+        device: 1,
+        axis: 0,
+        id: None,
+        text: "BOOT GSP-SIM 1.0.0 SN0001".into(),
+    })
+    .encode();
     let (t, h) = Script::new()
         .expect(cmd(1, 0, 1, "get pos"))
         .send(banner)
@@ -232,11 +319,22 @@ async fn not_homed_after_homing_is_detected_as_a_reset() {
         .send(reply(1, 0, 1, true, true, Some(Warning::WH), "0"))
         .send(alert(1, 0, None, "01"))
         .expect(cmd(1, 0, 2, "get pos"))
-        .send(reply(1, 0, 2, true, false, Some(Warning::WH), "0 30000 0 0"))
+        .send(reply(
+            1,
+            0,
+            2,
+            true,
+            false,
+            Some(Warning::WH),
+            "0 30000 0 0",
+        ))
         .build();
     let mut d = Driver::new(t);
     d.home().await.unwrap();
-    assert!(matches!(d.positions().await, Err(DriverError::DeviceReset { .. })));
+    assert!(matches!(
+        d.positions().await,
+        Err(DriverError::DeviceReset { .. })
+    ));
     assert!(!d.is_homed());
     h.finish().unwrap();
 }
@@ -248,8 +346,18 @@ async fn a_lamp_failure_on_a_scan_is_a_typed_error() {
         .send(reply(2, 0, 1, true, true, Some(Warning::FL), "0"))
         .send(alert(2, 0, Some(Warning::FL), "01"))
         .expect(cmd(2, 0, 2, "get scan"));
-    let info = |text: String| DeviceMessage::Info(Info { device: 2, axis: 0, id: Some(2), text }).encode();
-    fetch = fetch.send(info("meta scan=01 t=100 avg=1 rng=0 T=25.00 sat=0 shutter=open".into()));
+    let info = |text: String| {
+        DeviceMessage::Info(Info {
+            device: 2,
+            axis: 0,
+            id: Some(2),
+            text,
+        })
+        .encode()
+    };
+    fetch = fetch.send(info(
+        "meta scan=01 t=100 avg=1 rng=0 T=25.00 sat=0 shutter=open".into(),
+    ));
     fetch = fetch.send(info("d 0 1500 1501".into()));
     fetch = fetch.send(reply(2, 0, 2, true, false, Some(Warning::FL), "2"));
     let (t, h) = fetch.build();

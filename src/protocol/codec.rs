@@ -213,7 +213,10 @@ mod tests {
     fn decoder_strips_cr_and_accepts_bare_cr_or_lf() {
         let mut f = Framer::new(HOST_STARTS);
         let out = f.push(b"/01 0 get id\r/01 0 get pos\n/02 get temp\r\n");
-        assert_eq!(lines(&out), ["/01 0 get id", "/01 0 get pos", "/02 get temp"]);
+        assert_eq!(
+            lines(&out),
+            ["/01 0 get id", "/01 0 get pos", "/02 get temp"]
+        );
     }
 
     #[test]
@@ -223,8 +226,14 @@ mod tests {
         assert_eq!(
             out,
             vec![
-                Frame::Noise { kind: NoiseKind::Stray, bytes: b"\x00zz".to_vec() },
-                Frame::Noise { kind: NoiseKind::Torn, bytes: b"@01 0 05 OK I".to_vec() },
+                Frame::Noise {
+                    kind: NoiseKind::Stray,
+                    bytes: b"\x00zz".to_vec()
+                },
+                Frame::Noise {
+                    kind: NoiseKind::Torn,
+                    bytes: b"@01 0 05 OK I".to_vec()
+                },
                 Frame::Line("!01 0 IDLE -- 0".into()),
             ]
         );
@@ -237,7 +246,13 @@ mod tests {
         long.extend(std::iter::repeat_n(b'x', 200));
         long.extend(b"\r\n@01 0 OK IDLE -- 0\r\n");
         let out = f.push(&long);
-        assert!(matches!(out[0], Frame::Noise { kind: NoiseKind::TooLong, .. }));
+        assert!(matches!(
+            out[0],
+            Frame::Noise {
+                kind: NoiseKind::TooLong,
+                ..
+            }
+        ));
         assert_eq!(lines(&out), ["@01 0 OK IDLE -- 0"]);
     }
 

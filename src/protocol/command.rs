@@ -23,6 +23,40 @@ pub enum Retry {
     SameId,
 }
 
+/// Where a motion command sends the axes, for reading back after a lost reply.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Motion {
+    /// Homing (its end pose is the device's business).
+    Home,
+    /// One axis (1–4) to an angle, degrees.
+    Axis(u8, f64),
+    /// All axes to a pose.
+    Geometry(Pose),
+}
+
+impl Motion {
+    /// True if `pose` (read back) is where this motion ends, within `tol` degrees.
+    pub fn reached(&self, pose: &Pose, tol: f64) -> bool {
+        let near = |i: usize, a: f64, b: f64| {
+            let d = if i == 3 {
+                ((a - b + 180.0).rem_euclid(360.0) - 180.0).abs()
+            } else {
+                (a - b).abs()
+            };
+            d <= tol
+        };
+        let now = pose.as_array();
+        match self {
+            Motion::Home => false,
+            Motion::Axis(axis, deg) => {
+                let i = usize::from(axis.saturating_sub(1)).min(3);
+                near(i, now[i], *deg)
+            }
+            Motion::Geometry(p) => (0..4).all(|i| near(i, now[i], p.as_array()[i])),
+        }
+    }
+}
+
 /// A reply that did not have the form its command promises.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("unexpected reply data {data:?}: {reason}")]
@@ -55,6 +89,10 @@ pub trait Command {
     /// How the command may be retried.
     fn retry(&self) -> Retry {
         Retry::Idempotent
+    }
+    /// Where the command moves the axes, for motion commands.
+    fn motion(&self) -> Option<Motion> {
+        None
     }
     /// True if the reply is preceded by `#` info lines with the same id.
     fn multi_line(&self) -> bool {
@@ -106,10 +144,27 @@ macro_rules! simple_command {
     };
 }
 
-simple_command!(
-    /// `home`: find every axis's reference; completion is the alert `!01 0 IDLE -- 0`.
-    Home, GONIO, "home", Retry::Motion
-);
+/// `home`: find every axis's reference; completion is the alert `!01 0 IDLE -- <id>`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Home;
+impl Command for Home {
+    type Response = ();
+    fn device(&self) -> u8 {
+        GONIO
+    }
+    fn words(&self) -> String {
+        "home".into()
+    }
+    fn retry(&self) -> Retry {
+        Retry::Motion
+    }
+    fn motion(&self) -> Option<Motion> {
+        Some(Motion::Home)
+    }
+    fn parse(&self, reply: &Reply, _: &[Info]) -> Result<(), ResponseError> {
+        ack(reply)
+    }
+}
 simple_command!(
     /// `lamp on`: start the lamp; it warms up before it is ready.
     LampOn, SPECTRO, "lamp on", Retry::Idempotent
@@ -179,6 +234,9 @@ impl Command for MoveAbs {
     fn retry(&self) -> Retry {
         Retry::Motion
     }
+    fn motion(&self) -> Option<Motion> {
+        Some(Motion::Axis(self.axis, self.deg))
+    }
     fn parse(&self, reply: &Reply, _: &[Info]) -> Result<(), ResponseError> {
         ack(reply)
     }
@@ -234,6 +292,9 @@ impl Command for MoveGeometry {
     }
     fn retry(&self) -> Retry {
         Retry::Motion
+    }
+    fn motion(&self) -> Option<Motion> {
+        Some(Motion::Geometry(self.0))
     }
     fn parse(&self, reply: &Reply, _: &[Info]) -> Result<(), ResponseError> {
         ack(reply)
@@ -545,7 +606,12 @@ impl Command for Shutter {
         SPECTRO
     }
     fn words(&self) -> String {
-        if self.open { "shutter open" } else { "shutter close" }.into()
+        if self.open {
+            "shutter open"
+        } else {
+            "shutter close"
+        }
+        .into()
     }
     fn parse(&self, reply: &Reply, _: &[Info]) -> Result<(), ResponseError> {
         ack(reply)
@@ -828,15 +894,30 @@ mod tests {
 
     #[test]
     fn move_geometry_writes_millidegrees() {
-        let m = MoveGeometry(Pose { inc: 60.0, rcv: -20.0, tilt: 0.0, rot: 45.0 });
+        let m = MoveGeometry(Pose {
+            inc: 60.0,
+            rcv: -20.0,
+            tilt: 0.0,
+            rot: 45.0,
+        });
         assert_eq!(m.words(), "move geom 60000 -20000 0 45000");
         assert_eq!(m.retry(), Retry::Motion);
     }
 
     #[test]
     fn positions_parse_into_degrees() {
-        let p = GetPositions.parse(&reply("60000 -20001 0 45000"), &[]).unwrap();
-        assert_eq!(p, Pose { inc: 60.0, rcv: -20.001, tilt: 0.0, rot: 45.0 });
+        let p = GetPositions
+            .parse(&reply("60000 -20001 0 45000"), &[])
+            .unwrap();
+        assert_eq!(
+            p,
+            Pose {
+                inc: 60.0,
+                rcv: -20.001,
+                tilt: 0.0,
+                rot: 45.0
+            }
+        );
         assert!(GetPositions.parse(&reply("1 2 3"), &[]).is_err());
     }
 
@@ -848,7 +929,10 @@ mod tests {
             info("d 3 4 5"),
         ];
         let s = FetchScan.parse(&reply("5"), &lines).unwrap();
-        assert_eq!((s.scan_id, s.int_ms, s.avg, s.range, s.dark), (12, 100, 3, 0, false));
+        assert_eq!(
+            (s.scan_id, s.int_ms, s.avg, s.range, s.dark),
+            (12, 100, 3, 0, false)
+        );
         assert_eq!(s.counts, [1, 2, 3, 4, 5]);
         let out_of_order = [lines[0].clone(), lines[2].clone(), lines[1].clone()];
         assert!(FetchScan.parse(&reply("5"), &out_of_order).is_err());
@@ -857,7 +941,10 @@ mod tests {
 
     #[test]
     fn lamp_and_error_word_parse() {
-        assert_eq!(GetLamp.parse(&reply("WARMUP 12.5"), &[]).unwrap(), LampState::Warmup(12.5));
+        assert_eq!(
+            GetLamp.parse(&reply("WARMUP 12.5"), &[]).unwrap(),
+            LampState::Warmup(12.5)
+        );
         assert!(GetLamp.parse(&reply("WARM"), &[]).is_err());
         let e = GetError { axis: 2 }.parse(&reply("0011"), &[]).unwrap();
         assert_eq!(e.names(), ["+limit", "stall"]);

@@ -20,18 +20,23 @@ pub fn parse_hex(digits: &str) -> Option<u8> {
 
 /// Splits `line` (without start character) into body and checksum when it ends in `:CC`.
 ///
-/// Returns `(body, None)` when there is no checksum suffix, and `Err(())` when a suffix is
-/// present but is not two hex digits.
-pub fn split_checksum(line: &str) -> Result<(&str, Option<u8>), ()> {
+/// Returns `(body, None)` when there is no checksum suffix, and an error when a
+/// `:` is present but is not followed by exactly two hex digits.
+pub fn split_checksum(line: &str) -> Result<(&str, Option<u8>), BadSuffix> {
     match line.rfind(':') {
         Some(pos) if line.len() - pos == 3 => {
-            let cc = parse_hex(&line[pos + 1..]).ok_or(())?;
+            let cc = parse_hex(&line[pos + 1..]).ok_or(BadSuffix)?;
             Ok((&line[..pos], Some(cc)))
         }
-        Some(_) => Err(()),
+        Some(_) => Err(BadSuffix),
         None => Ok((line, None)),
     }
 }
+
+/// A `:` that does not introduce two hex digits at the end of the line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("a checksum is `:` and two hex digits at the end of the line")]
+pub struct BadSuffix;
 
 #[cfg(test)]
 mod tests {
@@ -52,9 +57,12 @@ mod tests {
 
     #[test]
     fn split_checksum_separates_a_two_digit_suffix() {
-        assert_eq!(split_checksum("01 0 get id:3A"), Ok(("01 0 get id", Some(0x3A))));
+        assert_eq!(
+            split_checksum("01 0 get id:3A"),
+            Ok(("01 0 get id", Some(0x3A)))
+        );
         assert_eq!(split_checksum("01 0 get id"), Ok(("01 0 get id", None)));
-        assert_eq!(split_checksum("01 0 get id:3"), Err(()));
-        assert_eq!(split_checksum("01 0 get id:ZZ"), Err(()));
+        assert_eq!(split_checksum("01 0 get id:3"), Err(BadSuffix));
+        assert_eq!(split_checksum("01 0 get id:ZZ"), Err(BadSuffix));
     }
 }

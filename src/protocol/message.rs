@@ -267,7 +267,7 @@ impl Request {
         let rest = line
             .strip_prefix('/')
             .ok_or(DecodeError::BadStart { expected: "/" })?;
-        let (body, checksum) = split_checksum(rest).map_err(|()| malformed("checksum", rest))?;
+        let (body, checksum) = split_checksum(rest).map_err(|_| malformed("checksum", rest))?;
         if let Some(found) = checksum {
             let computed = lrc(body.as_bytes());
             if found != computed {
@@ -436,12 +436,14 @@ impl DeviceMessage {
     /// Decodes one device line (terminator already removed).
     pub fn decode(line: &str) -> Result<DeviceMessage, DecodeError> {
         let mut chars = line.chars();
-        let start = chars.next().ok_or(DecodeError::BadStart { expected: "@#!" })?;
+        let start = chars
+            .next()
+            .ok_or(DecodeError::BadStart { expected: "@#!" })?;
         if !matches!(start, '@' | '#' | '!') {
             return Err(DecodeError::BadStart { expected: "@#!" });
         }
         let rest = chars.as_str();
-        let (body, checksum) = split_checksum(rest).map_err(|()| malformed("checksum", rest))?;
+        let (body, checksum) = split_checksum(rest).map_err(|_| malformed("checksum", rest))?;
         if let Some(found) = checksum {
             let computed = lrc(body.as_bytes());
             if found != computed {
@@ -455,14 +457,18 @@ impl DeviceMessage {
         let device = parse_number(tokens[0], 2, "device")?;
         let axis = parse_number(tokens[1], 1, "axis")?;
         let mut at = 2;
-        let id_here = |t: Option<&&str>| t.is_some_and(|t| t.len() == 2 && t.bytes().all(|b| b.is_ascii_digit()));
+        let id_here = |t: Option<&&str>| {
+            t.is_some_and(|t| t.len() == 2 && t.bytes().all(|b| b.is_ascii_digit()))
+        };
         let id = if start != '!' && id_here(tokens.get(at)) {
             at += 1;
             Some(parse_number(tokens[at - 1], 2, "message id")?)
         } else {
             None
         };
-        let field = |i: usize, name: &'static str| tokens.get(i).copied().ok_or_else(|| malformed(name, body));
+        let field = |i: usize, name: &'static str| {
+            tokens.get(i).copied().ok_or_else(|| malformed(name, body))
+        };
         match start {
             '@' => {
                 let accepted = match field(at, "reply flag")? {
@@ -472,7 +478,10 @@ impl DeviceMessage {
                 };
                 let busy = parse_status(field(at + 1, "status")?)?;
                 let warning = parse_warning(field(at + 2, "warning flag")?)?;
-                let data = tokens.get(at + 3..).filter(|d| !d.is_empty()).ok_or_else(|| malformed("data", body))?;
+                let data = tokens
+                    .get(at + 3..)
+                    .filter(|d| !d.is_empty())
+                    .ok_or_else(|| malformed("data", body))?;
                 Ok(DeviceMessage::Reply(Reply {
                     device,
                     axis,
@@ -484,7 +493,10 @@ impl DeviceMessage {
                 }))
             }
             '#' => {
-                let text = tokens.get(at..).filter(|d| !d.is_empty()).ok_or_else(|| malformed("text", body))?;
+                let text = tokens
+                    .get(at..)
+                    .filter(|d| !d.is_empty())
+                    .ok_or_else(|| malformed("text", body))?;
                 Ok(DeviceMessage::Info(Info {
                     device,
                     axis,
@@ -495,7 +507,10 @@ impl DeviceMessage {
             _ => {
                 let busy = parse_status(field(at, "status")?)?;
                 let warning = parse_warning(field(at + 1, "warning flag")?)?;
-                let data = tokens.get(at + 2..).filter(|d| !d.is_empty()).ok_or_else(|| malformed("data", body))?;
+                let data = tokens
+                    .get(at + 2..)
+                    .filter(|d| !d.is_empty())
+                    .ok_or_else(|| malformed("data", body))?;
                 Ok(DeviceMessage::Alert(Alert {
                     device,
                     axis,
@@ -527,13 +542,19 @@ mod tests {
         assert!(line.starts_with("/01 2 07 move abs 30000:"));
         assert!(line.ends_with('\n'));
         let back = Request::decode(line.trim_end()).unwrap();
-        assert_eq!((back.device, back.axis, back.id, back.words.as_str()), (1, 2, Some(7), "move abs 30000"));
+        assert_eq!(
+            (back.device, back.axis, back.id, back.words.as_str()),
+            (1, 2, Some(7), "move abs 30000")
+        );
     }
 
     #[test]
     fn request_without_axis_takes_a_two_digit_number_as_the_id() {
         let r = Request::decode("/02 12 scan").unwrap();
-        assert_eq!((r.device, r.axis, r.id, r.words.as_str()), (2, 0, Some(12), "scan"));
+        assert_eq!(
+            (r.device, r.axis, r.id, r.words.as_str()),
+            (2, 0, Some(12), "scan")
+        );
         let r = Request::decode("/01 1 get status").unwrap();
         assert_eq!((r.axis, r.id), (1, None));
         let r = Request::decode("/02 lamp on").unwrap();
@@ -544,11 +565,17 @@ mod tests {
     fn request_with_wrong_checksum_is_refused() {
         assert!(matches!(
             Request::decode("/1 1 move abs 45000:39"),
-            Err(DecodeError::BadChecksum { found: 0x39, computed: 0x38 })
+            Err(DecodeError::BadChecksum {
+                found: 0x39,
+                computed: 0x38
+            })
         ));
         assert!(matches!(
             Request::decode("/01 1 move abs 45000:09"),
-            Err(DecodeError::BadChecksum { found: 0x09, computed: 0x08 })
+            Err(DecodeError::BadChecksum {
+                found: 0x09,
+                computed: 0x08
+            })
         ));
         assert!(Request::decode("/01 1 move abs 45000:08").is_ok());
     }
@@ -568,7 +595,9 @@ mod tests {
         assert!(line.starts_with("@01 0 01 RJ IDLE -- OCCLUDED:"));
         let back = DeviceMessage::decode(line.trim_end()).unwrap();
         assert_eq!(back, m);
-        let DeviceMessage::Reply(r) = back else { panic!() };
+        let DeviceMessage::Reply(r) = back else {
+            panic!()
+        };
         assert_eq!(r.rejection(), Some(Rejection::Occluded));
     }
 
@@ -577,19 +606,36 @@ mod tests {
         let i = DeviceMessage::decode("#02 0 12 d 0 1543 1602").unwrap();
         assert_eq!(
             i,
-            DeviceMessage::Info(Info { device: 2, axis: 0, id: Some(12), text: "d 0 1543 1602".into() })
+            DeviceMessage::Info(Info {
+                device: 2,
+                axis: 0,
+                id: Some(12),
+                text: "d 0 1543 1602".into()
+            })
         );
         let a = DeviceMessage::decode("!02 0 IDLE -- 12").unwrap();
         assert_eq!(
             a,
-            DeviceMessage::Alert(Alert { device: 2, axis: 0, busy: false, warning: None, data: "12".into() })
+            DeviceMessage::Alert(Alert {
+                device: 2,
+                axis: 0,
+                busy: false,
+                warning: None,
+                data: "12".into()
+            })
         );
     }
 
     #[test]
     fn warnings_rank_faults_over_warnings_over_notices() {
-        assert_eq!(Warning::highest([Warning::NR, Warning::WH, Warning::FL]), Some(Warning::FL));
-        assert_eq!(Warning::highest([Warning::NI, Warning::WS]), Some(Warning::WS));
+        assert_eq!(
+            Warning::highest([Warning::NR, Warning::WH, Warning::FL]),
+            Some(Warning::FL)
+        );
+        assert_eq!(
+            Warning::highest([Warning::NI, Warning::WS]),
+            Some(Warning::WS)
+        );
         assert_eq!(Warning::highest([]), None);
         assert!(Warning::FT.is_fault() && !Warning::WL.is_fault());
     }

@@ -10,5 +10,7 @@ pub mod lrc;
 pub mod message;
 pub mod transcript;
 
-pub use codec::{Frame, FramedIo, Framer, NoiseKind, DEVICE_STARTS, HOST_STARTS};
-pub use message::{Alert, DecodeError, DeviceMessage, Info, Rejection, Reply, Request, Warning, MAX_LINE};
+pub use codec::{DEVICE_STARTS, Frame, FramedIo, Framer, HOST_STARTS, NoiseKind};
+pub use message::{
+    Alert, DecodeError, DeviceMessage, Info, MAX_LINE, Rejection, Reply, Request, Warning,
+};

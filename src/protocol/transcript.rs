@@ -99,7 +99,9 @@ pub fn unescape(text: &str) -> Result<Vec<u8>, String> {
             Some(b'\\') => out.push(b'\\'),
             Some(b'x') => {
                 let hex = text.get(i + 2..i + 4).ok_or("truncated \\x escape")?;
-                out.push(u8::from_str_radix(hex, 16).map_err(|_| format!("bad \\x escape {hex:?}"))?);
+                out.push(
+                    u8::from_str_radix(hex, 16).map_err(|_| format!("bad \\x escape {hex:?}"))?,
+                );
                 i += 2;
             }
             _ => return Err(format!("unknown escape at byte {i}")),
@@ -112,7 +114,12 @@ pub fn unescape(text: &str) -> Result<Vec<u8>, String> {
 impl Entry {
     /// The entry as one transcript line (no newline).
     pub fn to_line(&self) -> String {
-        format!("{:>12.6} {} {}", self.t, self.dir.marker(), escape(&self.bytes))
+        format!(
+            "{:>12.6} {} {}",
+            self.t,
+            self.dir.marker(),
+            escape(&self.bytes)
+        )
     }
 }
 
@@ -128,11 +135,13 @@ impl Transcript {
                 continue;
             }
             if let Some(c) = trimmed.strip_prefix('#') {
-                t.comments.push(c.strip_prefix(' ').unwrap_or(c).to_string());
+                t.comments
+                    .push(c.strip_prefix(' ').unwrap_or(c).to_string());
                 continue;
             }
             if let Some(s) = trimmed.strip_prefix('%') {
-                t.settings.push(s.strip_prefix(' ').unwrap_or(s).to_string());
+                t.settings
+                    .push(s.strip_prefix(' ').unwrap_or(s).to_string());
                 continue;
             }
             let (time, rest) = trimmed
@@ -193,8 +202,16 @@ mod tests {
             comments: vec!["a point".into()],
             settings: vec!["seed = 3".into()],
             entries: vec![
-                Entry { t: 0.0, dir: Direction::ToDevice, bytes: b"/01 0 01 get id:1F\n".to_vec() },
-                Entry { t: 1.25, dir: Direction::ToHost, bytes: b"@01 0 01 OK".to_vec() },
+                Entry {
+                    t: 0.0,
+                    dir: Direction::ToDevice,
+                    bytes: b"/01 0 01 get id:1F\n".to_vec(),
+                },
+                Entry {
+                    t: 1.25,
+                    dir: Direction::ToHost,
+                    bytes: b"@01 0 01 OK".to_vec(),
+                },
             ],
         };
         assert_eq!(Transcript::parse(&t.render()).unwrap(), t);

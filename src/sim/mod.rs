@@ -24,9 +24,11 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::protocol::command::{AxisState, HolderSlot};
-use crate::protocol::{Alert, DecodeError, DeviceMessage, Info, Rejection, Reply, Request, Warning};
-pub use config::SimConfig;
+use crate::protocol::{
+    Alert, DecodeError, DeviceMessage, Info, Rejection, Reply, Request, Warning,
+};
 use config::FaultKind;
+pub use config::SimConfig;
 use faults::FaultInjector;
 use motion::{Goniometer, JobEnd, JobKind, MoveError};
 use optics::{CHANNELS, Exposure, FULL_SCALE, Optics, Spectrum, WL_FIRST, WL_STEP};
@@ -141,12 +143,34 @@ impl Simulator {
         self.idle = !self.gonio.busy() && self.running_scan.is_none();
     }
 
+    /// Seconds of warm-up left for a lamp switched on at physics time `since`;
+    /// below a microsecond counts as none, so clock rounding cannot keep it warming.
+    fn warmup_left(&self, since: f64) -> f64 {
+        let left = since + self.cfg.lamp.warmup_s - self.phys;
+        if left < 1e-6 { 0.0 } else { left }
+    }
+
+    /// When the warming lamp becomes ready, on the clock (while physics runs).
+    fn lamp_ready_at(&self) -> Option<f64> {
+        match self.lamp {
+            Lamp::On(since) if !(self.recovering && self.idle) => {
+                let left = self.warmup_left(since);
+                (left > 0.0).then_some(self.last_update + left)
+            }
+            _ => None,
+        }
+    }
+
     /// Earliest time something will happen on its own (an event or a pending write).
+    ///
+    /// The lamp becoming ready counts as an event, so on a virtual clock a
+    /// host that waits for the warm-up sees it end at once.
     pub fn next_wake(&self) -> Option<f64> {
         let events = [
             self.gonio.next_event(),
             self.running_scan.as_ref().map(|(t, _)| *t),
             self.out.iter().map(|(t, _)| *t).reduce(f64::min),
+            self.lamp_ready_at(),
         ];
         events.into_iter().flatten().reduce(f64::min)
     }
@@ -171,7 +195,11 @@ impl Simulator {
     pub fn advance(&mut self, now: f64) {
         loop {
             let t_gonio = self.gonio.next_event().filter(|t| *t <= now);
-            let t_scan = self.running_scan.as_ref().map(|(t, _)| *t).filter(|t| *t <= now);
+            let t_scan = self
+                .running_scan
+                .as_ref()
+                .map(|(t, _)| *t)
+                .filter(|t| *t <= now);
             let t = match (t_gonio, t_scan) {
                 (Some(a), Some(b)) => a.min(b),
                 (Some(a), None) => a,
@@ -201,7 +229,11 @@ impl Simulator {
             }
             JobEnd::Limit(kind, axis) => {
                 self.gonio_latched.insert(Warning::WL);
-                (kind, Some(Warning::WL), format!("{:02} {}", self.job_id, axis + 1))
+                (
+                    kind,
+                    Some(Warning::WL),
+                    format!("{:02} {}", self.job_id, axis + 1),
+                )
             }
         };
         if self.alerts_on[0] {
@@ -281,7 +313,10 @@ impl Simulator {
             }
             Err(_) => return,
         };
-        if req.checksum.is_none() && req.device != 0 && self.checksum_required[dev_index(req.device)] {
+        if req.checksum.is_none()
+            && req.device != 0
+            && self.checksum_required[dev_index(req.device)]
+        {
             let reply = self.reject(now, &req, Rejection::BadCrc);
             self.emit(now, &[reply]);
             return;
@@ -303,7 +338,10 @@ impl Simulator {
                 continue;
             }
             self.recovering = false;
-            let req = Request { device, ..req.clone() };
+            let req = Request {
+                device,
+                ..req.clone()
+            };
             let outcome = self.execute(now, &req);
             let bytes = self.emit(now, &outcome.lines);
             if let Some(id) = req.id {
@@ -365,7 +403,7 @@ impl Simulator {
             Lamp::Fault => {
                 f.insert(Warning::FL);
             }
-            Lamp::On(since) if self.phys - since < self.cfg.lamp.warmup_s => {
+            Lamp::On(since) if self.warmup_left(since) > 0.0 => {
                 f.insert(Warning::WW);
             }
             _ => {}
@@ -373,13 +411,23 @@ impl Simulator {
         f
     }
 
-    fn reply(&self, req: &Request, accepted: bool, extra: &[Warning], data: String) -> DeviceMessage {
+    fn reply(
+        &self,
+        req: &Request,
+        accepted: bool,
+        extra: &[Warning],
+        data: String,
+    ) -> DeviceMessage {
         let (busy, warning) = if req.device == 1 {
             (self.gonio.busy(), self.gonio_warning(extra))
         } else {
             (
                 self.running_scan.is_some(),
-                Warning::highest(self.spectro_flags().into_iter().chain(extra.iter().copied())),
+                Warning::highest(
+                    self.spectro_flags()
+                        .into_iter()
+                        .chain(extra.iter().copied()),
+                ),
             )
         };
         DeviceMessage::Reply(Reply {
@@ -440,16 +488,25 @@ impl Simulator {
                 "help get|set comm.alert|comm.checksum | get warnings | clear warnings",
             ]
         };
-        let mut lines: Vec<DeviceMessage> = topics.iter().map(|t| self.info(req, (*t).to_string())).collect();
+        let mut lines: Vec<DeviceMessage> = topics
+            .iter()
+            .map(|t| self.info(req, (*t).to_string()))
+            .collect();
         lines.push(self.reply(req, true, &[], topics.len().to_string()));
         Ok(lines)
     }
 
-    fn comm_setting(&mut self, req: &Request, words: &[&str]) -> Option<Result<Vec<DeviceMessage>, Rejection>> {
+    fn comm_setting(
+        &mut self,
+        req: &Request,
+        words: &[&str],
+    ) -> Option<Result<Vec<DeviceMessage>, Rejection>> {
         let slot = dev_index(req.device);
         let r = match words {
             ["get", "comm.alert"] => self.ok(req, u8::from(self.alerts_on[slot]).to_string()),
-            ["get", "comm.checksum"] => self.ok(req, u8::from(self.checksum_required[slot]).to_string()),
+            ["get", "comm.checksum"] => {
+                self.ok(req, u8::from(self.checksum_required[slot]).to_string())
+            }
             ["set", name @ ("comm.alert" | "comm.checksum"), v] => match *v {
                 "0" | "1" => {
                     let on = *v == "1";
@@ -467,7 +524,12 @@ impl Simulator {
         Some(r)
     }
 
-    fn goniometer_command(&mut self, now: f64, req: &Request, words: &[&str]) -> Result<Vec<DeviceMessage>, Rejection> {
+    fn goniometer_command(
+        &mut self,
+        now: f64,
+        req: &Request,
+        words: &[&str],
+    ) -> Result<Vec<DeviceMessage>, Rejection> {
         if req.axis > 4 {
             return Err(Rejection::BadAxis);
         }
@@ -563,7 +625,12 @@ impl Simulator {
             ["get", "warnings"] => {
                 let f = self.gonio_flags();
                 let codes: Vec<&str> = f.iter().map(|w| w.code()).collect();
-                self.ok(req, format!("{} {}", codes.len(), codes.join(" ")).trim_end().to_string())
+                self.ok(
+                    req,
+                    format!("{} {}", codes.len(), codes.join(" "))
+                        .trim_end()
+                        .to_string(),
+                )
             }
             ["clear", "warnings"] => {
                 self.gonio_latched.clear();
@@ -588,7 +655,9 @@ impl Simulator {
                     HolderSlot::White => "WHITE",
                 },
             ),
-            ["get", "occlusion.min"] if whole => self.ok(req, format!("{:.0}", self.gonio.occlusion_min * 1000.0)),
+            ["get", "occlusion.min"] if whole => {
+                self.ok(req, format!("{:.0}", self.gonio.occlusion_min * 1000.0))
+            }
             ["set", "occlusion.min", v] if whole => {
                 let mdeg: i64 = v.parse().map_err(|_| Rejection::BadData)?;
                 if !(3000..=10000).contains(&mdeg) {
@@ -609,7 +678,14 @@ impl Simulator {
                     "limit.max" => s.max * 1000.0,
                     _ => s.settle * 1000.0,
                 };
-                self.ok(req, if v.is_finite() { format!("{v:.0}") } else { "NONE".into() })
+                self.ok(
+                    req,
+                    if v.is_finite() {
+                        format!("{v:.0}")
+                    } else {
+                        "NONE".into()
+                    },
+                )
             }
             ["set", name, v] if is_axis_setting(name) => {
                 if whole {
@@ -637,7 +713,13 @@ impl Simulator {
         }
     }
 
-    fn start_move(&mut self, now: f64, req: &Request, kind: JobKind, target: [f64; 4]) -> Result<Vec<DeviceMessage>, Rejection> {
+    fn start_move(
+        &mut self,
+        now: f64,
+        req: &Request,
+        kind: JobKind,
+        target: [f64; 4],
+    ) -> Result<Vec<DeviceMessage>, Rejection> {
         self.gonio.move_to(kind, now, target).map_err(|e| match e {
             MoveError::NoRef => Rejection::NoRef,
             MoveError::Limit => Rejection::Limit,
@@ -652,7 +734,12 @@ impl Simulator {
         self.ok(req, "0")
     }
 
-    fn spectrometer_command(&mut self, now: f64, req: &Request, words: &[&str]) -> Result<Vec<DeviceMessage>, Rejection> {
+    fn spectrometer_command(
+        &mut self,
+        now: f64,
+        req: &Request,
+        words: &[&str],
+    ) -> Result<Vec<DeviceMessage>, Rejection> {
         if req.axis != 0 {
             return Err(Rejection::BadAxis);
         }
@@ -666,11 +753,23 @@ impl Simulator {
                 self.ok(req, text)
             }
             ["help"] => self.help(req),
-            ["get", "status"] => self.ok(req, if self.running_scan.is_some() { "SCANNING" } else { "READY" }),
+            ["get", "status"] => self.ok(
+                req,
+                if self.running_scan.is_some() {
+                    "SCANNING"
+                } else {
+                    "READY"
+                },
+            ),
             ["get", "warnings"] => {
                 let f = self.spectro_flags();
                 let codes: Vec<&str> = f.iter().map(|w| w.code()).collect();
-                self.ok(req, format!("{} {}", codes.len(), codes.join(" ")).trim_end().to_string())
+                self.ok(
+                    req,
+                    format!("{} {}", codes.len(), codes.join(" "))
+                        .trim_end()
+                        .to_string(),
+                )
             }
             ["clear", "warnings"] => self.ok(req, "0"),
             ["lamp", "on"] => {
@@ -690,8 +789,12 @@ impl Simulator {
                     Lamp::Off => "OFF".to_string(),
                     Lamp::Fault => "FAULT".to_string(),
                     Lamp::On(since) => {
-                        let left = self.cfg.lamp.warmup_s - (self.phys - since);
-                        if left > 0.0 { format!("WARMUP {left:.1}") } else { "READY".to_string() }
+                        let left = self.warmup_left(since);
+                        if left > 0.0 {
+                            format!("WARMUP {left:.1}")
+                        } else {
+                            "READY".to_string()
+                        }
                     }
                 };
                 self.ok(req, s)
@@ -714,7 +817,12 @@ impl Simulator {
                 }
                 self.int_ms = ms.round() as u32;
                 let rounded = f64::from(self.int_ms) != ms;
-                Ok(vec![self.reply(req, true, if rounded { &[Warning::NR] } else { &[] }, "0".into())])
+                Ok(vec![self.reply(
+                    req,
+                    true,
+                    if rounded { &[Warning::NR] } else { &[] },
+                    "0".into(),
+                )])
             }
             ["set", "avg", v] => {
                 let n: u32 = v.parse().map_err(|_| Rejection::BadData)?;
@@ -769,12 +877,15 @@ impl Simulator {
         let mut spectrum = self.optics.scan(&exposure, &mut self.physics_rng);
         if fault == Some(FaultKind::Saturation) {
             // A stray flash: the brightest five channels clip.
-            let peak = (0..CHANNELS).max_by_key(|&i| spectrum.counts[i]).unwrap_or(0);
+            let peak = (0..CHANNELS)
+                .max_by_key(|&i| spectrum.counts[i])
+                .unwrap_or(0);
             let lo = peak.saturating_sub(2).min(CHANNELS - 5);
             for c in &mut spectrum.counts[lo..lo + 5] {
                 *c = FULL_SCALE;
             }
-            spectrum.saturated = spectrum.counts.iter().filter(|&&c| c == FULL_SCALE).count() as u32;
+            spectrum.saturated =
+                spectrum.counts.iter().filter(|&&c| c == FULL_SCALE).count() as u32;
         }
         let mut flags = BTreeSet::new();
         if spectrum.saturated > 0 {
@@ -790,7 +901,8 @@ impl Simulator {
         } else {
             self.darks.insert(self.int_ms, (self.phys, temp_c));
         }
-        let duration = f64::from(self.avg) * (f64::from(self.int_ms) + self.cfg.detector.readout_ms) / 1000.0;
+        let duration =
+            f64::from(self.avg) * (f64::from(self.int_ms) + self.cfg.detector.readout_ms) / 1000.0;
         let record = ScanRecord {
             id: req.id.unwrap_or(0),
             int_ms: self.int_ms,
@@ -801,7 +913,7 @@ impl Simulator {
             spectrum,
             flags,
         };
-        self.running_scan = Some((now + duration, record));
+        self.running_scan = Some((motion::ceil_ms(now + duration), record));
         self.ok(req, "0")
     }
 
@@ -834,7 +946,10 @@ impl Simulator {
 }
 
 fn is_axis_setting(name: &str) -> bool {
-    matches!(name, "maxspeed" | "accel" | "limit.min" | "limit.max" | "settle.ms")
+    matches!(
+        name,
+        "maxspeed" | "accel" | "limit.min" | "limit.max" | "settle.ms"
+    )
 }
 
 #[cfg(test)]

@@ -26,7 +26,12 @@ pub const ROT: usize = 3;
 pub const HOME_POSE: [f64; 4] = [0.0, 30.0, 0.0, 0.0];
 
 /// Travel limits (min, max) in degrees; rotation is continuous.
-pub const TRAVEL: [(f64, f64); 4] = [(0.0, 85.0), (-85.0, 85.0), (-60.0, 60.0), (f64::NEG_INFINITY, f64::INFINITY)];
+pub const TRAVEL: [(f64, f64); 4] = [
+    (0.0, 85.0),
+    (-85.0, 85.0),
+    (-60.0, 60.0),
+    (f64::NEG_INFINITY, f64::INFINITY),
+];
 
 /// A normalised trapezoidal profile: distance `d` at top speed `v`, acceleration `a`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -42,10 +47,20 @@ impl Trapezoid {
     /// The profile covering `d` degrees (≥ 0).
     pub fn new(d: f64, v: f64, a: f64) -> Self {
         if d <= 0.0 {
-            return Trapezoid { d: 0.0, v, a, t: 0.0 };
+            return Trapezoid {
+                d: 0.0,
+                v,
+                a,
+                t: 0.0,
+            };
         }
         let vp = v.min((d * a).sqrt());
-        Trapezoid { d, v: vp, a, t: d / vp + vp / a }
+        Trapezoid {
+            d,
+            v: vp,
+            a,
+            t: d / vp + vp / a,
+        }
     }
 
     /// Fraction of the distance covered after `t` seconds.
@@ -149,6 +164,12 @@ pub struct Goniometer {
     seed: u64,
 }
 
+/// Rounds a time up to the controller's 1 ms tick, so events fall on the same
+/// ticks as the host's actions and no sliver of idle time depends on rounding.
+pub fn ceil_ms(t: f64) -> f64 {
+    (t * 1000.0 - 1e-6).ceil() / 1000.0
+}
+
 fn splitmix(mut x: u64) -> u64 {
     x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
     x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -206,11 +227,10 @@ impl Goniometer {
             Some(job) => {
                 let dt = now - job.start;
                 let (fa, fr) = (job.arm.fraction(dt), job.rot.fraction(dt));
-                let mut p = [0.0; 4];
-                for i in 0..4 {
+                let mut p: [f64; 4] = std::array::from_fn(|i| {
                     let f = if i == ROT { fr } else { fa };
-                    p[i] = job.from[i] + (job.to[i] - job.from[i]) * f;
-                }
+                    job.from[i] + (job.to[i] - job.from[i]) * f
+                });
                 p[ROT] = p[ROT].rem_euclid(360.0);
                 p
             }
@@ -253,7 +273,8 @@ impl Goniometer {
     /// (encoder interpolation error), so repeating a move repeats the position.
     fn readback_error(&self, axis: usize, target: f64) -> f64 {
         let key = (target * 1000.0).round() as i64 as u64;
-        let mut rng = ChaCha8Rng::seed_from_u64(splitmix(self.seed ^ splitmix(key) ^ ((axis as u64) << 56)));
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(splitmix(self.seed ^ splitmix(key) ^ ((axis as u64) << 56)));
         let z: f64 = StandardNormal.sample(&mut rng);
         z * self.readback_sigma
     }
@@ -269,12 +290,16 @@ impl Goniometer {
         to[ROT] = from[ROT] + dr;
         let arm_d = (0..3).map(|i| (to[i] - from[i]).abs()).fold(0.0, f64::max);
         let s = &self.settings;
-        let arm = Trapezoid::new(arm_d, s[INC].speed.min(s[RCV].speed), s[INC].accel.min(s[RCV].accel));
+        let arm = Trapezoid::new(
+            arm_d,
+            s[INC].speed.min(s[RCV].speed),
+            s[INC].accel.min(s[RCV].accel),
+        );
         let rot = Trapezoid::new(dr.abs(), s[ROT].speed, s[ROT].accel);
         let arm_settle = if arm_d > 0.0 { s[INC].settle } else { 0.0 };
         let rot_settle = if dr != 0.0 { s[ROT].settle } else { 0.0 };
-        let move_end = now + arm.t.max(rot.t);
-        let done_at = (now + arm.t + arm_settle).max(now + rot.t + rot_settle);
+        let move_end = ceil_ms(now + arm.t.max(rot.t));
+        let done_at = ceil_ms((now + arm.t + arm_settle).max(now + rot.t + rot_settle));
         self.job = Some(Job {
             kind,
             start: now,
@@ -355,14 +380,20 @@ impl Goniometer {
     /// Makes the running job stop on a limit switch of its fastest-moving axis
     /// at `fraction` of its motion time. False if there is no job or no motion.
     pub fn arm_limit_trip(&mut self, fraction: f64) -> bool {
-        let Some(job) = self.job.as_mut() else { return false };
+        let Some(job) = self.job.as_mut() else {
+            return false;
+        };
         let Some(axis) = (0..4)
             .filter(|&i| job.from[i] != job.to[i])
-            .max_by(|&a, &b| (job.to[a] - job.from[a]).abs().total_cmp(&(job.to[b] - job.from[b]).abs()))
+            .max_by(|&a, &b| {
+                (job.to[a] - job.from[a])
+                    .abs()
+                    .total_cmp(&(job.to[b] - job.from[b]).abs())
+            })
         else {
             return false;
         };
-        let t = job.start + (job.move_end - job.start) * fraction;
+        let t = ceil_ms(job.start + (job.move_end - job.start) * fraction);
         job.limit_at = Some((t, axis));
         true
     }
@@ -433,20 +464,34 @@ mod tests {
     #[test]
     fn moves_before_homing_are_refused() {
         let mut g = Goniometer::new(&MotionConfig::default(), 1);
-        assert_eq!(g.move_to(JobKind::Move(0), 0.0, [30.0, 0.0, 0.0, 0.0]), Err(MoveError::NoRef));
+        assert_eq!(
+            g.move_to(JobKind::Move(0), 0.0, [30.0, 0.0, 0.0, 0.0]),
+            Err(MoveError::NoRef)
+        );
     }
 
     #[test]
     fn occluded_target_and_path_are_refused() {
         let mut g = homed();
         let t = 100.0;
-        assert_eq!(g.move_to(JobKind::Move(0), t, [0.0, 0.0, 0.0, 0.0]), Err(MoveError::Occluded));
+        assert_eq!(
+            g.move_to(JobKind::Move(0), t, [0.0, 0.0, 0.0, 0.0]),
+            Err(MoveError::Occluded)
+        );
         // From θv = +30 to −30 at θi = 0 the detector would cross the source.
-        assert_eq!(g.move_to(JobKind::Move(0), t, [0.0, -30.0, 0.0, 0.0]), Err(MoveError::Occluded));
+        assert_eq!(
+            g.move_to(JobKind::Move(0), t, [0.0, -30.0, 0.0, 0.0]),
+            Err(MoveError::Occluded)
+        );
         // Going round it with the tilt raised is allowed.
-        let done = g.move_to(JobKind::Move(0), t, [0.0, 30.0, 10.0, 0.0]).unwrap();
+        let done = g
+            .move_to(JobKind::Move(0), t, [0.0, 30.0, 10.0, 0.0])
+            .unwrap();
         g.poll(done);
-        assert!(g.move_to(JobKind::Move(0), done, [0.0, -30.0, 10.0, 0.0]).is_ok());
+        assert!(
+            g.move_to(JobKind::Move(0), done, [0.0, -30.0, 10.0, 0.0])
+                .is_ok()
+        );
     }
 
     #[test]
@@ -460,7 +505,9 @@ mod tests {
         for i in 0..4 {
             assert!((first[i] - target[i]).abs() < 0.05, "{first:?}");
         }
-        t = g.move_to(JobKind::Move(0), t, [30.0, 10.0, 0.0, 0.0]).unwrap();
+        t = g
+            .move_to(JobKind::Move(0), t, [30.0, 10.0, 0.0, 0.0])
+            .unwrap();
         g.poll(t);
         t = g.move_to(JobKind::Move(0), t, target).unwrap();
         g.poll(t);
@@ -470,7 +517,9 @@ mod tests {
     #[test]
     fn limit_trip_stops_the_move_part_way() {
         let mut g = homed();
-        let done = g.move_to(JobKind::Move(2), 10.0, [0.0, 80.0, 0.0, 0.0]).unwrap();
+        let done = g
+            .move_to(JobKind::Move(2), 10.0, [0.0, 80.0, 0.0, 0.0])
+            .unwrap();
         assert!(g.arm_limit_trip(0.5));
         let t = g.next_event().unwrap();
         assert!(t < done);
@@ -483,7 +532,9 @@ mod tests {
     #[test]
     fn rotation_takes_the_short_way_and_wraps() {
         let mut g = homed();
-        let t = g.move_to(JobKind::Move(4), 0.0, [0.0, 30.0, 0.0, 350.0]).unwrap();
+        let t = g
+            .move_to(JobKind::Move(4), 0.0, [0.0, 30.0, 0.0, 350.0])
+            .unwrap();
         // 10° the short way: a triangular profile well under a second plus settle.
         assert!(t < 1.5, "{t}");
         g.poll(t);

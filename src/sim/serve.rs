@@ -21,30 +21,49 @@ fn secs_since(origin: Instant) -> f64 {
 
 async fn sleep_until_wake(origin: Instant, wake: Option<f64>) {
     match wake {
-        Some(t) => tokio::time::sleep_until(origin + Duration::from_secs_f64(t.max(0.0))).await,
+        // Whole microseconds, so a millisecond-tick event maps exactly onto tokio's tick.
+        Some(t) => {
+            tokio::time::sleep_until(
+                origin + Duration::from_micros((t.max(0.0) * 1e6).round() as u64),
+            )
+            .await
+        }
         None => std::future::pending().await,
     }
 }
 
 /// Serves `sim` over `io` until the host closes the stream. `origin` is the
 /// instant the simulator's clock reads zero, kept across connections.
-pub async fn serve<S: AsyncRead + AsyncWrite + Unpin>(sim: &mut Simulator, origin: Instant, io: S) -> io::Result<()> {
+pub async fn serve<S: AsyncRead + AsyncWrite + Unpin>(
+    sim: &mut Simulator,
+    origin: Instant,
+    io: S,
+) -> io::Result<()> {
     let mut framed = FramedIo::new(io, HOST_STARTS);
+    // The simulator's time never runs backwards, and a wake-up counts as
+    // reaching its deadline even where nanosecond rounding says otherwise.
+    let mut now = secs_since(origin);
     loop {
-        for chunk in sim.take_due(secs_since(origin)) {
+        for chunk in sim.take_due(now) {
             framed.write_all(&chunk).await?;
         }
         let wake = sim.next_wake();
         tokio::select! {
             biased;
-            frame = framed.read_frame() => match frame? {
-                None => return Ok(()),
-                Some(Frame::Line(line)) => sim.receive(secs_since(origin), &line),
-                Some(Frame::Noise { kind, bytes }) => {
-                    tracing::debug!(?kind, bytes = %String::from_utf8_lossy(&bytes), "simulator discarded noise");
+            frame = framed.read_frame() => {
+                now = now.max(secs_since(origin));
+                match frame? {
+                    None => return Ok(()),
+                    Some(Frame::Line(line)) => sim.receive(now, &line),
+                    Some(Frame::Noise { kind, bytes }) => {
+                        tracing::debug!(?kind, bytes = %String::from_utf8_lossy(&bytes), "simulator discarded noise");
+                    }
                 }
-            },
-            () = sleep_until_wake(origin, wake) => sim.advance(secs_since(origin)),
+            }
+            () = sleep_until_wake(origin, wake) => {
+                now = now.max(secs_since(origin)).max(wake.unwrap_or(now));
+                sim.advance(now);
+            }
         }
     }
 }

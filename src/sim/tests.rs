@@ -17,7 +17,7 @@ fn lines(sim: &mut Simulator, now: f64) -> Vec<DeviceMessage> {
 }
 
 fn send(sim: &mut Simulator, now: f64, cmd: &str) -> Vec<DeviceMessage> {
-    sim.receive(now, &Request::decode(cmd).unwrap().encode().trim_end().to_string());
+    sim.receive(now, Request::decode(cmd).unwrap().encode().trim_end());
     lines(sim, now)
 }
 
@@ -45,7 +45,10 @@ fn identity_answers_with_model_version_and_serial() {
     let mut sim = Simulator::new(SimConfig::default());
     let r = send(&mut sim, 0.0, "/01 0 01 get id");
     let r = reply(&r);
-    assert_eq!((r.accepted, r.id, r.data.as_str()), (true, Some(1), "GSP-SIM 1.0.0 SN0001"));
+    assert_eq!(
+        (r.accepted, r.id, r.data.as_str()),
+        (true, Some(1), "GSP-SIM 1.0.0 SN0001")
+    );
     assert_eq!(r.warning, Some(Warning::WH));
 }
 
@@ -65,22 +68,55 @@ fn homing_ends_with_an_alert_and_clears_not_homed() {
 fn every_rejection_reason_is_reachable() {
     let mut sim = Simulator::new(SimConfig::default());
     let why = |m: Vec<DeviceMessage>| reply(&m).rejection();
-    assert_eq!(why(send(&mut sim, 0.0, "/01 0 01 jump")), Some(Rejection::BadCommand));
-    assert_eq!(why(send(&mut sim, 0.0, "/01 1 02 move abs x")), Some(Rejection::BadData));
-    assert_eq!(why(send(&mut sim, 0.0, "/01 7 03 get pos")), Some(Rejection::BadAxis));
-    assert_eq!(why(send(&mut sim, 0.0, "/01 1 04 move abs 1000")), Some(Rejection::NoRef));
-    assert_eq!(why(send(&mut sim, 0.0, "/02 0 05 scan")), Some(Rejection::LampOff));
-    assert_eq!(why(send(&mut sim, 0.0, "/02 0 06 get scan")), Some(Rejection::Again));
+    assert_eq!(
+        why(send(&mut sim, 0.0, "/01 0 01 jump")),
+        Some(Rejection::BadCommand)
+    );
+    assert_eq!(
+        why(send(&mut sim, 0.0, "/01 1 02 move abs x")),
+        Some(Rejection::BadData)
+    );
+    assert_eq!(
+        why(send(&mut sim, 0.0, "/01 7 03 get pos")),
+        Some(Rejection::BadAxis)
+    );
+    assert_eq!(
+        why(send(&mut sim, 0.0, "/01 1 04 move abs 1000")),
+        Some(Rejection::NoRef)
+    );
+    assert_eq!(
+        why(send(&mut sim, 0.0, "/02 0 05 scan")),
+        Some(Rejection::LampOff)
+    );
+    assert_eq!(
+        why(send(&mut sim, 0.0, "/02 0 06 get scan")),
+        Some(Rejection::Again)
+    );
     send(&mut sim, 0.0, "/01 0 07 home");
-    assert_eq!(why(send(&mut sim, 0.1, "/01 0 08 home")), Some(Rejection::StatusBusy));
+    assert_eq!(
+        why(send(&mut sim, 0.1, "/01 0 08 home")),
+        Some(Rejection::StatusBusy)
+    );
     let (t, _) = run_until_idle(&mut sim, 0.1);
-    assert_eq!(why(send(&mut sim, t, "/01 1 09 move abs 90000")), Some(Rejection::Limit));
-    assert_eq!(why(send(&mut sim, t, "/01 0 10 move geom 0 0 0 0")), Some(Rejection::Occluded));
+    assert_eq!(
+        why(send(&mut sim, t, "/01 1 09 move abs 90000")),
+        Some(Rejection::Limit)
+    );
+    assert_eq!(
+        why(send(&mut sim, t, "/01 0 10 move geom 0 0 0 0")),
+        Some(Rejection::Occluded)
+    );
     sim.receive(t, "/01 0 11 get id:00");
-    assert_eq!(reply(&lines(&mut sim, t)).rejection(), Some(Rejection::BadCrc));
+    assert_eq!(
+        reply(&lines(&mut sim, t)).rejection(),
+        Some(Rejection::BadCrc)
+    );
     send(&mut sim, t, "/02 0 12 lamp on");
     sim.lamp = Lamp::Fault;
-    assert_eq!(why(send(&mut sim, t, "/02 0 13 lamp on")), Some(Rejection::Fault));
+    assert_eq!(
+        why(send(&mut sim, t, "/02 0 13 lamp on")),
+        Some(Rejection::Fault)
+    );
 }
 
 #[test]
@@ -95,7 +131,9 @@ fn a_repeated_message_id_is_answered_again_without_acting_again() {
 
 #[test]
 fn scan_takes_integration_time_and_fetches_41_channels() {
-    let mut sim = Simulator::new(SimConfig::default());
+    let mut cfg = SimConfig::default();
+    cfg.lamp.warmup_s = 0.0;
+    let mut sim = Simulator::new(cfg);
     send(&mut sim, 0.0, "/02 0 01 lamp on");
     send(&mut sim, 0.0, "/02 0 02 set int 200");
     send(&mut sim, 0.0, "/02 0 03 set avg 2");
@@ -107,7 +145,11 @@ fn scan_takes_integration_time_and_fetches_41_channels() {
     assert_eq!(got.len(), 7, "meta, five data lines, reply");
     assert_eq!(reply(&got).data, "41");
     for l in &got {
-        assert!(l.encode().len() <= crate::protocol::MAX_LINE, "{}", l.encode());
+        assert!(
+            l.encode().len() <= crate::protocol::MAX_LINE,
+            "{}",
+            l.encode()
+        );
     }
 }
 
@@ -115,13 +157,19 @@ fn scan_takes_integration_time_and_fetches_41_channels() {
 fn physics_clock_stops_while_recovering_from_a_dropped_reply() {
     let cfg = SimConfig {
         faults: config::FaultConfig {
-            schedule: vec![config::ScheduledFault { at: 1, fault: FaultKind::Timeout }],
+            schedule: vec![config::ScheduledFault {
+                at: 1,
+                fault: FaultKind::Timeout,
+            }],
             ..Default::default()
         },
         ..SimConfig::default()
     };
     let mut sim = Simulator::new(cfg);
-    assert!(send(&mut sim, 0.0, "/02 0 01 lamp on").is_empty(), "reply dropped");
+    assert!(
+        send(&mut sim, 0.0, "/02 0 01 lamp on").is_empty(),
+        "reply dropped"
+    );
     // The host waits a second, then repeats: that second is not instrument time.
     assert!(!send(&mut sim, 1.0, "/02 0 01 lamp on").is_empty());
     send(&mut sim, 1.0, "/02 0 02 get lamp");

@@ -85,10 +85,12 @@ impl Script {
 
     /// The conversation of a recorded transcript.
     pub fn from_transcript(t: &Transcript) -> Self {
-        t.entries.iter().fold(Script::new(), |s, Entry { dir, bytes, .. }| match dir {
-            Direction::ToDevice => s.expect(bytes),
-            Direction::ToHost => s.send(bytes),
-        })
+        t.entries
+            .iter()
+            .fold(Script::new(), |s, Entry { dir, bytes, .. }| match dir {
+                Direction::ToDevice => s.expect(bytes),
+                Direction::ToHost => s.send(bytes),
+            })
     }
 
     /// The transport and its handle.
@@ -118,7 +120,9 @@ impl ScriptHandle {
         if let Some(step) = s.steps.front() {
             let left = s.steps.len();
             return Err(match step {
-                Step::Expect(b) => format!("{left} steps left; the host never wrote {:?}", escape(b)),
+                Step::Expect(b) => {
+                    format!("{left} steps left; the host never wrote {:?}", escape(b))
+                }
                 Step::Send(b) => format!("{left} steps left; the host never read {:?}", escape(b)),
             });
         }
@@ -139,7 +143,11 @@ impl Drop for ScriptHandle {
 }
 
 impl AsyncRead for ScriptedTransport {
-    fn poll_read(self: Pin<&mut Self>, cx: &mut Context<'_>, buf: &mut ReadBuf<'_>) -> Poll<io::Result<()>> {
+    fn poll_read(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<io::Result<()>> {
         let max = self.max_chunk;
         let mut s = lock(&self.state);
         let offset = s.offset;
@@ -164,7 +172,11 @@ impl AsyncRead for ScriptedTransport {
 }
 
 impl AsyncWrite for ScriptedTransport {
-    fn poll_write(self: Pin<&mut Self>, _cx: &mut Context<'_>, buf: &[u8]) -> Poll<io::Result<usize>> {
+    fn poll_write(
+        self: Pin<&mut Self>,
+        _cx: &mut Context<'_>,
+        buf: &[u8],
+    ) -> Poll<io::Result<usize>> {
         let mut s = lock(&self.state);
         let offset = s.offset;
         let failure = match s.steps.front() {
@@ -183,7 +195,11 @@ impl AsyncWrite for ScriptedTransport {
                     }
                     return Poll::Ready(Ok(buf.len()));
                 }
-                format!("host wrote {:?}, script expected {:?}", escape(buf), escape(rest))
+                format!(
+                    "host wrote {:?}, script expected {:?}",
+                    escape(buf),
+                    escape(rest)
+                )
             }
             Some(Step::Send(pending)) => format!(
                 "host wrote {:?} while the device still had {:?} to send",
@@ -212,7 +228,11 @@ mod tests {
 
     #[tokio::test]
     async fn script_followed_to_the_end_finishes_clean() {
-        let (mut t, h) = Script::new().expect("ping\n").send("pong\r\n").chunked(2).build();
+        let (mut t, h) = Script::new()
+            .expect("ping\n")
+            .send("pong\r\n")
+            .chunked(2)
+            .build();
         t.write_all(b"ping\n").await.unwrap();
         let mut got: Vec<u8> = Vec::new();
         while got.len() < 6 {

@@ -1,0 +1,89 @@
+//! Helpers shared by the integration tests.
+
+use std::time::Duration;
+
+use gonio::driver::{Driver, DriverError};
+use gonio::protocol::command::{HolderSlot, Pose, Scan};
+use gonio::sim::SimConfig;
+use gonio::transport::Transport;
+
+/// A driver on a fresh in-process simulator.
+pub fn simulated(cfg: SimConfig) -> Driver<tokio::io::DuplexStream> {
+    let (host, _task) = gonio::sim::spawn_in_memory(cfg);
+    Driver::new(host)
+}
+
+/// Homes, homing again for as long as the instrument resets under it.
+pub async fn home<T: Transport>(d: &mut Driver<T>) -> Result<(), DriverError> {
+    loop {
+        match d.home().await {
+            Err(DriverError::DeviceReset { .. }) => continue,
+            other => return other,
+        }
+    }
+}
+
+/// Lamp on and warm, exposure set, homed.
+pub async fn prepare<T: Transport>(d: &mut Driver<T>) -> Result<(), DriverError> {
+    home(d).await?;
+    d.lamp(true).await?;
+    d.wait_lamp_ready(Duration::from_secs(3600)).await?;
+    d.set_exposure(100, 1, 0).await
+}
+
+/// The poses of a scripted sequence: incidences × signed views, skipping occluded ones.
+pub fn poses(n: usize) -> Vec<Pose> {
+    let mut out = Vec::new();
+    let incs = [15.0, 30.0, 45.0, 60.0];
+    'outer: for rot in [0.0, 45.0, 90.0] {
+        for inc in incs {
+            // One side of the source only, so no move has to pass it.
+            for k in 0..12 {
+                let rcv = -inc + 10.0 + 6.0 * f64::from(k);
+                if rcv > 85.0 {
+                    break;
+                }
+                out.push(Pose {
+                    inc,
+                    rcv,
+                    tilt: 0.0,
+                    rot,
+                });
+                if out.len() == n {
+                    break 'outer;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Moves to each pose and scans; re-homes and repeats a step after a reset.
+pub async fn measure_all<T: Transport>(d: &mut Driver<T>, poses: &[Pose]) -> (Vec<Scan>, u32) {
+    let mut scans = Vec::new();
+    let mut resets = 0;
+    for (i, pose) in poses.iter().enumerate() {
+        let nominal = Duration::from_millis(110);
+        loop {
+            let step = async {
+                if i == 0 {
+                    d.holder(HolderSlot::Sample).await?;
+                }
+                d.move_to(*pose).await?;
+                d.scan(nominal).await
+            };
+            match step.await {
+                Ok(scan) => {
+                    scans.push(scan);
+                    break;
+                }
+                Err(DriverError::DeviceReset { .. }) => {
+                    resets += 1;
+                    home(d).await.expect("re-home after reset");
+                }
+                Err(e) => panic!("step {i} at {pose:?}: {e}"),
+            }
+        }
+    }
+    (scans, resets)
+}
