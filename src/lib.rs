@@ -8,6 +8,8 @@
 #![warn(missing_docs)]
 
 pub mod brdf;
+pub mod cli;
+pub mod config;
 pub mod driver;
 pub mod protocol;
 pub mod sim;

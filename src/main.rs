@@ -1,1 +1,21 @@
-fn main() {}
+//! `gonio`: parse the command line, set up logging, run, map the outcome to an exit code.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+use tracing_subscriber::EnvFilter;
+
+fn main() -> ExitCode {
+    let cli = gonio::cli::Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("gonio=info")))
+        .with_writer(std::io::stderr)
+        .init();
+    match gonio::cli::run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("gonio: {}", gonio::cli::describe(&e));
+            ExitCode::from(gonio::cli::exit_code(&e))
+        }
+    }
+}

@@ -69,9 +69,7 @@ async fn dark_white_and_sample_scans_order_as_physics_says() {
         );
     }
     // The rose silk reflects more red (700 nm) than blue (450 nm), relative to white.
-    let rel = |i: usize| {
-        f64::from(sample.counts[i] - dark.counts[i]) / f64::from(white.counts[i] - dark.counts[i])
-    };
+    let rel = |i: usize| f64::from(sample.counts[i] - dark.counts[i]) / f64::from(white.counts[i] - dark.counts[i]);
     assert!(rel(32) > rel(7) * 1.5, "{} vs {}", rel(32), rel(7));
 }
 
@@ -153,11 +151,7 @@ async fn settings_change_motion_and_read_back() {
     let start = Instant::now();
     d.move_axis(1, 40.0).await.unwrap();
     // 40° at 5°/s takes over 8 s instead of about 2.5 s.
-    assert!(
-        start.elapsed() > Duration::from_secs(8),
-        "{:?}",
-        start.elapsed()
-    );
+    assert!(start.elapsed() > Duration::from_secs(8), "{:?}", start.elapsed());
 }
 
 #[tokio::test(start_paused = true)]

@@ -49,10 +49,7 @@ pub(crate) mod reference {
     ];
 
     pub fn dirs(g: [f64; 4]) -> (Vec3, Vec3) {
-        (
-            Vec3::from_polar_deg(g[0], g[1]),
-            Vec3::from_polar_deg(g[2], g[3]),
-        )
+        (Vec3::from_polar_deg(g[0], g[1]), Vec3::from_polar_deg(g[2], g[3]))
     }
 
     pub fn assert_rel(got: f64, want: f64) {

@@ -84,10 +84,7 @@ mod tests {
     fn silk_ward_is_reciprocal() {
         for g in GEOMETRIES {
             let (l, v) = dirs(g);
-            assert_rel(
-                SilkWard::REFERENCE.eval(v, l),
-                SilkWard::REFERENCE.eval(l, v),
-            );
+            assert_rel(SilkWard::REFERENCE.eval(v, l), SilkWard::REFERENCE.eval(l, v));
         }
     }
 }

@@ -35,8 +35,7 @@ impl WardAniso {
         let hx = h.x * c + h.y * s;
         let hy = -h.x * s + h.y * c;
         let e = ((hx / self.alpha_x).powi(2) + (hy / self.alpha_y).powi(2)) / (h.z * h.z);
-        self.rho_s * (-e).exp()
-            / (4.0 * std::f64::consts::PI * self.alpha_x * self.alpha_y * (l.z * v.z).sqrt())
+        self.rho_s * (-e).exp() / (4.0 * std::f64::consts::PI * self.alpha_x * self.alpha_y * (l.z * v.z).sqrt())
     }
 }
 

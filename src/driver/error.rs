@@ -83,11 +83,7 @@ pub enum DriverError {
 }
 
 fn detail_suffix(d: &str) -> String {
-    if d.is_empty() {
-        String::new()
-    } else {
-        format!("; {d}")
-    }
+    if d.is_empty() { String::new() } else { format!("; {d}") }
 }
 
 impl DriverError {

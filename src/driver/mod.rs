@@ -18,14 +18,11 @@ use tokio::time::Instant;
 pub use error::DriverError;
 
 use crate::protocol::command::{
-    AxisState, Command, ErrorWord, FetchScan, GONIO, GetAxisStatus, GetError, GetId, GetLamp,
-    GetPositions, GetSpectroStatus, GetTemperature, GetWavelengths, Holder, HolderSlot, Home,
-    Identity, LampOff, LampOn, LampState, Motion, MoveAbs, MoveGeometry, Pose, SPECTRO, Scan, Set,
-    Shutter, SpectroState, StartScan, Stop, Wavelengths,
+    AxisState, Command, ErrorWord, FetchScan, GONIO, GetAxisStatus, GetError, GetId, GetLamp, GetPositions,
+    GetSpectroStatus, GetTemperature, GetWavelengths, Holder, HolderSlot, Home, Identity, LampOff, LampOn, LampState,
+    Motion, MoveAbs, MoveGeometry, Pose, SPECTRO, Scan, Set, Shutter, SpectroState, StartScan, Stop, Wavelengths,
 };
-use crate::protocol::{
-    Alert, DEVICE_STARTS, DeviceMessage, Frame, FramedIo, Info, Rejection, Reply, Request, Warning,
-};
+use crate::protocol::{Alert, DEVICE_STARTS, DeviceMessage, Frame, FramedIo, Info, Rejection, Reply, Request, Warning};
 use crate::transport::Transport;
 
 /// Timing and retry policy.
@@ -179,10 +176,7 @@ impl<T: Transport> Driver<T> {
         match frame {
             Frame::Noise { kind, bytes } => {
                 self.stats.noise += 1;
-                Err(Some(format!(
-                    "{kind:?} input {:?}",
-                    String::from_utf8_lossy(&bytes)
-                )))
+                Err(Some(format!("{kind:?} input {:?}", String::from_utf8_lossy(&bytes))))
             }
             Frame::Line(line) => match DeviceMessage::decode(&line) {
                 Ok(m) => Ok(m),
@@ -218,12 +212,7 @@ impl<T: Transport> Driver<T> {
         }
     }
 
-    async fn await_reply(
-        &mut self,
-        id: u8,
-        device: u8,
-        multi_line: bool,
-    ) -> Result<(Reply, Vec<Info>), WaitError> {
+    async fn await_reply(&mut self, id: u8, device: u8, multi_line: bool) -> Result<(Reply, Vec<Info>), WaitError> {
         let mut deadline = Instant::now() + self.cfg.reply_timeout;
         let mut info = Vec::new();
         let mut damage = String::new();
@@ -265,10 +254,7 @@ impl<T: Transport> Driver<T> {
     }
 
     /// Sends `cmd` and returns its parsed response, retrying per its [`Retry`] class.
-    pub async fn execute<C: Command>(
-        &mut self,
-        cmd: &C,
-    ) -> Result<Completed<C::Response>, DriverError> {
+    pub async fn execute<C: Command>(&mut self, cmd: &C) -> Result<Completed<C::Response>, DriverError> {
         let mut id = self.take_id();
         let mut line = Request::new(cmd.device(), cmd.axis(), Some(id), cmd.words()).encode();
         let mut shown = line.trim_end().to_string();
@@ -285,17 +271,12 @@ impl<T: Transport> Driver<T> {
             if fresh {
                 // Alerts still queued under this id belong to its previous use (ids cycle).
                 let tag = format!("{id:02}");
-                self.alerts.retain(|a| {
-                    !(a.device == cmd.device()
-                        && a.data.split_whitespace().next() == Some(tag.as_str()))
-                });
+                self.alerts
+                    .retain(|a| !(a.device == cmd.device() && a.data.split_whitespace().next() == Some(tag.as_str())));
                 fresh = false;
             }
             if let Err(source) = self.io.write_all(line.as_bytes()).await {
-                return Err(DriverError::Io {
-                    command: shown,
-                    source,
-                });
+                return Err(DriverError::Io { command: shown, source });
             }
             let lost = match self.await_reply(id, cmd.device(), cmd.multi_line()).await {
                 Ok((reply, info)) => {
@@ -309,24 +290,14 @@ impl<T: Transport> Driver<T> {
                                 return Err(DriverError::Rejected {
                                     command: shown,
                                     reason: reason.unwrap_or(Rejection::BadCommand),
-                                    reply: DeviceMessage::Reply(reply)
-                                        .encode()
-                                        .trim_end()
-                                        .to_string(),
+                                    reply: DeviceMessage::Reply(reply).encode().trim_end().to_string(),
                                 });
                             }
                         }
                     }
                     return match cmd.parse(&reply, &info) {
-                        Ok(response) => Ok(Completed {
-                            response,
-                            reply,
-                            id,
-                        }),
-                        Err(source) => Err(DriverError::BadResponse {
-                            command: shown,
-                            source,
-                        }),
+                        Ok(response) => Ok(Completed { response, reply, id }),
+                        Err(source) => Err(DriverError::BadResponse { command: shown, source }),
                     };
                 }
                 Err(WaitError::Reset) => {
@@ -335,10 +306,7 @@ impl<T: Transport> Driver<T> {
                 }
                 Err(WaitError::Closed) => return Err(DriverError::Closed { command: shown }),
                 Err(WaitError::Io(source)) => {
-                    return Err(DriverError::Io {
-                        command: shown,
-                        source,
-                    });
+                    return Err(DriverError::Io { command: shown, source });
                 }
                 Err(WaitError::Lost { detail }) => detail,
             };
@@ -356,11 +324,8 @@ impl<T: Transport> Driver<T> {
                 // Never send a move twice blindly: read back first. If the axes
                 // are moving or already there, the move was taken.
                 let (state, pose) = self.read_back().await?;
-                let taken = matches!(
-                    state,
-                    AxisState::Moving | AxisState::Homing | AxisState::Settling
-                ) || (state == AxisState::Ready
-                    && (motion == Motion::Home || motion.reached(&pose, 0.05)));
+                let taken = matches!(state, AxisState::Moving | AxisState::Homing | AxisState::Settling)
+                    || (state == AxisState::Ready && (motion == Motion::Home || motion.reached(&pose, 0.05)));
                 if taken {
                     if state == AxisState::Ready {
                         // Already finished: its completion alert may be lost, so do not wait for it.
@@ -382,15 +347,8 @@ impl<T: Transport> Driver<T> {
                         data: "0".into(),
                     };
                     return match cmd.parse(&reply, &[]) {
-                        Ok(response) => Ok(Completed {
-                            response,
-                            reply,
-                            id,
-                        }),
-                        Err(source) => Err(DriverError::BadResponse {
-                            command: shown,
-                            source,
-                        }),
+                        Ok(response) => Ok(Completed { response, reply, id }),
+                        Err(source) => Err(DriverError::BadResponse { command: shown, source }),
                     };
                 }
                 // Not taken: a new attempt under a new id.
@@ -403,9 +361,7 @@ impl<T: Transport> Driver<T> {
     }
 
     async fn read_back(&mut self) -> Result<(AxisState, Pose), DriverError> {
-        let state = Box::pin(self.execute(&GetAxisStatus { axis: 0 }))
-            .await?
-            .response;
+        let state = Box::pin(self.execute(&GetAxisStatus { axis: 0 })).await?.response;
         let pose = Box::pin(self.execute(&GetPositions)).await?.response;
         tracing::debug!(?state, ?pose, "read back before re-issuing a move");
         Ok((state, pose))
@@ -413,21 +369,16 @@ impl<T: Transport> Driver<T> {
 
     fn take_alert(&mut self, device: u8, id: u8) -> Option<Alert> {
         let want = format!("{id:02}");
-        let pos = self.alerts.iter().position(|a| {
-            a.device == device && a.data.split_whitespace().next() == Some(want.as_str())
-        })?;
+        let pos = self
+            .alerts
+            .iter()
+            .position(|a| a.device == device && a.data.split_whitespace().next() == Some(want.as_str()))?;
         self.alerts.remove(pos)
     }
 
     /// Waits for the completion alert of command `id` on `device`, polling its
     /// status when no alert comes.
-    async fn wait_done(
-        &mut self,
-        device: u8,
-        id: u8,
-        what: &str,
-        limit: Duration,
-    ) -> Result<Alert, DriverError> {
+    async fn wait_done(&mut self, device: u8, id: u8, what: &str, limit: Duration) -> Result<Alert, DriverError> {
         let give_up = Instant::now() + limit;
         let mut next_poll = Instant::now() + self.cfg.poll_after;
         loop {
@@ -471,10 +422,7 @@ impl<T: Transport> Driver<T> {
                     let (done, warning) = if device == GONIO {
                         let c = self.execute(&GetAxisStatus { axis: 0 }).await?;
                         (
-                            !matches!(
-                                c.response,
-                                AxisState::Moving | AxisState::Homing | AxisState::Settling
-                            ),
+                            !matches!(c.response, AxisState::Moving | AxisState::Homing | AxisState::Settling),
                             c.reply.warning,
                         )
                     } else {
@@ -498,9 +446,7 @@ impl<T: Transport> Driver<T> {
     }
 
     async fn finish_motion(&mut self, what: String, id: u8) -> Result<(), DriverError> {
-        let alert = self
-            .wait_done(GONIO, id, &what, self.cfg.move_timeout)
-            .await?;
+        let alert = self.wait_done(GONIO, id, &what, self.cfg.move_timeout).await?;
         if alert.warning == Some(Warning::WL) {
             let axis = alert
                 .data
@@ -508,10 +454,7 @@ impl<T: Transport> Driver<T> {
                 .nth(1)
                 .and_then(|a| a.parse().ok())
                 .unwrap_or(0);
-            return Err(DriverError::LimitHit {
-                command: what,
-                axis,
-            });
+            return Err(DriverError::LimitHit { command: what, axis });
         }
         Ok(())
     }
@@ -533,8 +476,7 @@ impl<T: Transport> Driver<T> {
     pub async fn move_axis(&mut self, axis: u8, deg: f64) -> Result<(), DriverError> {
         let cmd = MoveAbs { axis, deg };
         let c = self.execute(&cmd).await?;
-        self.finish_motion(format!("move axis {axis} to {deg}°"), c.id)
-            .await
+        self.finish_motion(format!("move axis {axis} to {deg}°"), c.id).await
     }
 
     /// Moves all four axes together to `pose` and waits until they have settled.
@@ -550,8 +492,7 @@ impl<T: Transport> Driver<T> {
 
     /// Waits for the motion started by command `id`.
     pub async fn wait_motion(&mut self, id: u8) -> Result<(), DriverError> {
-        self.finish_motion(format!("motion of command {id:02}"), id)
-            .await
+        self.finish_motion(format!("motion of command {id:02}"), id).await
     }
 
     /// Stops all axes.
@@ -613,12 +554,8 @@ impl<T: Transport> Driver<T> {
                             after: limit,
                         });
                     }
-                    let step = self
-                        .cfg
-                        .lamp_poll
-                        .min(Duration::from_secs_f64(left.max(0.001)));
-                    tokio::time::sleep(step.min(give_up.saturating_duration_since(Instant::now())))
-                        .await;
+                    let step = self.cfg.lamp_poll.min(Duration::from_secs_f64(left.max(0.001)));
+                    tokio::time::sleep(step.min(give_up.saturating_duration_since(Instant::now()))).await;
                 }
             }
         }
@@ -635,13 +572,7 @@ impl<T: Transport> Driver<T> {
     }
 
     /// Sets a device setting.
-    pub async fn set(
-        &mut self,
-        device: u8,
-        axis: u8,
-        name: &str,
-        value: impl ToString,
-    ) -> Result<(), DriverError> {
+    pub async fn set(&mut self, device: u8, axis: u8, name: &str, value: impl ToString) -> Result<(), DriverError> {
         let cmd = Set {
             device,
             axis,
@@ -662,12 +593,7 @@ impl<T: Transport> Driver<T> {
     }
 
     /// Sets integration time (ms), averages and gain range.
-    pub async fn set_exposure(
-        &mut self,
-        int_ms: u32,
-        avg: u32,
-        range: u8,
-    ) -> Result<(), DriverError> {
+    pub async fn set_exposure(&mut self, int_ms: u32, avg: u32, range: u8) -> Result<(), DriverError> {
         self.set(SPECTRO, 0, "int", int_ms).await?;
         self.set(SPECTRO, 0, "avg", avg).await?;
         self.set(SPECTRO, 0, "range", range).await
@@ -679,11 +605,7 @@ impl<T: Transport> Driver<T> {
     }
 
     /// Waits for scan `id` to finish; `nominal` is its expected duration.
-    pub async fn wait_scan(
-        &mut self,
-        id: u8,
-        nominal: Duration,
-    ) -> Result<Option<Warning>, DriverError> {
+    pub async fn wait_scan(&mut self, id: u8, nominal: Duration) -> Result<Option<Warning>, DriverError> {
         let limit = nominal + self.cfg.scan_margin;
         Ok(self
             .wait_done(SPECTRO, id, &format!("scan {id:02}"), limit)

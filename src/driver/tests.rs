@@ -8,15 +8,7 @@ fn cmd(device: u8, axis: u8, id: u8, words: &str) -> String {
     Request::new(device, axis, Some(id), words).encode()
 }
 
-fn reply(
-    device: u8,
-    axis: u8,
-    id: u8,
-    ok: bool,
-    busy: bool,
-    w: Option<Warning>,
-    data: &str,
-) -> String {
+fn reply(device: u8, axis: u8, id: u8, ok: bool, busy: bool, w: Option<Warning>, data: &str) -> String {
     DeviceMessage::Reply(Reply {
         device,
         axis,
@@ -44,15 +36,7 @@ fn alert(device: u8, axis: u8, w: Option<Warning>, data: &str) -> String {
 async fn identify_sends_an_id_and_a_checksum() {
     let (t, h) = Script::new()
         .expect(cmd(1, 0, 1, "get id"))
-        .send(reply(
-            1,
-            0,
-            1,
-            true,
-            false,
-            Some(Warning::WH),
-            "GSP-SIM 1.0.0 SN0001",
-        ))
+        .send(reply(1, 0, 1, true, false, Some(Warning::WH), "GSP-SIM 1.0.0 SN0001"))
         .build();
     let mut d = Driver::new(t);
     let id = d.identify(1).await.unwrap();
@@ -139,10 +123,7 @@ async fn duplicated_and_late_replies_are_dropped_by_id() {
 
 #[tokio::test(start_paused = true)]
 async fn every_rejection_reason_becomes_a_typed_error_naming_the_command() {
-    for reason in Rejection::ALL
-        .into_iter()
-        .filter(|r| *r != Rejection::BadCrc)
-    {
+    for reason in Rejection::ALL.into_iter().filter(|r| *r != Rejection::BadCrc) {
         let (t, h) = Script::new()
             .expect(cmd(1, 0, 1, "move geom 0 0 0 0"))
             .send(reply(1, 0, 1, false, false, None, reason.word()))
@@ -319,22 +300,11 @@ async fn not_homed_after_homing_is_detected_as_a_reset() {
         .send(reply(1, 0, 1, true, true, Some(Warning::WH), "0"))
         .send(alert(1, 0, None, "01"))
         .expect(cmd(1, 0, 2, "get pos"))
-        .send(reply(
-            1,
-            0,
-            2,
-            true,
-            false,
-            Some(Warning::WH),
-            "0 30000 0 0",
-        ))
+        .send(reply(1, 0, 2, true, false, Some(Warning::WH), "0 30000 0 0"))
         .build();
     let mut d = Driver::new(t);
     d.home().await.unwrap();
-    assert!(matches!(
-        d.positions().await,
-        Err(DriverError::DeviceReset { .. })
-    ));
+    assert!(matches!(d.positions().await, Err(DriverError::DeviceReset { .. })));
     assert!(!d.is_homed());
     h.finish().unwrap();
 }
@@ -355,9 +325,7 @@ async fn a_lamp_failure_on_a_scan_is_a_typed_error() {
         })
         .encode()
     };
-    fetch = fetch.send(info(
-        "meta scan=01 t=100 avg=1 rng=0 T=25.00 sat=0 shutter=open".into(),
-    ));
+    fetch = fetch.send(info("meta scan=01 t=100 avg=1 rng=0 T=25.00 sat=0 shutter=open".into()));
     fetch = fetch.send(info("d 0 1500 1501".into()));
     fetch = fetch.send(reply(2, 0, 2, true, false, Some(Warning::FL), "2"));
     let (t, h) = fetch.build();

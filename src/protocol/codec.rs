@@ -213,10 +213,7 @@ mod tests {
     fn decoder_strips_cr_and_accepts_bare_cr_or_lf() {
         let mut f = Framer::new(HOST_STARTS);
         let out = f.push(b"/01 0 get id\r/01 0 get pos\n/02 get temp\r\n");
-        assert_eq!(
-            lines(&out),
-            ["/01 0 get id", "/01 0 get pos", "/02 get temp"]
-        );
+        assert_eq!(lines(&out), ["/01 0 get id", "/01 0 get pos", "/02 get temp"]);
     }
 
     #[test]

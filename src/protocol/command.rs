@@ -606,12 +606,7 @@ impl Command for Shutter {
         SPECTRO
     }
     fn words(&self) -> String {
-        if self.open {
-            "shutter open"
-        } else {
-            "shutter close"
-        }
-        .into()
+        if self.open { "shutter open" } else { "shutter close" }.into()
     }
     fn parse(&self, reply: &Reply, _: &[Info]) -> Result<(), ResponseError> {
         ack(reply)
@@ -906,9 +901,7 @@ mod tests {
 
     #[test]
     fn positions_parse_into_degrees() {
-        let p = GetPositions
-            .parse(&reply("60000 -20001 0 45000"), &[])
-            .unwrap();
+        let p = GetPositions.parse(&reply("60000 -20001 0 45000"), &[]).unwrap();
         assert_eq!(
             p,
             Pose {
@@ -929,10 +922,7 @@ mod tests {
             info("d 3 4 5"),
         ];
         let s = FetchScan.parse(&reply("5"), &lines).unwrap();
-        assert_eq!(
-            (s.scan_id, s.int_ms, s.avg, s.range, s.dark),
-            (12, 100, 3, 0, false)
-        );
+        assert_eq!((s.scan_id, s.int_ms, s.avg, s.range, s.dark), (12, 100, 3, 0, false));
         assert_eq!(s.counts, [1, 2, 3, 4, 5]);
         let out_of_order = [lines[0].clone(), lines[2].clone(), lines[1].clone()];
         assert!(FetchScan.parse(&reply("5"), &out_of_order).is_err());

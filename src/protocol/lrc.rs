@@ -57,10 +57,7 @@ mod tests {
 
     #[test]
     fn split_checksum_separates_a_two_digit_suffix() {
-        assert_eq!(
-            split_checksum("01 0 get id:3A"),
-            Ok(("01 0 get id", Some(0x3A)))
-        );
+        assert_eq!(split_checksum("01 0 get id:3A"), Ok(("01 0 get id", Some(0x3A))));
         assert_eq!(split_checksum("01 0 get id"), Ok(("01 0 get id", None)));
         assert_eq!(split_checksum("01 0 get id:3"), Err(BadSuffix));
         assert_eq!(split_checksum("01 0 get id:ZZ"), Err(BadSuffix));

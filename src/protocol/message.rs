@@ -264,9 +264,7 @@ impl Request {
     /// The axis may be omitted (`/02 lamp on`); a one-character number is the
     /// axis, a two-character number the message id.
     pub fn decode(line: &str) -> Result<Request, DecodeError> {
-        let rest = line
-            .strip_prefix('/')
-            .ok_or(DecodeError::BadStart { expected: "/" })?;
+        let rest = line.strip_prefix('/').ok_or(DecodeError::BadStart { expected: "/" })?;
         let (body, checksum) = split_checksum(rest).map_err(|_| malformed("checksum", rest))?;
         if let Some(found) = checksum {
             let computed = lrc(body.as_bytes());
@@ -436,9 +434,7 @@ impl DeviceMessage {
     /// Decodes one device line (terminator already removed).
     pub fn decode(line: &str) -> Result<DeviceMessage, DecodeError> {
         let mut chars = line.chars();
-        let start = chars
-            .next()
-            .ok_or(DecodeError::BadStart { expected: "@#!" })?;
+        let start = chars.next().ok_or(DecodeError::BadStart { expected: "@#!" })?;
         if !matches!(start, '@' | '#' | '!') {
             return Err(DecodeError::BadStart { expected: "@#!" });
         }
@@ -457,18 +453,14 @@ impl DeviceMessage {
         let device = parse_number(tokens[0], 2, "device")?;
         let axis = parse_number(tokens[1], 1, "axis")?;
         let mut at = 2;
-        let id_here = |t: Option<&&str>| {
-            t.is_some_and(|t| t.len() == 2 && t.bytes().all(|b| b.is_ascii_digit()))
-        };
+        let id_here = |t: Option<&&str>| t.is_some_and(|t| t.len() == 2 && t.bytes().all(|b| b.is_ascii_digit()));
         let id = if start != '!' && id_here(tokens.get(at)) {
             at += 1;
             Some(parse_number(tokens[at - 1], 2, "message id")?)
         } else {
             None
         };
-        let field = |i: usize, name: &'static str| {
-            tokens.get(i).copied().ok_or_else(|| malformed(name, body))
-        };
+        let field = |i: usize, name: &'static str| tokens.get(i).copied().ok_or_else(|| malformed(name, body));
         match start {
             '@' => {
                 let accepted = match field(at, "reply flag")? {
@@ -551,10 +543,7 @@ mod tests {
     #[test]
     fn request_without_axis_takes_a_two_digit_number_as_the_id() {
         let r = Request::decode("/02 12 scan").unwrap();
-        assert_eq!(
-            (r.device, r.axis, r.id, r.words.as_str()),
-            (2, 0, Some(12), "scan")
-        );
+        assert_eq!((r.device, r.axis, r.id, r.words.as_str()), (2, 0, Some(12), "scan"));
         let r = Request::decode("/01 1 get status").unwrap();
         assert_eq!((r.axis, r.id), (1, None));
         let r = Request::decode("/02 lamp on").unwrap();
@@ -595,9 +584,7 @@ mod tests {
         assert!(line.starts_with("@01 0 01 RJ IDLE -- OCCLUDED:"));
         let back = DeviceMessage::decode(line.trim_end()).unwrap();
         assert_eq!(back, m);
-        let DeviceMessage::Reply(r) = back else {
-            panic!()
-        };
+        let DeviceMessage::Reply(r) = back else { panic!() };
         assert_eq!(r.rejection(), Some(Rejection::Occluded));
     }
 
@@ -632,10 +619,7 @@ mod tests {
             Warning::highest([Warning::NR, Warning::WH, Warning::FL]),
             Some(Warning::FL)
         );
-        assert_eq!(
-            Warning::highest([Warning::NI, Warning::WS]),
-            Some(Warning::WS)
-        );
+        assert_eq!(Warning::highest([Warning::NI, Warning::WS]), Some(Warning::WS));
         assert_eq!(Warning::highest([]), None);
         assert!(Warning::FT.is_fault() && !Warning::WL.is_fault());
     }

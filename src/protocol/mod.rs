@@ -11,6 +11,4 @@ pub mod message;
 pub mod transcript;
 
 pub use codec::{DEVICE_STARTS, Frame, FramedIo, Framer, HOST_STARTS, NoiseKind};
-pub use message::{
-    Alert, DecodeError, DeviceMessage, Info, MAX_LINE, Rejection, Reply, Request, Warning,
-};
+pub use message::{Alert, DecodeError, DeviceMessage, Info, MAX_LINE, Rejection, Reply, Request, Warning};

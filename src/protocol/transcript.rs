@@ -99,9 +99,7 @@ pub fn unescape(text: &str) -> Result<Vec<u8>, String> {
             Some(b'\\') => out.push(b'\\'),
             Some(b'x') => {
                 let hex = text.get(i + 2..i + 4).ok_or("truncated \\x escape")?;
-                out.push(
-                    u8::from_str_radix(hex, 16).map_err(|_| format!("bad \\x escape {hex:?}"))?,
-                );
+                out.push(u8::from_str_radix(hex, 16).map_err(|_| format!("bad \\x escape {hex:?}"))?);
                 i += 2;
             }
             _ => return Err(format!("unknown escape at byte {i}")),
@@ -114,12 +112,7 @@ pub fn unescape(text: &str) -> Result<Vec<u8>, String> {
 impl Entry {
     /// The entry as one transcript line (no newline).
     pub fn to_line(&self) -> String {
-        format!(
-            "{:>12.6} {} {}",
-            self.t,
-            self.dir.marker(),
-            escape(&self.bytes)
-        )
+        format!("{:>12.6} {} {}", self.t, self.dir.marker(), escape(&self.bytes))
     }
 }
 
@@ -135,21 +128,17 @@ impl Transcript {
                 continue;
             }
             if let Some(c) = trimmed.strip_prefix('#') {
-                t.comments
-                    .push(c.strip_prefix(' ').unwrap_or(c).to_string());
+                t.comments.push(c.strip_prefix(' ').unwrap_or(c).to_string());
                 continue;
             }
             if let Some(s) = trimmed.strip_prefix('%') {
-                t.settings
-                    .push(s.strip_prefix(' ').unwrap_or(s).to_string());
+                t.settings.push(s.strip_prefix(' ').unwrap_or(s).to_string());
                 continue;
             }
             let (time, rest) = trimmed
                 .split_once(' ')
                 .ok_or_else(|| err("expected `<time> <dir> <bytes>`".into()))?;
-            let t_s: f64 = time
-                .parse()
-                .map_err(|_| err(format!("bad time {time:?}")))?;
+            let t_s: f64 = time.parse().map_err(|_| err(format!("bad time {time:?}")))?;
             let (dir, bytes) = match rest.split_at_checked(2) {
                 Some(("> ", b)) => (Direction::ToDevice, b),
                 Some(("< ", b)) => (Direction::ToHost, b),

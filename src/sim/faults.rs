@@ -72,10 +72,7 @@ impl FaultInjector {
 
     /// Draws one uniform per candidate (always all of them), then applies the schedule.
     fn decide(&mut self, n: u64, candidates: &[FaultKind]) -> Option<FaultKind> {
-        let draws: Vec<f64> = candidates
-            .iter()
-            .map(|_| self.rng.random::<f64>())
-            .collect();
+        let draws: Vec<f64> = candidates.iter().map(|_| self.rng.random::<f64>()).collect();
         if let Some(s) = self
             .cfg
             .schedule
@@ -135,8 +132,7 @@ impl FaultInjector {
         match fault {
             Some(FaultKind::Timeout) => vec![],
             Some(FaultKind::Garble) => {
-                let digits: Vec<usize> =
-                    (1..len).filter(|&i| message[i].is_ascii_digit()).collect();
+                let digits: Vec<usize> = (1..len).filter(|&i| message[i].is_ascii_digit()).collect();
                 let mut m = message;
                 if !digits.is_empty() {
                     m[digits[pick(u, digits.len())]] ^= 1;
@@ -175,9 +171,7 @@ impl FaultInjector {
         let mut b = line.as_bytes().to_vec();
         let digits: Vec<usize> = (1..b.len()).filter(|&i| b[i].is_ascii_digit()).collect();
         let u = self.uniform();
-        if let Some(&i) =
-            digits.get(((u * digits.len() as f64) as usize).min(digits.len().saturating_sub(1)))
-        {
+        if let Some(&i) = digits.get(((u * digits.len() as f64) as usize).min(digits.len().saturating_sub(1))) {
             b[i] ^= 1;
         }
         String::from_utf8(b).unwrap_or_else(|_| line.to_string())

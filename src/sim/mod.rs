@@ -24,9 +24,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::protocol::command::{AxisState, HolderSlot};
-use crate::protocol::{
-    Alert, DecodeError, DeviceMessage, Info, Rejection, Reply, Request, Warning,
-};
+use crate::protocol::{Alert, DecodeError, DeviceMessage, Info, Rejection, Reply, Request, Warning};
 use config::FaultKind;
 pub use config::SimConfig;
 use faults::FaultInjector;
@@ -175,6 +173,28 @@ impl Simulator {
         events.into_iter().flatten().reduce(f64::min)
     }
 
+    /// Runs every pending motion and scan to its end (skipping the lamp's
+    /// warm-up) and returns everything still to be written.
+    pub fn drain(&mut self) -> Vec<Vec<u8>> {
+        let mut out = Vec::new();
+        let mut now = self.last_update;
+        loop {
+            let next = [
+                self.gonio.next_event(),
+                self.running_scan.as_ref().map(|(t, _)| *t),
+                self.out.iter().map(|(t, _)| *t).reduce(f64::min),
+            ]
+            .into_iter()
+            .flatten()
+            .reduce(f64::min);
+            let Some(t) = next else { break };
+            now = now.max(t);
+            self.advance(now);
+            out.extend(self.take_due(now));
+        }
+        out
+    }
+
     /// Bytes due for writing at `now`, in order.
     pub fn take_due(&mut self, now: f64) -> Vec<Vec<u8>> {
         let mut due: Vec<(f64, Vec<u8>)> = Vec::new();
@@ -195,11 +215,7 @@ impl Simulator {
     pub fn advance(&mut self, now: f64) {
         loop {
             let t_gonio = self.gonio.next_event().filter(|t| *t <= now);
-            let t_scan = self
-                .running_scan
-                .as_ref()
-                .map(|(t, _)| *t)
-                .filter(|t| *t <= now);
+            let t_scan = self.running_scan.as_ref().map(|(t, _)| *t).filter(|t| *t <= now);
             let t = match (t_gonio, t_scan) {
                 (Some(a), Some(b)) => a.min(b),
                 (Some(a), None) => a,
@@ -229,11 +245,7 @@ impl Simulator {
             }
             JobEnd::Limit(kind, axis) => {
                 self.gonio_latched.insert(Warning::WL);
-                (
-                    kind,
-                    Some(Warning::WL),
-                    format!("{:02} {}", self.job_id, axis + 1),
-                )
+                (kind, Some(Warning::WL), format!("{:02} {}", self.job_id, axis + 1))
             }
         };
         if self.alerts_on[0] {
@@ -313,10 +325,7 @@ impl Simulator {
             }
             Err(_) => return,
         };
-        if req.checksum.is_none()
-            && req.device != 0
-            && self.checksum_required[dev_index(req.device)]
-        {
+        if req.checksum.is_none() && req.device != 0 && self.checksum_required[dev_index(req.device)] {
             let reply = self.reject(now, &req, Rejection::BadCrc);
             self.emit(now, &[reply]);
             return;
@@ -338,10 +347,7 @@ impl Simulator {
                 continue;
             }
             self.recovering = false;
-            let req = Request {
-                device,
-                ..req.clone()
-            };
+            let req = Request { device, ..req.clone() };
             let outcome = self.execute(now, &req);
             let bytes = self.emit(now, &outcome.lines);
             if let Some(id) = req.id {
@@ -411,23 +417,13 @@ impl Simulator {
         f
     }
 
-    fn reply(
-        &self,
-        req: &Request,
-        accepted: bool,
-        extra: &[Warning],
-        data: String,
-    ) -> DeviceMessage {
+    fn reply(&self, req: &Request, accepted: bool, extra: &[Warning], data: String) -> DeviceMessage {
         let (busy, warning) = if req.device == 1 {
             (self.gonio.busy(), self.gonio_warning(extra))
         } else {
             (
                 self.running_scan.is_some(),
-                Warning::highest(
-                    self.spectro_flags()
-                        .into_iter()
-                        .chain(extra.iter().copied()),
-                ),
+                Warning::highest(self.spectro_flags().into_iter().chain(extra.iter().copied())),
             )
         };
         DeviceMessage::Reply(Reply {
@@ -488,25 +484,16 @@ impl Simulator {
                 "help get|set comm.alert|comm.checksum | get warnings | clear warnings",
             ]
         };
-        let mut lines: Vec<DeviceMessage> = topics
-            .iter()
-            .map(|t| self.info(req, (*t).to_string()))
-            .collect();
+        let mut lines: Vec<DeviceMessage> = topics.iter().map(|t| self.info(req, (*t).to_string())).collect();
         lines.push(self.reply(req, true, &[], topics.len().to_string()));
         Ok(lines)
     }
 
-    fn comm_setting(
-        &mut self,
-        req: &Request,
-        words: &[&str],
-    ) -> Option<Result<Vec<DeviceMessage>, Rejection>> {
+    fn comm_setting(&mut self, req: &Request, words: &[&str]) -> Option<Result<Vec<DeviceMessage>, Rejection>> {
         let slot = dev_index(req.device);
         let r = match words {
             ["get", "comm.alert"] => self.ok(req, u8::from(self.alerts_on[slot]).to_string()),
-            ["get", "comm.checksum"] => {
-                self.ok(req, u8::from(self.checksum_required[slot]).to_string())
-            }
+            ["get", "comm.checksum"] => self.ok(req, u8::from(self.checksum_required[slot]).to_string()),
             ["set", name @ ("comm.alert" | "comm.checksum"), v] => match *v {
                 "0" | "1" => {
                     let on = *v == "1";
@@ -524,12 +511,7 @@ impl Simulator {
         Some(r)
     }
 
-    fn goniometer_command(
-        &mut self,
-        now: f64,
-        req: &Request,
-        words: &[&str],
-    ) -> Result<Vec<DeviceMessage>, Rejection> {
+    fn goniometer_command(&mut self, now: f64, req: &Request, words: &[&str]) -> Result<Vec<DeviceMessage>, Rejection> {
         if req.axis > 4 {
             return Err(Rejection::BadAxis);
         }
@@ -627,9 +609,7 @@ impl Simulator {
                 let codes: Vec<&str> = f.iter().map(|w| w.code()).collect();
                 self.ok(
                     req,
-                    format!("{} {}", codes.len(), codes.join(" "))
-                        .trim_end()
-                        .to_string(),
+                    format!("{} {}", codes.len(), codes.join(" ")).trim_end().to_string(),
                 )
             }
             ["clear", "warnings"] => {
@@ -655,9 +635,7 @@ impl Simulator {
                     HolderSlot::White => "WHITE",
                 },
             ),
-            ["get", "occlusion.min"] if whole => {
-                self.ok(req, format!("{:.0}", self.gonio.occlusion_min * 1000.0))
-            }
+            ["get", "occlusion.min"] if whole => self.ok(req, format!("{:.0}", self.gonio.occlusion_min * 1000.0)),
             ["set", "occlusion.min", v] if whole => {
                 let mdeg: i64 = v.parse().map_err(|_| Rejection::BadData)?;
                 if !(3000..=10000).contains(&mdeg) {
@@ -766,9 +744,7 @@ impl Simulator {
                 let codes: Vec<&str> = f.iter().map(|w| w.code()).collect();
                 self.ok(
                     req,
-                    format!("{} {}", codes.len(), codes.join(" "))
-                        .trim_end()
-                        .to_string(),
+                    format!("{} {}", codes.len(), codes.join(" ")).trim_end().to_string(),
                 )
             }
             ["clear", "warnings"] => self.ok(req, "0"),
@@ -877,15 +853,12 @@ impl Simulator {
         let mut spectrum = self.optics.scan(&exposure, &mut self.physics_rng);
         if fault == Some(FaultKind::Saturation) {
             // A stray flash: the brightest five channels clip.
-            let peak = (0..CHANNELS)
-                .max_by_key(|&i| spectrum.counts[i])
-                .unwrap_or(0);
+            let peak = (0..CHANNELS).max_by_key(|&i| spectrum.counts[i]).unwrap_or(0);
             let lo = peak.saturating_sub(2).min(CHANNELS - 5);
             for c in &mut spectrum.counts[lo..lo + 5] {
                 *c = FULL_SCALE;
             }
-            spectrum.saturated =
-                spectrum.counts.iter().filter(|&&c| c == FULL_SCALE).count() as u32;
+            spectrum.saturated = spectrum.counts.iter().filter(|&&c| c == FULL_SCALE).count() as u32;
         }
         let mut flags = BTreeSet::new();
         if spectrum.saturated > 0 {
@@ -901,8 +874,7 @@ impl Simulator {
         } else {
             self.darks.insert(self.int_ms, (self.phys, temp_c));
         }
-        let duration =
-            f64::from(self.avg) * (f64::from(self.int_ms) + self.cfg.detector.readout_ms) / 1000.0;
+        let duration = f64::from(self.avg) * (f64::from(self.int_ms) + self.cfg.detector.readout_ms) / 1000.0;
         let record = ScanRecord {
             id: req.id.unwrap_or(0),
             int_ms: self.int_ms,
@@ -946,10 +918,7 @@ impl Simulator {
 }
 
 fn is_axis_setting(name: &str) -> bool {
-    matches!(
-        name,
-        "maxspeed" | "accel" | "limit.min" | "limit.max" | "settle.ms"
-    )
+    matches!(name, "maxspeed" | "accel" | "limit.min" | "limit.max" | "settle.ms")
 }
 
 #[cfg(test)]

@@ -47,12 +47,7 @@ impl Trapezoid {
     /// The profile covering `d` degrees (≥ 0).
     pub fn new(d: f64, v: f64, a: f64) -> Self {
         if d <= 0.0 {
-            return Trapezoid {
-                d: 0.0,
-                v,
-                a,
-                t: 0.0,
-            };
+            return Trapezoid { d: 0.0, v, a, t: 0.0 };
         }
         let vp = v.min((d * a).sqrt());
         Trapezoid {
@@ -273,8 +268,7 @@ impl Goniometer {
     /// (encoder interpolation error), so repeating a move repeats the position.
     fn readback_error(&self, axis: usize, target: f64) -> f64 {
         let key = (target * 1000.0).round() as i64 as u64;
-        let mut rng =
-            ChaCha8Rng::seed_from_u64(splitmix(self.seed ^ splitmix(key) ^ ((axis as u64) << 56)));
+        let mut rng = ChaCha8Rng::seed_from_u64(splitmix(self.seed ^ splitmix(key) ^ ((axis as u64) << 56)));
         let z: f64 = StandardNormal.sample(&mut rng);
         z * self.readback_sigma
     }
@@ -290,11 +284,7 @@ impl Goniometer {
         to[ROT] = from[ROT] + dr;
         let arm_d = (0..3).map(|i| (to[i] - from[i]).abs()).fold(0.0, f64::max);
         let s = &self.settings;
-        let arm = Trapezoid::new(
-            arm_d,
-            s[INC].speed.min(s[RCV].speed),
-            s[INC].accel.min(s[RCV].accel),
-        );
+        let arm = Trapezoid::new(arm_d, s[INC].speed.min(s[RCV].speed), s[INC].accel.min(s[RCV].accel));
         let rot = Trapezoid::new(dr.abs(), s[ROT].speed, s[ROT].accel);
         let arm_settle = if arm_d > 0.0 { s[INC].settle } else { 0.0 };
         let rot_settle = if dr != 0.0 { s[ROT].settle } else { 0.0 };
@@ -347,11 +337,11 @@ impl Goniometer {
 
     /// Starts a move of the axes to `target` (others stay); `kind` is what to report.
     pub fn move_to(&mut self, kind: JobKind, now: f64, target: [f64; 4]) -> Result<f64, MoveError> {
-        if !self.homed {
-            return Err(MoveError::NoRef);
-        }
         if self.busy() {
             return Err(MoveError::Busy);
+        }
+        if !self.homed {
+            return Err(MoveError::NoRef);
         }
         self.check_target(&target)?;
         let from = self.positions(now);
@@ -383,14 +373,11 @@ impl Goniometer {
         let Some(job) = self.job.as_mut() else {
             return false;
         };
-        let Some(axis) = (0..4)
-            .filter(|&i| job.from[i] != job.to[i])
-            .max_by(|&a, &b| {
-                (job.to[a] - job.from[a])
-                    .abs()
-                    .total_cmp(&(job.to[b] - job.from[b]).abs())
-            })
-        else {
+        let Some(axis) = (0..4).filter(|&i| job.from[i] != job.to[i]).max_by(|&a, &b| {
+            (job.to[a] - job.from[a])
+                .abs()
+                .total_cmp(&(job.to[b] - job.from[b]).abs())
+        }) else {
             return false;
         };
         let t = ceil_ms(job.start + (job.move_end - job.start) * fraction);
@@ -484,14 +471,9 @@ mod tests {
             Err(MoveError::Occluded)
         );
         // Going round it with the tilt raised is allowed.
-        let done = g
-            .move_to(JobKind::Move(0), t, [0.0, 30.0, 10.0, 0.0])
-            .unwrap();
+        let done = g.move_to(JobKind::Move(0), t, [0.0, 30.0, 10.0, 0.0]).unwrap();
         g.poll(done);
-        assert!(
-            g.move_to(JobKind::Move(0), done, [0.0, -30.0, 10.0, 0.0])
-                .is_ok()
-        );
+        assert!(g.move_to(JobKind::Move(0), done, [0.0, -30.0, 10.0, 0.0]).is_ok());
     }
 
     #[test]
@@ -505,9 +487,7 @@ mod tests {
         for i in 0..4 {
             assert!((first[i] - target[i]).abs() < 0.05, "{first:?}");
         }
-        t = g
-            .move_to(JobKind::Move(0), t, [30.0, 10.0, 0.0, 0.0])
-            .unwrap();
+        t = g.move_to(JobKind::Move(0), t, [30.0, 10.0, 0.0, 0.0]).unwrap();
         g.poll(t);
         t = g.move_to(JobKind::Move(0), t, target).unwrap();
         g.poll(t);
@@ -517,9 +497,7 @@ mod tests {
     #[test]
     fn limit_trip_stops_the_move_part_way() {
         let mut g = homed();
-        let done = g
-            .move_to(JobKind::Move(2), 10.0, [0.0, 80.0, 0.0, 0.0])
-            .unwrap();
+        let done = g.move_to(JobKind::Move(2), 10.0, [0.0, 80.0, 0.0, 0.0]).unwrap();
         assert!(g.arm_limit_trip(0.5));
         let t = g.next_event().unwrap();
         assert!(t < done);
@@ -532,9 +510,7 @@ mod tests {
     #[test]
     fn rotation_takes_the_short_way_and_wraps() {
         let mut g = homed();
-        let t = g
-            .move_to(JobKind::Move(4), 0.0, [0.0, 30.0, 0.0, 350.0])
-            .unwrap();
+        let t = g.move_to(JobKind::Move(4), 0.0, [0.0, 30.0, 0.0, 350.0]).unwrap();
         // 10° the short way: a triangular profile well under a second plus settle.
         assert!(t < 1.5, "{t}");
         g.poll(t);

@@ -84,9 +84,7 @@ fn interpolate(table: &[[f64; 2]], x: f64) -> f64 {
         [] => 0.0,
         [only] => only[1],
         _ => {
-            let i = table
-                .partition_point(|p| p[0] < x)
-                .clamp(1, table.len() - 1);
+            let i = table.partition_point(|p| p[0] < x).clamp(1, table.len() - 1);
             let (a, b) = (table[i - 1], table[i]);
             let f = ((x - a[0]) / (b[0] - a[0])).clamp(0.0, 1.0);
             a[1] + (b[1] - a[1]) * f
@@ -168,8 +166,7 @@ impl Optics {
             0.0
         };
         let k = self.det.white_peak_counts_per_s * t_s * gain * cos_i * light;
-        let dark =
-            self.det.dark_rate * 2f64.powf((e.temp_c - 25.0) / self.det.dark_doubling_c) * t_s;
+        let dark = self.det.dark_rate * 2f64.powf((e.temp_c - 25.0) / self.det.dark_doubling_c) * t_s;
         let mut counts = Vec::with_capacity(CHANNELS);
         let mut saturated = 0;
         for i in 0..CHANNELS {
@@ -186,11 +183,7 @@ impl Optics {
                 saturated += 1;
                 counts.push(FULL_SCALE);
             } else {
-                counts.push(
-                    (value + sigma * z)
-                        .round()
-                        .clamp(0.0, f64::from(FULL_SCALE)) as u32,
-                );
+                counts.push((value + sigma * z).round().clamp(0.0, f64::from(FULL_SCALE)) as u32);
             }
         }
         Spectrum { counts, saturated }
@@ -230,17 +223,10 @@ mod tests {
         let w = o.scan(&exposure(HolderSlot::White, true), &mut rng);
         let d = o.scan(&exposure(HolderSlot::White, false), &mut rng);
         assert_eq!(w.saturated, 0);
-        let peak = (0..CHANNELS)
-            .map(|i| w.counts[i] - d.counts[i])
-            .max()
-            .unwrap();
+        let peak = (0..CHANNELS).map(|i| w.counts[i] - d.counts[i]).max().unwrap();
         // 400 000 counts/s · 0.1 s · cos 45° · β_w ≈ 27 600, less 1 % non-linearity.
         assert!((26_000..28_500).contains(&peak), "{peak}");
-        assert!(
-            d.counts.iter().all(|c| (1450..1560).contains(c)),
-            "{:?}",
-            d.counts
-        );
+        assert!(d.counts.iter().all(|c| (1450..1560).contains(c)), "{:?}", d.counts);
     }
 
     #[test]

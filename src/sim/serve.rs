@@ -22,23 +22,14 @@ fn secs_since(origin: Instant) -> f64 {
 async fn sleep_until_wake(origin: Instant, wake: Option<f64>) {
     match wake {
         // Whole microseconds, so a millisecond-tick event maps exactly onto tokio's tick.
-        Some(t) => {
-            tokio::time::sleep_until(
-                origin + Duration::from_micros((t.max(0.0) * 1e6).round() as u64),
-            )
-            .await
-        }
+        Some(t) => tokio::time::sleep_until(origin + Duration::from_micros((t.max(0.0) * 1e6).round() as u64)).await,
         None => std::future::pending().await,
     }
 }
 
 /// Serves `sim` over `io` until the host closes the stream. `origin` is the
 /// instant the simulator's clock reads zero, kept across connections.
-pub async fn serve<S: AsyncRead + AsyncWrite + Unpin>(
-    sim: &mut Simulator,
-    origin: Instant,
-    io: S,
-) -> io::Result<()> {
+pub async fn serve<S: AsyncRead + AsyncWrite + Unpin>(sim: &mut Simulator, origin: Instant, io: S) -> io::Result<()> {
     let mut framed = FramedIo::new(io, HOST_STARTS);
     // The simulator's time never runs backwards, and a wake-up counts as
     // reaching its deadline even where nanosecond rounding says otherwise.

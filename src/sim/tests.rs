@@ -68,35 +68,20 @@ fn homing_ends_with_an_alert_and_clears_not_homed() {
 fn every_rejection_reason_is_reachable() {
     let mut sim = Simulator::new(SimConfig::default());
     let why = |m: Vec<DeviceMessage>| reply(&m).rejection();
-    assert_eq!(
-        why(send(&mut sim, 0.0, "/01 0 01 jump")),
-        Some(Rejection::BadCommand)
-    );
+    assert_eq!(why(send(&mut sim, 0.0, "/01 0 01 jump")), Some(Rejection::BadCommand));
     assert_eq!(
         why(send(&mut sim, 0.0, "/01 1 02 move abs x")),
         Some(Rejection::BadData)
     );
-    assert_eq!(
-        why(send(&mut sim, 0.0, "/01 7 03 get pos")),
-        Some(Rejection::BadAxis)
-    );
+    assert_eq!(why(send(&mut sim, 0.0, "/01 7 03 get pos")), Some(Rejection::BadAxis));
     assert_eq!(
         why(send(&mut sim, 0.0, "/01 1 04 move abs 1000")),
         Some(Rejection::NoRef)
     );
-    assert_eq!(
-        why(send(&mut sim, 0.0, "/02 0 05 scan")),
-        Some(Rejection::LampOff)
-    );
-    assert_eq!(
-        why(send(&mut sim, 0.0, "/02 0 06 get scan")),
-        Some(Rejection::Again)
-    );
+    assert_eq!(why(send(&mut sim, 0.0, "/02 0 05 scan")), Some(Rejection::LampOff));
+    assert_eq!(why(send(&mut sim, 0.0, "/02 0 06 get scan")), Some(Rejection::Again));
     send(&mut sim, 0.0, "/01 0 07 home");
-    assert_eq!(
-        why(send(&mut sim, 0.1, "/01 0 08 home")),
-        Some(Rejection::StatusBusy)
-    );
+    assert_eq!(why(send(&mut sim, 0.1, "/01 0 08 home")), Some(Rejection::StatusBusy));
     let (t, _) = run_until_idle(&mut sim, 0.1);
     assert_eq!(
         why(send(&mut sim, t, "/01 1 09 move abs 90000")),
@@ -107,16 +92,10 @@ fn every_rejection_reason_is_reachable() {
         Some(Rejection::Occluded)
     );
     sim.receive(t, "/01 0 11 get id:00");
-    assert_eq!(
-        reply(&lines(&mut sim, t)).rejection(),
-        Some(Rejection::BadCrc)
-    );
+    assert_eq!(reply(&lines(&mut sim, t)).rejection(), Some(Rejection::BadCrc));
     send(&mut sim, t, "/02 0 12 lamp on");
     sim.lamp = Lamp::Fault;
-    assert_eq!(
-        why(send(&mut sim, t, "/02 0 13 lamp on")),
-        Some(Rejection::Fault)
-    );
+    assert_eq!(why(send(&mut sim, t, "/02 0 13 lamp on")), Some(Rejection::Fault));
 }
 
 #[test]
@@ -145,11 +124,7 @@ fn scan_takes_integration_time_and_fetches_41_channels() {
     assert_eq!(got.len(), 7, "meta, five data lines, reply");
     assert_eq!(reply(&got).data, "41");
     for l in &got {
-        assert!(
-            l.encode().len() <= crate::protocol::MAX_LINE,
-            "{}",
-            l.encode()
-        );
+        assert!(l.encode().len() <= crate::protocol::MAX_LINE, "{}", l.encode());
     }
 }
 
@@ -166,10 +141,7 @@ fn physics_clock_stops_while_recovering_from_a_dropped_reply() {
         ..SimConfig::default()
     };
     let mut sim = Simulator::new(cfg);
-    assert!(
-        send(&mut sim, 0.0, "/02 0 01 lamp on").is_empty(),
-        "reply dropped"
-    );
+    assert!(send(&mut sim, 0.0, "/02 0 01 lamp on").is_empty(), "reply dropped");
     // The host waits a second, then repeats: that second is not instrument time.
     assert!(!send(&mut sim, 1.0, "/02 0 01 lamp on").is_empty());
     send(&mut sim, 1.0, "/02 0 02 get lamp");

@@ -143,11 +143,7 @@ impl Drop for ScriptHandle {
 }
 
 impl AsyncRead for ScriptedTransport {
-    fn poll_read(
-        self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        buf: &mut ReadBuf<'_>,
-    ) -> Poll<io::Result<()>> {
+    fn poll_read(self: Pin<&mut Self>, cx: &mut Context<'_>, buf: &mut ReadBuf<'_>) -> Poll<io::Result<()>> {
         let max = self.max_chunk;
         let mut s = lock(&self.state);
         let offset = s.offset;
@@ -172,11 +168,7 @@ impl AsyncRead for ScriptedTransport {
 }
 
 impl AsyncWrite for ScriptedTransport {
-    fn poll_write(
-        self: Pin<&mut Self>,
-        _cx: &mut Context<'_>,
-        buf: &[u8],
-    ) -> Poll<io::Result<usize>> {
+    fn poll_write(self: Pin<&mut Self>, _cx: &mut Context<'_>, buf: &[u8]) -> Poll<io::Result<usize>> {
         let mut s = lock(&self.state);
         let offset = s.offset;
         let failure = match s.steps.front() {
@@ -195,11 +187,7 @@ impl AsyncWrite for ScriptedTransport {
                     }
                     return Poll::Ready(Ok(buf.len()));
                 }
-                format!(
-                    "host wrote {:?}, script expected {:?}",
-                    escape(buf),
-                    escape(rest)
-                )
+                format!("host wrote {:?}, script expected {:?}", escape(buf), escape(rest))
             }
             Some(Step::Send(pending)) => format!(
                 "host wrote {:?} while the device still had {:?} to send",
@@ -228,11 +216,7 @@ mod tests {
 
     #[tokio::test]
     async fn script_followed_to_the_end_finishes_clean() {
-        let (mut t, h) = Script::new()
-            .expect("ping\n")
-            .send("pong\r\n")
-            .chunked(2)
-            .build();
+        let (mut t, h) = Script::new().expect("ping\n").send("pong\r\n").chunked(2).build();
         t.write_all(b"ping\n").await.unwrap();
         let mut got: Vec<u8> = Vec::new();
         while got.len() < 6 {

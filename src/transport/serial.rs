@@ -1,8 +1,6 @@
 //! Serial port transport (tokio-serial); the only module that names the serial crates.
 
-use tokio_serial::{
-    DataBits, FlowControl, Parity, SerialPort, SerialPortBuilderExt, SerialStream, StopBits,
-};
+use tokio_serial::{DataBits, FlowControl, Parity, SerialPort, SerialPortBuilderExt, SerialStream, StopBits};
 
 use super::TransportError;
 

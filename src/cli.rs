@@ -1,0 +1,352 @@
+//! The command line: parse, run, and map failures to exit codes.
+//!
+//! Layer 5 (edge). Exit codes: 0 ok, 1 finished with failures, 2 usage or
+//! configuration error, 3 device or transport error.
+
+use std::io::Write as _;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+
+use crate::config::{self, ConfigError};
+use crate::driver::{Driver, DriverError};
+use crate::protocol::command::{GONIO, HolderSlot, Pose, SPECTRO};
+use crate::protocol::transcript::Transcript;
+use crate::sim::{SimConfig, Simulator};
+use crate::transport::tap::{MemoryRecorder, Tap};
+use crate::transport::{BoxedTransport, TransportError, serial, tcp};
+
+/// gonio: drive a goniospectrophotometer (or its simulator), sweep, replay and fit.
+#[derive(Debug, Parser)]
+#[command(name = "gonio", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a short scripted session (home, warm up, dark, white, sample) on the built-in simulator.
+    Demo(DemoArgs),
+    /// Serve the simulated instrument on a pseudo-terminal, TCP or standard input/output.
+    Sim(SimArgs),
+    /// List the serial ports of this machine.
+    Ports,
+    /// Ask an instrument who it is and what state it is in.
+    Identify(LinkArgs),
+}
+
+/// Options of `gonio demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Simulator settings (TOML); defaults to the built-in ones.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Seed of the simulator (overrides the config).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Also write every byte exchanged to this file, in transcript form.
+    #[arg(long)]
+    pub transcript: Option<PathBuf>,
+}
+
+/// Options of `gonio sim`.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// Simulator settings (TOML).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Seed (overrides the config).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Let motion and integration take real time instead of a virtual clock.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Serve on a new pseudo-terminal; its path is the first line printed.
+    #[arg(long, conflicts_with_all = ["tcp", "stdio"])]
+    pub pty: bool,
+    /// Serve on TCP at this address (loopback unless --allow-remote).
+    #[arg(long, value_name = "ADDR", conflicts_with = "stdio")]
+    pub tcp: Option<SocketAddr>,
+    /// Allow --tcp to listen on a non-loopback address.
+    #[arg(long, requires = "tcp")]
+    pub allow_remote: bool,
+    /// Serve on standard input and output (default).
+    #[arg(long)]
+    pub stdio: bool,
+}
+
+/// How to reach an instrument.
+#[derive(Debug, Args)]
+pub struct LinkArgs {
+    /// Serial port path.
+    #[arg(long, conflicts_with_all = ["tcp", "sim"])]
+    pub port: Option<String>,
+    /// Baud rate of the serial port.
+    #[arg(long, default_value_t = serial::DEFAULT_BAUD, requires = "port")]
+    pub baud: u32,
+    /// A serial-to-network bridge (or `gonio sim --tcp`), host:port.
+    #[arg(long, conflicts_with = "sim")]
+    pub tcp: Option<String>,
+    /// The built-in simulator (the default when nothing else is named).
+    #[arg(long)]
+    pub sim: bool,
+}
+
+/// The exit code for an error.
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    if e.downcast_ref::<ConfigError>().is_some() || e.downcast_ref::<UsageError>().is_some() {
+        2
+    } else if e.downcast_ref::<DriverError>().is_some()
+        || e.downcast_ref::<TransportError>().is_some()
+        || e.downcast_ref::<std::io::Error>().is_some()
+    {
+        3
+    } else {
+        1
+    }
+}
+
+/// The error and its causes on one line, leaving out a cause its effect already quotes.
+pub fn describe(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            text = format!("{text}: {c}");
+        }
+    }
+    text
+}
+
+/// A request the command line cannot carry out as given.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+fn sim_config(path: Option<&Path>, seed: Option<u64>) -> Result<SimConfig> {
+    let mut cfg = match path {
+        Some(p) => config::load::<SimConfig>(p)?,
+        None => SimConfig::default(),
+    };
+    if let Some(s) = seed {
+        cfg.seed = s;
+    }
+    Ok(cfg)
+}
+
+/// A runtime whose clock is virtual (paused: it jumps to the next timer when idle) or real.
+fn runtime(virtual_clock: bool) -> Result<tokio::runtime::Runtime> {
+    let mut b = tokio::runtime::Builder::new_current_thread();
+    b.enable_all();
+    if virtual_clock {
+        b.start_paused(true);
+    }
+    Ok(b.build()?)
+}
+
+/// Runs the parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Demo(args) => {
+            let cfg = sim_config(args.config.as_deref(), args.seed)?;
+            runtime(true)?.block_on(demo(cfg, args.transcript))
+        }
+        Command::Sim(args) => {
+            let cfg = sim_config(args.config.as_deref(), args.seed)?;
+            if let Some(addr) = args.tcp
+                && !addr.ip().is_loopback()
+                && !args.allow_remote
+            {
+                bail!(UsageError(format!(
+                    "--tcp {addr} is not a loopback address; add --allow-remote to serve other machines"
+                )));
+            }
+            runtime(!args.realtime)?.block_on(serve_sim(cfg, &args))
+        }
+        Command::Ports => {
+            let ports = serial::list()?;
+            if ports.is_empty() {
+                println!("no serial ports found (the simulator is always available: gonio sim --pty)");
+            }
+            for p in ports {
+                println!("{}\t{}", p.path, p.description);
+            }
+            Ok(())
+        }
+        Command::Identify(link) => {
+            let virtual_clock = link.port.is_none() && link.tcp.is_none();
+            runtime(virtual_clock)?.block_on(identify(link))
+        }
+    }
+}
+
+async fn open_link(link: &LinkArgs) -> Result<BoxedTransport> {
+    if let Some(path) = &link.port {
+        return Ok(Box::new(serial::open(path, link.baud)?));
+    }
+    if let Some(addr) = &link.tcp {
+        return Ok(Box::new(tcp::connect(addr).await?));
+    }
+    eprintln!("no instrument named (--port or --tcp): using the built-in simulator");
+    let (host, _task) = crate::sim::spawn_in_memory(SimConfig::default());
+    Ok(Box::new(host))
+}
+
+async fn identify(link: LinkArgs) -> Result<()> {
+    let mut d = Driver::new(open_link(&link).await?);
+    for (device, name) in [(GONIO, "goniometer"), (SPECTRO, "spectrometer")] {
+        let id = d.identify(device).await?;
+        println!("{name:<13} {} {} {}", id.model, id.version, id.serial);
+    }
+    println!("axes          {}", d.status(0).await?.word());
+    println!("positions     {:?}", d.positions().await?);
+    println!("lamp          {:?}", d.lamp_state().await?);
+    println!("temperature   {:.2} °C", d.temperature().await?);
+    Ok(())
+}
+
+async fn serve_sim(cfg: SimConfig, args: &SimArgs) -> Result<()> {
+    let clock = if args.realtime { "real-time" } else { "virtual" };
+    let origin = tokio::time::Instant::now();
+    let mut sim = Simulator::new(cfg);
+    if args.pty {
+        let pty = crate::sim::pty::open().context("cannot open a pseudo-terminal")?;
+        println!("{}", pty.path.display());
+        std::io::stdout().flush()?;
+        eprintln!(
+            "GSP-SIM serving on {} ({clock} clock); try: picocom -c {}",
+            pty.path.display(),
+            pty.path.display()
+        );
+        crate::sim::serve(&mut sim, origin, pty.master).await?;
+    } else if let Some(addr) = args.tcp {
+        let listener = tokio::net::TcpListener::bind(addr).await?;
+        println!("{}", listener.local_addr()?);
+        std::io::stdout().flush()?;
+        eprintln!("GSP-SIM listening on {} ({clock} clock)", listener.local_addr()?);
+        loop {
+            let (stream, peer) = listener.accept().await?;
+            eprintln!("connection from {peer}");
+            if let Err(e) = crate::sim::serve(&mut sim, origin, stream).await {
+                eprintln!("connection from {peer} ended: {e}");
+            }
+        }
+    } else {
+        let io = tokio::io::join(tokio::io::stdin(), tokio::io::stdout());
+        crate::sim::serve(&mut sim, origin, io).await?;
+        // Let motions and scans started by the last commands finish and report.
+        let mut out = std::io::stdout();
+        for chunk in sim.drain() {
+            out.write_all(&chunk)?;
+        }
+        out.flush()?;
+    }
+    Ok(())
+}
+
+async fn demo(cfg: SimConfig, transcript: Option<PathBuf>) -> Result<()> {
+    let seed = cfg.seed;
+    let (host, _task) = crate::sim::spawn_in_memory(cfg);
+    let rec = MemoryRecorder::new();
+    let mut d = Driver::new(Tap::new(host, rec.clone()));
+    let start = tokio::time::Instant::now();
+    let t = |start: tokio::time::Instant| start.elapsed().as_secs_f64();
+    let id = d.identify(GONIO).await?;
+    println!("gonio demo: no instrument attached; using the built-in simulator");
+    println!(
+        "instrument  {} {} {} (seed {seed}, virtual clock)",
+        id.model, id.version, id.serial
+    );
+    d.home().await?;
+    println!("{:>8.1} s  homed", t(start));
+    d.lamp(true).await?;
+    d.wait_lamp_ready(Duration::from_secs(3600)).await?;
+    println!("{:>8.1} s  lamp warm", t(start));
+    d.set_exposure(100, 4, 0).await?;
+    let nominal = Duration::from_millis(4 * 110);
+    let inc = 45.0;
+    d.move_to(Pose {
+        inc,
+        rcv: 0.0,
+        tilt: 0.0,
+        rot: 0.0,
+    })
+    .await?;
+    d.shutter(false).await?;
+    let dark = d.scan(nominal).await?;
+    d.shutter(true).await?;
+    println!("{:>8.1} s  dark    {:>6.0} counts mean", t(start), mean(&dark.counts));
+    let views = [-30.0, 0.0, 20.0, 45.0, 60.0];
+    let mut whites = Vec::new();
+    d.holder(HolderSlot::White).await?;
+    for rcv in views {
+        d.move_to(Pose {
+            inc,
+            rcv,
+            tilt: 0.0,
+            rot: 0.0,
+        })
+        .await?;
+        whites.push(d.scan(nominal).await?);
+    }
+    println!(
+        "{:>8.1} s  white   {:>6} counts peak at θv 0°",
+        t(start),
+        whites[1].counts.iter().max().unwrap_or(&0)
+    );
+    d.holder(HolderSlot::Sample).await?;
+    println!();
+    println!("sample/white at 550 nm, θi = {inc}°   (ψ = sample rotation to the warp)");
+    print!("{:>8}", "ψ \\ θv");
+    for rcv in views {
+        print!("{rcv:>8.0}°");
+    }
+    println!();
+    let ch = 17; // 550 nm
+    for rot in [0.0, 45.0, 90.0] {
+        print!("{:>7.0}°", rot);
+        for (k, rcv) in views.iter().enumerate() {
+            d.move_to(Pose {
+                inc,
+                rcv: *rcv,
+                tilt: 0.0,
+                rot,
+            })
+            .await?;
+            let s = d.scan(nominal).await?;
+            let ratio = (f64::from(s.counts[ch]) - f64::from(dark.counts[ch]))
+                / (f64::from(whites[k].counts[ch]) - f64::from(dark.counts[ch]));
+            print!("{ratio:>9.3}");
+        }
+        println!();
+    }
+    let stats = d.stats();
+    println!();
+    println!(
+        "{:.1} s of instrument time, {} commands, {} retries",
+        t(start),
+        stats.commands,
+        stats.retries
+    );
+    if let Some(path) = transcript {
+        let text = Transcript {
+            comments: vec![format!("gonio demo, simulator seed {seed}")],
+            settings: vec![],
+            entries: rec.entries(),
+        }
+        .render();
+        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+        println!("transcript  {}", path.display());
+    }
+    Ok(())
+}
+
+fn mean(v: &[u32]) -> f64 {
+    v.iter().map(|&c| f64::from(c)).sum::<f64>() / v.len().max(1) as f64
+}
