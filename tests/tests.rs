@@ -3,3 +3,4 @@
 mod common;
 mod driver_sim;
 mod pty;
+mod transcripts;
