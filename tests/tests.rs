@@ -1,6 +1,8 @@
 //! Integration tests: one binary, one module per capability.
 
+mod cli;
 mod common;
 mod driver_sim;
+mod proptests;
 mod pty;
 mod transcripts;

@@ -832,7 +832,7 @@ impl Simulator {
             return Err(Rejection::LampOff);
         }
         let fault = self.faults.on_scan();
-        if fault == Some(FaultKind::Lamp) {
+        if fault == Some(FaultKind::Lamp) && matches!(self.lamp, Lamp::On(_)) {
             self.lamp = Lamp::Fault;
         }
         let temp_c = self.optics.temperature(self.phys);

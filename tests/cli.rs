@@ -1,0 +1,124 @@
+//! The `gonio` binary end to end: exit codes, and the simulator served to other processes.
+
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, Command, Stdio};
+
+use gonio::driver::Driver;
+use gonio::protocol::transcript::Transcript;
+use gonio::transport::serial;
+
+fn gonio() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_gonio"))
+}
+
+/// Starts `gonio args...` and returns it with the first line it printed.
+fn spawn_first_line(args: &[&str]) -> (Child, String) {
+    let mut child = gonio()
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    (child, line.trim().to_string())
+}
+
+#[test]
+fn demo_runs_a_session_on_the_simulator_and_writes_its_transcript() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("demo.log");
+    let out = gonio().args(["demo", "--transcript"]).arg(&path).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("no instrument attached"), "{text}");
+    assert!(text.contains("sample/white at 550 nm"), "{text}");
+    let t = Transcript::parse(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert!(t.entries.len() > 100);
+}
+
+#[test]
+fn sim_on_stdio_answers_typed_commands_and_reports_completion() {
+    let mut child = gonio()
+        .arg("sim")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(b"/01 0 get id\r/01 0 07 home\n")
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 3, "{text}");
+    assert!(lines[0].starts_with("@01 0 OK IDLE WH GSP-SIM 1.0.0 SN0001:"), "{text}");
+    assert!(lines[1].starts_with("@01 0 07 OK BUSY WH 0:"), "{text}");
+    assert!(lines[2].starts_with("!01 0 IDLE -- 07:"), "{text}");
+}
+
+#[test]
+fn sim_pty_prints_its_device_path_first_and_the_driver_can_use_it() {
+    let (mut child, path) = spawn_first_line(&["sim", "--pty"]);
+    assert!(path.starts_with("/dev/"), "{path}");
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let id = rt.block_on(async {
+        let mut d = Driver::new(serial::open(&path, 38_400).unwrap());
+        d.home().await.unwrap();
+        d.identify(2).await.unwrap()
+    });
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert_eq!(id.model, "GSP-SIM");
+}
+
+#[test]
+fn sim_tcp_serves_identify() {
+    let (mut child, addr) = spawn_first_line(&["sim", "--tcp", "127.0.0.1:0"]);
+    let out = gonio().args(["identify", "--tcp", &addr]).output().unwrap();
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("goniometer    GSP-SIM 1.0.0 SN0001"), "{text}");
+    assert!(text.contains("NOTREF"), "{text}");
+}
+
+#[test]
+fn a_non_loopback_tcp_address_needs_allow_remote() {
+    let out = gonio().args(["sim", "--tcp", "0.0.0.0:0"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--allow-remote"));
+}
+
+#[test]
+fn a_malformed_config_exits_2_naming_file_line_and_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sim.toml");
+    std::fs::write(&path, "seed = 1\n[lamp]\nwarmup = 5\n").unwrap();
+    let out = gonio().args(["demo", "--config"]).arg(&path).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(&format!("{}:3:", path.display())) && err.contains("key `warmup`"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_missing_serial_port_exits_3_naming_it() {
+    let out = gonio()
+        .args(["identify", "--port", "/dev/gonio-absent"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/dev/gonio-absent"));
+}
