@@ -5,6 +5,7 @@ use std::time::Duration;
 use gonio::driver::{Driver, DriverError};
 use gonio::protocol::command::{HolderSlot, Pose, Scan};
 use gonio::sim::SimConfig;
+use gonio::sim::config::{FaultConfig, FaultKind, ScheduledFault};
 use gonio::transport::Transport;
 
 /// A driver on a fresh in-process simulator.
@@ -86,4 +87,15 @@ pub async fn measure_all<T: Transport>(d: &mut Driver<T>, poses: &[Pose]) -> (Ve
         }
     }
     (scans, resets)
+}
+
+/// A default simulator with one fault at a fixed place.
+pub fn scheduled(at: u64, fault: FaultKind) -> SimConfig {
+    SimConfig {
+        faults: FaultConfig {
+            schedule: vec![ScheduledFault { at, fault }],
+            ..FaultConfig::default()
+        },
+        ..SimConfig::default()
+    }
 }

@@ -6,10 +6,10 @@ use gonio::driver::DriverError;
 use gonio::protocol::Rejection;
 use gonio::protocol::command::{AxisState, GONIO, HolderSlot, LampState, Pose};
 use gonio::sim::SimConfig;
-use gonio::sim::config::{FaultConfig, FaultKind, ScheduledFault};
+use gonio::sim::config::{FaultConfig, FaultKind};
 use tokio::time::Instant;
 
-use crate::common::{measure_all, poses, prepare, simulated};
+use crate::common::{measure_all, poses, prepare, scheduled, simulated};
 
 #[tokio::test(start_paused = true)]
 async fn a_measured_point_goes_home_warm_move_scan_fetch() {
@@ -165,16 +165,7 @@ async fn with_alerts_off_completion_is_found_by_polling() {
 
 #[tokio::test(start_paused = true)]
 async fn a_limit_switch_stops_the_move_cleanly() {
-    let cfg = SimConfig {
-        faults: FaultConfig {
-            schedule: vec![ScheduledFault {
-                at: 2,
-                fault: FaultKind::Limit,
-            }],
-            ..FaultConfig::default()
-        },
-        ..SimConfig::default()
-    };
+    let cfg = scheduled(2, FaultKind::Limit);
     let mut d = simulated(cfg);
     d.home().await.unwrap();
     d.move_to(Pose {
@@ -201,16 +192,7 @@ async fn a_limit_switch_stops_the_move_cleanly() {
 
 #[tokio::test(start_paused = true)]
 async fn a_lamp_failure_is_reported_and_the_lamp_state_says_fault() {
-    let cfg = SimConfig {
-        faults: FaultConfig {
-            schedule: vec![ScheduledFault {
-                at: 2,
-                fault: FaultKind::Lamp,
-            }],
-            ..FaultConfig::default()
-        },
-        ..SimConfig::default()
-    };
+    let cfg = scheduled(2, FaultKind::Lamp);
     let mut d = simulated(cfg);
     prepare(&mut d).await.unwrap();
     d.move_to(Pose {
@@ -240,16 +222,7 @@ async fn a_lamp_failure_is_reported_and_the_lamp_state_says_fault() {
 
 #[tokio::test(start_paused = true)]
 async fn a_saturated_scan_carries_the_flag() {
-    let cfg = SimConfig {
-        faults: FaultConfig {
-            schedule: vec![ScheduledFault {
-                at: 1,
-                fault: FaultKind::Saturation,
-            }],
-            ..FaultConfig::default()
-        },
-        ..SimConfig::default()
-    };
+    let cfg = scheduled(1, FaultKind::Saturation);
     let mut d = simulated(cfg);
     prepare(&mut d).await.unwrap();
     d.move_to(Pose {

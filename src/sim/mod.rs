@@ -452,7 +452,9 @@ impl Simulator {
 
     fn execute(&mut self, now: f64, req: &Request) -> Outcome {
         let words: Vec<&str> = req.words.split_whitespace().collect();
-        let result = if req.device == 1 {
+        let result = if let Some(r) = self.shared_command(req, &words) {
+            r
+        } else if req.device == 1 {
             self.goniometer_command(now, req, &words)
         } else {
             self.spectrometer_command(now, req, &words)
@@ -489,12 +491,52 @@ impl Simulator {
         Ok(lines)
     }
 
-    fn comm_setting(&mut self, req: &Request, words: &[&str]) -> Option<Result<Vec<DeviceMessage>, Rejection>> {
+    /// Commands both devices understand: identity, help, warnings, serial-interface settings.
+    fn shared_command(&mut self, req: &Request, words: &[&str]) -> Option<Result<Vec<DeviceMessage>, Rejection>> {
         let slot = dev_index(req.device);
+        let known = matches!(
+            words,
+            ["get", "id"]
+                | ["help"]
+                | ["get", "warnings"]
+                | ["clear", "warnings"]
+                | ["get", "comm.alert" | "comm.checksum"]
+                | ["set", "comm.alert" | "comm.checksum", _]
+        );
+        if !known {
+            return None;
+        }
+        if req.axis != 0 {
+            return Some(Err(Rejection::BadAxis));
+        }
         let r = match words {
+            ["get", "id"] => {
+                let id = &self.cfg.identity;
+                let text = format!("{} {} {}", id.model, id.version, id.serial);
+                self.ok(req, text)
+            }
+            ["help"] => self.help(req),
+            ["get", "warnings"] => {
+                let flags = if req.device == 1 {
+                    self.gonio_flags()
+                } else {
+                    self.spectro_flags()
+                };
+                let codes: Vec<&str> = flags.iter().map(|w| w.code()).collect();
+                self.ok(
+                    req,
+                    format!("{} {}", codes.len(), codes.join(" ")).trim_end().to_string(),
+                )
+            }
+            ["clear", "warnings"] => {
+                if req.device == 1 {
+                    self.gonio_latched.clear();
+                }
+                self.ok(req, "0")
+            }
             ["get", "comm.alert"] => self.ok(req, u8::from(self.alerts_on[slot]).to_string()),
-            ["get", "comm.checksum"] => self.ok(req, u8::from(self.checksum_required[slot]).to_string()),
-            ["set", name @ ("comm.alert" | "comm.checksum"), v] => match *v {
+            ["get", _] => self.ok(req, u8::from(self.checksum_required[slot]).to_string()),
+            ["set", name, v] => match *v {
                 "0" | "1" => {
                     let on = *v == "1";
                     if *name == "comm.alert" {
@@ -516,16 +558,7 @@ impl Simulator {
             return Err(Rejection::BadAxis);
         }
         let whole = req.axis == 0;
-        if let Some(r) = self.comm_setting(req, words) {
-            return if whole { r } else { Err(Rejection::BadAxis) };
-        }
         match words {
-            ["get", "id"] => {
-                let id = &self.cfg.identity;
-                let text = format!("{} {} {}", id.model, id.version, id.serial);
-                self.ok(req, text)
-            }
-            ["help"] => self.help(req),
             ["home"] => {
                 if !whole {
                     return Err(Rejection::BadAxis);
@@ -603,18 +636,6 @@ impl Simulator {
                     self.gonio.errors[usize::from(req.axis - 1)]
                 };
                 self.ok(req, format!("{e:04X}"))
-            }
-            ["get", "warnings"] => {
-                let f = self.gonio_flags();
-                let codes: Vec<&str> = f.iter().map(|w| w.code()).collect();
-                self.ok(
-                    req,
-                    format!("{} {}", codes.len(), codes.join(" ")).trim_end().to_string(),
-                )
-            }
-            ["clear", "warnings"] => {
-                self.gonio_latched.clear();
-                self.ok(req, "0")
             }
             ["holder", slot] => {
                 let slot = match *slot {
@@ -721,16 +742,7 @@ impl Simulator {
         if req.axis != 0 {
             return Err(Rejection::BadAxis);
         }
-        if let Some(r) = self.comm_setting(req, words) {
-            return r;
-        }
         match words {
-            ["get", "id"] => {
-                let id = &self.cfg.identity;
-                let text = format!("{} {} {}", id.model, id.version, id.serial);
-                self.ok(req, text)
-            }
-            ["help"] => self.help(req),
             ["get", "status"] => self.ok(
                 req,
                 if self.running_scan.is_some() {
@@ -739,15 +751,6 @@ impl Simulator {
                     "READY"
                 },
             ),
-            ["get", "warnings"] => {
-                let f = self.spectro_flags();
-                let codes: Vec<&str> = f.iter().map(|w| w.code()).collect();
-                self.ok(
-                    req,
-                    format!("{} {}", codes.len(), codes.join(" ")).trim_end().to_string(),
-                )
-            }
-            ["clear", "warnings"] => self.ok(req, "0"),
             ["lamp", "on"] => {
                 match self.lamp {
                     Lamp::Fault => return Err(Rejection::Fault),
