@@ -35,7 +35,7 @@ pub async fn prepare<T: Transport>(d: &mut Driver<T>) -> Result<(), DriverError>
 /// The poses of a scripted sequence: incidences × signed views, skipping occluded ones.
 pub fn poses(n: usize) -> Vec<Pose> {
     let mut out = Vec::new();
-    let incs = [15.0, 30.0, 45.0, 60.0];
+    let incs = [15.0, 30.0, 45.0, 60.0, 75.0];
     'outer: for rot in [0.0, 45.0, 90.0] {
         for inc in incs {
             // One side of the source only, so no move has to pass it.

@@ -240,7 +240,7 @@ async fn a_saturated_scan_carries_the_flag() {
 
 #[tokio::test(start_paused = true)]
 async fn wire_faults_at_high_rates_change_nothing_that_is_measured() {
-    let n = 120;
+    let n = 150;
     let clean = {
         let mut d = simulated(SimConfig {
             seed: 42,
@@ -289,4 +289,25 @@ async fn device_resets_are_detected_re_homed_and_the_sequence_completes() {
     assert_eq!(scans.len(), ps.len());
     let p = d.positions().await.unwrap();
     assert!((p.inc - ps[ps.len() - 1].inc).abs() < 0.05);
+}
+
+#[tokio::test(start_paused = true)]
+async fn stop_interrupts_a_move_where_it_is() {
+    let mut d = simulated(SimConfig::default());
+    d.home().await.unwrap();
+    let id = d
+        .start_move(Pose {
+            inc: 80.0,
+            rcv: 80.0,
+            tilt: 0.0,
+            rot: 180.0,
+        })
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    d.stop().await.unwrap();
+    assert!(matches!(d.wait_motion(id).await, Err(DriverError::Interrupted { .. })));
+    let p = d.positions().await.unwrap();
+    assert!(p.inc > 1.0 && p.inc < 79.0, "{p:?}");
+    assert_eq!(d.status(0).await.unwrap(), AxisState::Ready);
 }

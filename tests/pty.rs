@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use gonio::driver::Driver;
+use gonio::driver::{Driver, DriverConfig};
 use gonio::protocol::command::Pose;
 use gonio::sim::{SimConfig, Simulator};
 use gonio::transport::serial;
@@ -30,7 +30,12 @@ fn serve_on_pty() -> std::path::PathBuf {
 async fn driver_homes_moves_and_scans_over_a_pseudo_terminal() {
     let path = serve_on_pty();
     let port = serial::open(path.to_str().unwrap(), serial::DEFAULT_BAUD).unwrap();
-    let mut d = Driver::new(port);
+    // The simulator's clock is virtual but this host's is real: poll the warm-up briskly.
+    let cfg = DriverConfig {
+        lamp_poll: Duration::from_millis(20),
+        ..DriverConfig::default()
+    };
+    let mut d = Driver::with_config(port, cfg);
     assert_eq!(d.identify(1).await.unwrap().model, "GSP-SIM");
     d.home().await.unwrap();
     d.lamp(true).await.unwrap();

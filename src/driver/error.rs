@@ -44,6 +44,12 @@ pub enum DriverError {
         /// The axis (1–4) that tripped, 0 if unknown.
         axis: u8,
     },
+    /// A motion was stopped (`stop`) before it reached its target.
+    #[error("`{command}`: interrupted by stop before reaching its target")]
+    Interrupted {
+        /// The motion command.
+        command: String,
+    },
     /// The lamp reports a failure.
     #[error("`{command}`: lamp failure (FL): replace or restart the lamp")]
     LampFault {

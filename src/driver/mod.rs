@@ -456,6 +456,9 @@ impl<T: Transport> Driver<T> {
                 .unwrap_or(0);
             return Err(DriverError::LimitHit { command: what, axis });
         }
+        if alert.warning == Some(Warning::NI) {
+            return Err(DriverError::Interrupted { command: what });
+        }
         Ok(())
     }
 

@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::protocol::DeviceMessage;
+use crate::protocol::command::{GONIO, HolderSlot};
 use crate::transport::mock::Script;
 
 fn cmd(device: u8, axis: u8, id: u8, words: &str) -> String {
@@ -342,4 +343,54 @@ async fn a_closed_transport_is_reported_as_such() {
     let mut d = Driver::new(host);
     let e = d.identify(1).await.unwrap_err();
     assert!(e.is_link_lost(), "{e}");
+}
+
+#[tokio::test(start_paused = true)]
+async fn shutter_holder_exposure_wavelengths_and_stop_say_what_the_protocol_says() {
+    let (t, h) = Script::new()
+        .expect(cmd(2, 0, 1, "shutter close"))
+        .send(reply(2, 0, 1, true, false, None, "0"))
+        .expect(cmd(1, 0, 2, "holder white"))
+        .send(reply(1, 0, 2, true, false, None, "0"))
+        .expect(cmd(2, 0, 3, "set int 250"))
+        .send(reply(2, 0, 3, true, false, None, "0"))
+        .expect(cmd(2, 0, 4, "set avg 4"))
+        .send(reply(2, 0, 4, true, false, None, "0"))
+        .expect(cmd(2, 0, 5, "set range 1"))
+        .send(reply(2, 0, 5, true, false, None, "0"))
+        .expect(cmd(2, 0, 6, "get wl"))
+        .send(reply(2, 0, 6, true, false, None, "380 10 41"))
+        .expect(cmd(1, 0, 7, "get maxspeed"))
+        .send(reply(1, 0, 7, false, false, None, "BADAXIS"))
+        .expect(cmd(1, 0, 8, "move geom 30000 10000 0 0"))
+        .send(reply(1, 0, 8, true, true, None, "0"))
+        .expect(cmd(1, 0, 9, "stop"))
+        .send(reply(1, 0, 9, true, false, Some(Warning::NI), "0"))
+        .send(alert(1, 0, Some(Warning::NI), "08"))
+        .build();
+    let mut d = Driver::new(t);
+    d.shutter(false).await.unwrap();
+    d.holder(HolderSlot::White).await.unwrap();
+    d.set_exposure(250, 4, 1).await.unwrap();
+    assert_eq!(d.wavelengths().await.unwrap().all().len(), 41);
+    assert!(matches!(
+        d.get(GONIO, 0, "maxspeed").await,
+        Err(DriverError::Rejected {
+            reason: Rejection::BadAxis,
+            ..
+        })
+    ));
+    let id = d
+        .start_move(Pose {
+            inc: 30.0,
+            rcv: 10.0,
+            tilt: 0.0,
+            rot: 0.0,
+        })
+        .await
+        .unwrap();
+    d.stop().await.unwrap();
+    let e = d.wait_motion(id).await.unwrap_err();
+    assert!(matches!(e, DriverError::Interrupted { .. }), "{e}");
+    h.finish().unwrap();
 }
