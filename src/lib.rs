@@ -9,6 +9,7 @@
 
 pub mod brdf;
 pub mod cli;
+pub mod color;
 pub mod config;
 pub mod driver;
 pub mod protocol;

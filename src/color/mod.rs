@@ -1,0 +1,198 @@
+//! Colorimetry: tristimulus values by CIE 15 summation, and CIELAB.
+//!
+//! Layer 1: pure arithmetic on the spectrometer's grid (380–780 nm every
+//! 10 nm) with the CIE tables of `data/cie/` embedded at build time. Plain
+//! 10 nm summation with k = 100 / Σ S ȳ Δλ, so a perfect white has Y = 100.
+//! β above 1 gives Y above 100 and L* above 100: reported, never clamped.
+
+mod tables;
+
+use serde::{Deserialize, Serialize};
+
+/// Spectrometer grid: first wavelength, step and count.
+pub const GRID: (f64, f64, usize) = (380.0, 10.0, 41);
+
+/// CIE illuminants available for tristimulus weighting.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Illuminant {
+    /// Average daylight, 6504 K.
+    D65,
+    /// Incandescent (tungsten), 2856 K.
+    A,
+}
+
+/// CIE standard observers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Observer {
+    /// CIE 1931 2°.
+    #[serde(rename = "2")]
+    Deg2,
+    /// CIE 1964 10°.
+    #[serde(rename = "10")]
+    Deg10,
+}
+
+/// Which illuminant and observer the colour values use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Colorimetry {
+    /// Illuminant.
+    pub illuminant: Illuminant,
+    /// Observer.
+    pub observer: Observer,
+}
+
+impl Default for Colorimetry {
+    /// D65 and the CIE 1964 10° observer.
+    fn default() -> Self {
+        Colorimetry {
+            illuminant: Illuminant::D65,
+            observer: Observer::Deg10,
+        }
+    }
+}
+
+impl std::fmt::Display for Colorimetry {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let i = match self.illuminant {
+            Illuminant::D65 => "D65",
+            Illuminant::A => "A",
+        };
+        let o = match self.observer {
+            Observer::Deg2 => "2°",
+            Observer::Deg10 => "10°",
+        };
+        write!(f, "{i}/{o}")
+    }
+}
+
+/// Tristimulus values (Y = 100 for the perfect white).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Xyz {
+    /// X
+    pub x: f64,
+    /// Y
+    pub y: f64,
+    /// Z
+    pub z: f64,
+}
+
+/// CIELAB coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Lab {
+    /// L*
+    pub l: f64,
+    /// a*
+    pub a: f64,
+    /// b*
+    pub b: f64,
+}
+
+/// Summation weights S(λ)·x̄(λ)·k etc. on the spectrometer grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Weights {
+    wx: Vec<f64>,
+    wy: Vec<f64>,
+    wz: Vec<f64>,
+    /// The perfect white's tristimulus values.
+    pub white: Xyz,
+}
+
+impl Weights {
+    /// The weights of `c` on the 380–780 nm, 10 nm grid.
+    pub fn new(c: Colorimetry) -> Weights {
+        let t = tables::get(c);
+        let (first, step, n) = GRID;
+        let at = |nm: f64| {
+            t.iter()
+                .find(|r| (r[0] - nm).abs() < 1e-9)
+                .copied()
+                .unwrap_or([nm, 0.0, 0.0, 0.0, 0.0])
+        };
+        let rows: Vec<[f64; 5]> = (0..n).map(|i| at(first + step * i as f64)).collect();
+        let k = 100.0 / rows.iter().map(|r| r[1] * r[3]).sum::<f64>();
+        let wx: Vec<f64> = rows.iter().map(|r| k * r[1] * r[2]).collect();
+        let wy: Vec<f64> = rows.iter().map(|r| k * r[1] * r[3]).collect();
+        let wz: Vec<f64> = rows.iter().map(|r| k * r[1] * r[4]).collect();
+        let white = Xyz {
+            x: wx.iter().sum(),
+            y: wy.iter().sum(),
+            z: wz.iter().sum(),
+        };
+        Weights { wx, wy, wz, white }
+    }
+
+    /// XYZ of a radiance-factor spectrum on the grid (41 values).
+    pub fn xyz(&self, beta: &[f64]) -> Xyz {
+        let dot = |w: &[f64]| w.iter().zip(beta).map(|(a, b)| a * b).sum::<f64>();
+        Xyz {
+            x: dot(&self.wx),
+            y: dot(&self.wy),
+            z: dot(&self.wz),
+        }
+    }
+
+    /// CIELAB of `xyz` relative to this white.
+    pub fn lab(&self, xyz: Xyz) -> Lab {
+        let f = |t: f64| {
+            let d: f64 = 6.0 / 29.0;
+            if t > d.powi(3) {
+                t.cbrt()
+            } else {
+                t / (3.0 * d * d) + 4.0 / 29.0
+            }
+        };
+        let (fx, fy, fz) = (
+            f(xyz.x / self.white.x),
+            f(xyz.y / self.white.y),
+            f(xyz.z / self.white.z),
+        );
+        Lab {
+            l: 116.0 * fy - 16.0,
+            a: 500.0 * (fx - fy),
+            b: 200.0 * (fy - fz),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: Xyz, b: [f64; 3]) {
+        let d = [(a.x - b[0]).abs(), (a.y - b[1]).abs(), (a.z - b[2]).abs()];
+        assert!(d.iter().all(|v| *v < 0.1), "{a:?} vs {b:?}");
+    }
+
+    #[test]
+    fn flat_and_ramp_spectra_match_the_cie_reference_values() {
+        let d65_10 = Weights::new(Colorimetry::default());
+        close(d65_10.xyz(&[1.0; 41]), [94.8250, 100.0, 107.3807]);
+        close(d65_10.xyz(&[0.18; 41]), [17.0685, 18.0, 19.3285]);
+        let ramp: Vec<f64> = (0..41).map(|i| 0.2 + 0.6 * i as f64 / 40.0).collect();
+        close(d65_10.xyz(&ramp), [45.0470, 45.6664, 33.1478]);
+        let d65_2 = Weights::new(Colorimetry {
+            illuminant: Illuminant::D65,
+            observer: Observer::Deg2,
+        });
+        close(d65_2.xyz(&[1.0; 41]), [95.0174, 100.0, 108.8128]);
+    }
+
+    #[test]
+    fn bright_specular_values_are_reported_not_clamped() {
+        let w = Weights::new(Colorimetry::default());
+        let lab = w.lab(w.xyz(&[3.0; 41]));
+        assert!((lab.l - 151.30).abs() < 0.01, "{lab:?}");
+        assert!(lab.a.abs() < 1e-9 && lab.b.abs() < 1e-9);
+    }
+
+    #[test]
+    fn illuminant_a_white_is_warm() {
+        let w = Weights::new(Colorimetry {
+            illuminant: Illuminant::A,
+            observer: Observer::Deg10,
+        });
+        assert!((w.white.y - 100.0).abs() < 1e-9);
+        assert!(w.white.x > w.white.z * 2.0, "{:?}", w.white);
+    }
+}
