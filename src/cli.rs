@@ -16,6 +16,7 @@ use crate::driver::{Driver, DriverError};
 use crate::protocol::command::{GONIO, HolderSlot, Pose, SPECTRO};
 use crate::protocol::transcript::Transcript;
 use crate::sim::{SimConfig, Simulator};
+use crate::sweep::plan::SweepConfig;
 use crate::transport::tap::{MemoryRecorder, Tap};
 use crate::transport::{BoxedTransport, TransportError, serial, tcp};
 
@@ -35,6 +36,8 @@ pub enum Command {
     Demo(DemoArgs),
     /// Serve the simulated instrument on a pseudo-terminal, TCP or standard input/output.
     Sim(SimArgs),
+    /// Check a sweep plan and show what it would measure, in which order, and how long it takes.
+    Plan(PlanArgs),
     /// List the serial ports of this machine.
     Ports,
     /// Ask an instrument who it is and what state it is in.
@@ -53,6 +56,14 @@ pub struct DemoArgs {
     /// Also write every byte exchanged to this file, in transcript form.
     #[arg(long)]
     pub transcript: Option<PathBuf>,
+}
+
+/// Options of `gonio plan`.
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// Sweep plan (TOML); defaults to the built-in plan (`config/sweep.toml`).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
 }
 
 /// Options of `gonio sim`.
@@ -140,6 +151,64 @@ fn sim_config(path: Option<&Path>, seed: Option<u64>) -> Result<SimConfig> {
     Ok(cfg)
 }
 
+fn sweep_config(path: Option<&Path>) -> Result<SweepConfig> {
+    Ok(match path {
+        Some(p) => config::load::<SweepConfig>(p)?,
+        None => SweepConfig::default(),
+    })
+}
+
+fn hms(s: f64) -> String {
+    let s = s.round() as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
+
+fn print_plan(cfg: &SweepConfig) -> Result<()> {
+    let plan = cfg.plan().map_err(|e| UsageError(format!("sweep plan: {e}")))?;
+    println!("sample       {} — {}", cfg.sample.name, cfg.sample.description);
+    println!("incidences   {:?}°", plan.incidences);
+    for o in &plan.orientations {
+        println!("ψ = {o:>5.1}°   {} points", plan.count_at(*o));
+    }
+    println!("total        {} points", plan.steps.len());
+    let per_o = plan.skipped.len() / plan.orientations.len().max(1);
+    let list: Vec<String> = plan
+        .skipped
+        .iter()
+        .take(per_o)
+        .map(|s| format!("{}/{}", s.point.inc, s.point.rcv))
+        .collect();
+    println!(
+        "skipped      {} occluded (within {}° of the source), per orientation θi/θv: {}",
+        plan.skipped.len(),
+        cfg.geometry.occlusion_min_deg + cfg.geometry.occlusion_margin_deg,
+        list.join(" ")
+    );
+    let detours = plan.steps.iter().filter(|s| !s.via.is_empty()).count();
+    println!(
+        "order        orientations outermost, incidences ascending, views serpentine; {detours} moves go round the source (tilt {}°)",
+        cfg.geometry.detour_tilt_deg
+    );
+    let first: Vec<String> = plan
+        .steps
+        .iter()
+        .take(4)
+        .map(|s| format!("({}, {}, ψ {})", s.point.inc, s.point.rcv, s.point.orientation))
+        .collect();
+    println!("first        {} …", first.join(" → "));
+    println!(
+        "motion       {} (naive order, views always ascending: {}; saves {:.0} %)",
+        hms(plan.motion_s),
+        hms(plan.naive_motion_s),
+        100.0 * (1.0 - plan.motion_s / plan.naive_motion_s)
+    );
+    println!(
+        "estimate     {} of instrument time, with exposures and references, after the warm-up",
+        hms(plan.total_s)
+    );
+    Ok(())
+}
+
 /// A runtime whose clock is virtual (paused: it jumps to the next timer when idle) or real.
 fn runtime(virtual_clock: bool) -> Result<tokio::runtime::Runtime> {
     let mut b = tokio::runtime::Builder::new_current_thread();
@@ -168,6 +237,10 @@ pub fn run(cli: Cli) -> Result<()> {
                 )));
             }
             runtime(!args.realtime)?.block_on(serve_sim(cfg, &args))
+        }
+        Command::Plan(args) => {
+            let cfg = sweep_config(args.config.as_deref())?;
+            print_plan(&cfg)
         }
         Command::Ports => {
             let ports = serial::list()?;

@@ -98,6 +98,13 @@ mod tests {
     }
 
     #[test]
+    fn the_shipped_sweep_plan_parses_and_equals_the_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/sweep.toml");
+        let cfg: crate::sweep::plan::SweepConfig = load(&path).unwrap();
+        assert_eq!(cfg, crate::sweep::plan::SweepConfig::default());
+    }
+
+    #[test]
     fn the_shipped_simulator_config_parses_and_equals_the_defaults() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/sim.toml");
         let cfg: SimConfig = load(&path).unwrap();

@@ -14,5 +14,6 @@ pub mod config;
 pub mod driver;
 pub mod protocol;
 pub mod sim;
+pub mod sweep;
 pub mod transport;
 pub mod units;

@@ -71,6 +71,51 @@ impl Vec3 {
     }
 }
 
+/// A normalised trapezoidal profile: distance `d` at top speed `v`, acceleration `a`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Trapezoid {
+    d: f64,
+    v: f64,
+    a: f64,
+    /// Duration, s.
+    pub t: f64,
+}
+
+impl Trapezoid {
+    /// The profile covering `d` degrees (≥ 0).
+    pub fn new(d: f64, v: f64, a: f64) -> Self {
+        if d <= 0.0 {
+            return Trapezoid { d: 0.0, v, a, t: 0.0 };
+        }
+        let vp = v.min((d * a).sqrt());
+        Trapezoid {
+            d,
+            v: vp,
+            a,
+            t: d / vp + vp / a,
+        }
+    }
+
+    /// Fraction of the distance covered after `t` seconds.
+    pub fn fraction(&self, t: f64) -> f64 {
+        if self.d == 0.0 || t >= self.t {
+            return 1.0;
+        }
+        if t <= 0.0 {
+            return 0.0;
+        }
+        let ta = self.v / self.a;
+        let s = if t < ta {
+            0.5 * self.a * t * t
+        } else if t < self.t - ta {
+            0.5 * self.a * ta * ta + self.v * (t - ta)
+        } else {
+            self.d - 0.5 * self.a * (self.t - t).powi(2)
+        };
+        (s / self.d).clamp(0.0, 1.0)
+    }
+}
+
 /// Directions to source and detector in the lab frame for incidence `inc`,
 /// signed viewing angle `rcv` and receiver tilt `tilt` (degrees).
 pub fn lab_directions(inc: f64, rcv: f64, tilt: f64) -> (Vec3, Vec3) {
@@ -119,9 +164,34 @@ pub fn phase_angle(inc: f64, rcv: f64, tilt: f64) -> f64 {
     l.dot(v).clamp(-1.0, 1.0).acos().to_degrees()
 }
 
+/// Smallest source–detector separation (degrees) along the straight path in
+/// angle space from pose `from` to pose `to` (inc, rcv, tilt, rot), sampled
+/// finely enough (0.25 % steps) to catch any crossing of the source.
+pub fn closest_approach(from: &[f64; 4], to: &[f64; 4]) -> f64 {
+    let steps = 400;
+    (0..=steps)
+        .map(|k| {
+            let f = f64::from(k) / f64::from(steps);
+            let p = |i: usize| from[i] + (to[i] - from[i]) * f;
+            phase_angle(p(0), p(1), p(2))
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn trapezoid_takes_the_textbook_time() {
+        // 30° at 20°/s, 40°/s²: 0.5 s ramps, 1.5 s total cruise+ramp = 30/20 + 20/40.
+        let p = Trapezoid::new(30.0, 20.0, 40.0);
+        assert!((p.t - 2.0).abs() < 1e-12);
+        assert!((p.fraction(1.0) - 0.5).abs() < 1e-12);
+        // 4°: triangular, 2·sqrt(4/40).
+        let p = Trapezoid::new(4.0, 20.0, 40.0);
+        assert!((p.t - 2.0 * (0.1f64).sqrt()).abs() < 1e-12);
+    }
 
     fn close(a: f64, b: f64) -> bool {
         (a - b).abs() < 1e-9

@@ -69,3 +69,64 @@ proptest! {
         prop_assert_eq!(DeviceMessage::decode(&lines[0]).unwrap(), m);
     }
 }
+
+mod plan {
+    use std::collections::BTreeSet;
+
+    use gonio::sweep::plan::{ANGLE_EPS, AngleSet, HOME, PlanError, SweepConfig};
+    use gonio::units::{closest_approach, phase_angle};
+    use proptest::prelude::*;
+
+    fn grid(lo: i32, hi: i32, max: usize) -> impl Strategy<Value = Vec<f64>> {
+        prop::collection::btree_set(lo..=hi, 1..max).prop_map(|s| s.into_iter().map(f64::from).collect())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn planned_points_are_in_limits_clear_of_the_source_and_exactly_the_grid(
+            incs in grid(0, 85, 6), views in grid(-85, 85, 30), orients in grid(0, 359, 4), margin in 0.0f64..3.0,
+        ) {
+            let mut c = SweepConfig::default();
+            c.geometry.incidence_deg = AngleSet::List(incs.clone());
+            c.geometry.view_deg = AngleSet::List(views.clone());
+            c.geometry.orientation_deg = AngleSet::List(orients.clone());
+            c.geometry.occlusion_margin_deg = margin;
+            c.geometry.detour_tilt_deg = 5.0 + margin + 2.0;
+            let clear = 5.0 + margin;
+            let plan = match c.plan() {
+                Ok(p) => p,
+                Err(PlanError::AllOccluded(n)) => {
+                    prop_assert_eq!(n, incs.len() * views.len() * orients.len());
+                    return Ok(());
+                }
+                Err(e) => return Err(TestCaseError::fail(e.to_string())),
+            };
+            prop_assert_eq!(plan.steps.len() + plan.skipped.len(), incs.len() * views.len() * orients.len());
+            let mut at = HOME;
+            let mut seen = BTreeSet::new();
+            for s in &plan.steps {
+                let p = s.point;
+                prop_assert!((0.0..=85.0).contains(&p.inc) && (-85.0..=85.0).contains(&p.rcv));
+                prop_assert!(phase_angle(p.inc, p.rcv, 0.0) >= clear - ANGLE_EPS);
+                for w in s.via.iter().chain(std::iter::once(&p.pose())) {
+                    prop_assert!(closest_approach(&at, w) >= clear - ANGLE_EPS);
+                    at = *w;
+                }
+                prop_assert!(seen.insert(p.key()), "measured twice: {:?}", p);
+            }
+            let mut expected = BTreeSet::new();
+            for &orientation in &orients {
+                for &inc in &incs {
+                    for &rcv in &views {
+                        if phase_angle(inc, rcv, 0.0) >= clear - ANGLE_EPS {
+                            expected.insert(gonio::sweep::plan::Point { orientation, inc, rcv }.key());
+                        }
+                    }
+                }
+            }
+            prop_assert_eq!(seen, expected);
+            prop_assert!(plan.motion_s <= plan.naive_motion_s + 1e-9);
+        }
+    }
+}

@@ -11,7 +11,8 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::config::MotionConfig;
 use crate::protocol::command::{AxisState, ErrorWord};
-use crate::units::phase_angle;
+pub use crate::units::Trapezoid;
+use crate::units::{closest_approach, phase_angle};
 
 /// Axis indices (0-based) and their wire numbers (1-based).
 pub const INC: usize = 0;
@@ -32,51 +33,6 @@ pub const TRAVEL: [(f64, f64); 4] = [
     (-60.0, 60.0),
     (f64::NEG_INFINITY, f64::INFINITY),
 ];
-
-/// A normalised trapezoidal profile: distance `d` at top speed `v`, acceleration `a`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Trapezoid {
-    d: f64,
-    v: f64,
-    a: f64,
-    /// Duration, s.
-    pub t: f64,
-}
-
-impl Trapezoid {
-    /// The profile covering `d` degrees (≥ 0).
-    pub fn new(d: f64, v: f64, a: f64) -> Self {
-        if d <= 0.0 {
-            return Trapezoid { d: 0.0, v, a, t: 0.0 };
-        }
-        let vp = v.min((d * a).sqrt());
-        Trapezoid {
-            d,
-            v: vp,
-            a,
-            t: d / vp + vp / a,
-        }
-    }
-
-    /// Fraction of the distance covered after `t` seconds.
-    pub fn fraction(&self, t: f64) -> f64 {
-        if self.d == 0.0 || t >= self.t {
-            return 1.0;
-        }
-        if t <= 0.0 {
-            return 0.0;
-        }
-        let ta = self.v / self.a;
-        let s = if t < ta {
-            0.5 * self.a * t * t
-        } else if t < self.t - ta {
-            0.5 * self.a * ta * ta + self.v * (t - ta)
-        } else {
-            self.d - 0.5 * self.a * (self.t - t).powi(2)
-        };
-        (s / self.d).clamp(0.0, 1.0)
-    }
-}
 
 /// What the running job is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -323,18 +279,6 @@ impl Goniometer {
         Ok(())
     }
 
-    /// Smallest source–detector separation along the straight path `from → to`.
-    pub fn closest_approach(from: &[f64; 4], to: &[f64; 4]) -> f64 {
-        let steps = 400;
-        (0..=steps)
-            .map(|k| {
-                let f = f64::from(k) / f64::from(steps);
-                let p = |i: usize| from[i] + (to[i] - from[i]) * f;
-                phase_angle(p(INC), p(RCV), p(TILT))
-            })
-            .fold(f64::INFINITY, f64::min)
-    }
-
     /// Starts a move of the axes to `target` (others stay); `kind` is what to report.
     pub fn move_to(&mut self, kind: JobKind, now: f64, target: [f64; 4]) -> Result<f64, MoveError> {
         if self.busy() {
@@ -345,9 +289,9 @@ impl Goniometer {
         }
         self.check_target(&target)?;
         let from = self.positions(now);
-        if phase_angle(target[INC], target[RCV], target[TILT]) < self.occlusion_min
-            || Self::closest_approach(&from, &target) < self.occlusion_min
-        {
+        // A micro-degree of slack: exactly g_min apart is allowed, whatever the trigonometry rounds to.
+        let clear = self.occlusion_min - 1e-6;
+        if phase_angle(target[INC], target[RCV], target[TILT]) < clear || closest_approach(&from, &target) < clear {
             return Err(MoveError::Occluded);
         }
         for i in 0..4 {
@@ -435,17 +379,6 @@ mod tests {
         let t = g.home(0.0).unwrap();
         assert_eq!(g.poll(t), Some(JobEnd::Done(JobKind::Home)));
         g
-    }
-
-    #[test]
-    fn trapezoid_takes_the_textbook_time() {
-        // 30° at 20°/s, 40°/s²: 0.5 s ramps, 1.5 s total cruise+ramp = 30/20 + 20/40.
-        let p = Trapezoid::new(30.0, 20.0, 40.0);
-        assert!((p.t - 2.0).abs() < 1e-12);
-        assert!((p.fraction(1.0) - 0.5).abs() < 1e-12);
-        // 4°: triangular, 2·sqrt(4/40).
-        let p = Trapezoid::new(4.0, 20.0, 40.0);
-        assert!((p.t - 2.0 * (0.1f64).sqrt()).abs() < 1e-12);
     }
 
     #[test]

@@ -1,0 +1,7 @@
+//! Automated sweeps: the plan (pure), the events a sweep emits, and the runner.
+//!
+//! `plan` is layer 1 (pure: what to measure, in which order, how long it
+//! takes); the runner is layer 4 and emits events into a sink, knowing
+//! nothing of files or terminals.
+
+pub mod plan;
