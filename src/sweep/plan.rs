@@ -36,7 +36,7 @@ impl AngleSet {
         match self {
             AngleSet::List(v) => Ok(v.clone()),
             AngleSet::Range { start, stop, step } => {
-                if !(*step > 0.0) || !step.is_finite() {
+                if !step.is_finite() || *step <= 0.0 || step.is_nan() {
                     return Err(PlanError::Invalid {
                         key,
                         reason: format!("step must be a positive number, not {step}"),
