@@ -13,6 +13,7 @@ pub mod color;
 pub mod config;
 pub mod driver;
 pub mod protocol;
+pub mod session;
 pub mod sim;
 pub mod sweep;
 pub mod transport;

@@ -27,16 +27,22 @@ fn spawn_first_line(args: &[&str]) -> (Child, String) {
 }
 
 #[test]
-fn demo_runs_a_session_on_the_simulator_and_writes_its_transcript() {
+fn demo_sweeps_the_default_plan_into_a_session_on_the_simulator() {
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("demo.log");
-    let out = gonio().args(["demo", "--transcript"]).arg(&path).output().unwrap();
+    let session = dir.path().join("demo");
+    let out = gonio().args(["demo", "--out"]).arg(&session).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
-    assert!(text.contains("no instrument attached"), "{text}");
-    assert!(text.contains("sample/white at 550 nm"), "{text}");
-    let t = Transcript::parse(&std::fs::read_to_string(&path).unwrap()).unwrap();
-    assert!(t.entries.len() > 100);
+    assert!(text.contains("measured 1146 points"), "{text}");
+    let rows = std::fs::read_to_string(session.join("measurements.csv")).unwrap();
+    assert_eq!(rows.lines().filter(|l| !l.starts_with('#')).count(), 1 + 1146);
+    let manifest = std::fs::read_to_string(session.join("manifest.toml")).unwrap();
+    assert!(
+        manifest.contains("status = \"complete\"") && manifest.contains("GSP-SIM 1.0.0 SN0001"),
+        "{manifest}"
+    );
+    let t = Transcript::parse(&std::fs::read_to_string(session.join("transcript.log")).unwrap()).unwrap();
+    assert!(t.entries.len() > 10_000 && t.entries.iter().all(|e| e.wall.is_some()));
 }
 
 #[test]
@@ -102,13 +108,13 @@ fn a_non_loopback_tcp_address_needs_allow_remote() {
 #[test]
 fn a_malformed_config_exits_2_naming_file_line_and_key() {
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("sim.toml");
-    std::fs::write(&path, "seed = 1\n[lamp]\nwarmup = 5\n").unwrap();
-    let out = gonio().args(["demo", "--config"]).arg(&path).output().unwrap();
+    let path = dir.path().join("sweep.toml");
+    std::fs::write(&path, "[sample]\nname = \"x\"\n[geometry]\nviews = [1.0]\n").unwrap();
+    let out = gonio().args(["plan", "--config"]).arg(&path).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains(&format!("{}:3:", path.display())) && err.contains("key `warmup`"),
+        err.contains(&format!("{}:4:", path.display())) && err.contains("key `views`"),
         "{err}"
     );
 }

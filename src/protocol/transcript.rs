@@ -36,7 +36,9 @@ impl Direction {
 /// One write of one side.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Entry {
-    /// Seconds since the start of the exchange.
+    /// Wall-clock time (RFC 3339, UTC), in session transcripts.
+    pub wall: Option<String>,
+    /// Seconds since the start of the exchange (the instrument's clock).
     pub t: f64,
     /// Who wrote it.
     pub dir: Direction,
@@ -112,7 +114,11 @@ pub fn unescape(text: &str) -> Result<Vec<u8>, String> {
 impl Entry {
     /// The entry as one transcript line (no newline).
     pub fn to_line(&self) -> String {
-        format!("{:>12.6} {} {}", self.t, self.dir.marker(), escape(&self.bytes))
+        let line = format!("{:>12.6} {} {}", self.t, self.dir.marker(), escape(&self.bytes));
+        match &self.wall {
+            Some(w) => format!("{w} {line}"),
+            None => line,
+        }
     }
 }
 
@@ -135,6 +141,11 @@ impl Transcript {
                 t.settings.push(s.strip_prefix(' ').unwrap_or(s).to_string());
                 continue;
             }
+            // An optional wall-clock time (`2026-…Z`) comes first in session transcripts.
+            let (wall, trimmed) = match trimmed.split_once(' ') {
+                Some((w, rest)) if w.ends_with('Z') && w.contains('T') => (Some(w.to_string()), rest.trim_start()),
+                _ => (None, trimmed),
+            };
             let (time, rest) = trimmed
                 .split_once(' ')
                 .ok_or_else(|| err("expected `<time> <dir> <bytes>`".into()))?;
@@ -148,7 +159,12 @@ impl Transcript {
             if bytes.is_empty() {
                 return Err(err("empty entry".into()));
             }
-            t.entries.push(Entry { t: t_s, dir, bytes });
+            t.entries.push(Entry {
+                wall,
+                t: t_s,
+                dir,
+                bytes,
+            });
         }
         Ok(t)
     }
@@ -192,11 +208,13 @@ mod tests {
             settings: vec!["seed = 3".into()],
             entries: vec![
                 Entry {
+                    wall: None,
                     t: 0.0,
                     dir: Direction::ToDevice,
                     bytes: b"/01 0 01 get id:1F\n".to_vec(),
                 },
                 Entry {
+                    wall: Some("2026-12-13T09:00:00.000001Z".into()),
                     t: 1.25,
                     dir: Direction::ToHost,
                     bytes: b"@01 0 01 OK".to_vec(),

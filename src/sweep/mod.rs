@@ -4,4 +4,7 @@
 //! takes); the runner is layer 4 and emits events into a sink, knowing
 //! nothing of files or terminals.
 
+pub mod event;
 pub mod plan;
+pub mod reduce;
+pub mod runner;

@@ -110,6 +110,7 @@ impl Recorder for MemoryRecorder {
         let t = self.start.elapsed().as_secs_f64();
         if let Ok(mut e) = self.entries.lock() {
             e.push(Entry {
+                wall: None,
                 t,
                 dir,
                 bytes: bytes.to_vec(),

@@ -6,18 +6,17 @@
 use std::io::Write as _;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
+mod sweep;
+
 use crate::config::{self, ConfigError};
 use crate::driver::{Driver, DriverError};
-use crate::protocol::command::{GONIO, HolderSlot, Pose, SPECTRO};
-use crate::protocol::transcript::Transcript;
+use crate::protocol::command::{GONIO, SPECTRO};
 use crate::sim::{SimConfig, Simulator};
 use crate::sweep::plan::SweepConfig;
-use crate::transport::tap::{MemoryRecorder, Tap};
 use crate::transport::{BoxedTransport, TransportError, serial, tcp};
 
 /// gonio: drive a goniospectrophotometer (or its simulator), sweep, replay and fit.
@@ -32,8 +31,10 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Run a short scripted session (home, warm up, dark, white, sample) on the built-in simulator.
-    Demo(DemoArgs),
+    /// Measure the default plan on the built-in simulator into a session, and summarise it.
+    Demo(sweep::DemoArgs),
+    /// Measure a sweep plan into a session directory (or resume one).
+    Sweep(sweep::SweepArgs),
     /// Serve the simulated instrument on a pseudo-terminal, TCP or standard input/output.
     Sim(SimArgs),
     /// Check a sweep plan and show what it would measure, in which order, and how long it takes.
@@ -42,20 +43,6 @@ pub enum Command {
     Ports,
     /// Ask an instrument who it is and what state it is in.
     Identify(LinkArgs),
-}
-
-/// Options of `gonio demo`.
-#[derive(Debug, Args)]
-pub struct DemoArgs {
-    /// Simulator settings (TOML); defaults to the built-in ones.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Seed of the simulator (overrides the config).
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Also write every byte exchanged to this file, in transcript form.
-    #[arg(long)]
-    pub transcript: Option<PathBuf>,
 }
 
 /// Options of `gonio plan`.
@@ -111,11 +98,20 @@ pub struct LinkArgs {
 
 /// The exit code for an error.
 pub fn exit_code(e: &anyhow::Error) -> u8 {
+    if let Some(i) = e.downcast_ref::<sweep::Interrupted>() {
+        return if i.device { 3 } else { 1 };
+    }
     if e.downcast_ref::<ConfigError>().is_some() || e.downcast_ref::<UsageError>().is_some() {
         2
+    } else if let Some(s) = e.downcast_ref::<crate::session::SessionError>() {
+        match s {
+            crate::session::SessionError::Io { .. } => 3,
+            _ => 2,
+        }
     } else if e.downcast_ref::<DriverError>().is_some()
         || e.downcast_ref::<TransportError>().is_some()
         || e.downcast_ref::<std::io::Error>().is_some()
+        || e.downcast_ref::<crate::sweep::event::SinkError>().is_some()
     {
         3
     } else {
@@ -222,10 +218,8 @@ fn runtime(virtual_clock: bool) -> Result<tokio::runtime::Runtime> {
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo(args) => {
-            let cfg = sim_config(args.config.as_deref(), args.seed)?;
-            runtime(true)?.block_on(demo(cfg, args.transcript))
-        }
+        Command::Demo(args) => sweep::run_demo(args),
+        Command::Sweep(args) => sweep::run_sweep(args),
         Command::Sim(args) => {
             let cfg = sim_config(args.config.as_deref(), args.seed)?;
             if let Some(addr) = args.tcp
@@ -321,105 +315,4 @@ async fn serve_sim(cfg: SimConfig, args: &SimArgs) -> Result<()> {
         out.flush()?;
     }
     Ok(())
-}
-
-async fn demo(cfg: SimConfig, transcript: Option<PathBuf>) -> Result<()> {
-    let seed = cfg.seed;
-    let (host, _task) = crate::sim::spawn_in_memory(cfg);
-    let rec = MemoryRecorder::new();
-    let mut d = Driver::new(Tap::new(host, rec.clone()));
-    let start = tokio::time::Instant::now();
-    let t = |start: tokio::time::Instant| start.elapsed().as_secs_f64();
-    let id = d.identify(GONIO).await?;
-    println!("gonio demo: no instrument attached; using the built-in simulator");
-    println!(
-        "instrument  {} {} {} (seed {seed}, virtual clock)",
-        id.model, id.version, id.serial
-    );
-    d.home().await?;
-    println!("{:>8.1} s  homed", t(start));
-    d.lamp(true).await?;
-    d.wait_lamp_ready(Duration::from_secs(3600)).await?;
-    println!("{:>8.1} s  lamp warm", t(start));
-    d.set_exposure(100, 4, 0).await?;
-    let nominal = Duration::from_millis(4 * 110);
-    let inc = 45.0;
-    d.move_to(Pose {
-        inc,
-        rcv: 0.0,
-        tilt: 0.0,
-        rot: 0.0,
-    })
-    .await?;
-    d.shutter(false).await?;
-    let dark = d.scan(nominal).await?;
-    d.shutter(true).await?;
-    println!("{:>8.1} s  dark    {:>6.0} counts mean", t(start), mean(&dark.counts));
-    let views = [-30.0, 0.0, 20.0, 45.0, 60.0];
-    let mut whites = Vec::new();
-    d.holder(HolderSlot::White).await?;
-    for rcv in views {
-        d.move_to(Pose {
-            inc,
-            rcv,
-            tilt: 0.0,
-            rot: 0.0,
-        })
-        .await?;
-        whites.push(d.scan(nominal).await?);
-    }
-    println!(
-        "{:>8.1} s  white   {:>6} counts peak at θv 0°",
-        t(start),
-        whites[1].counts.iter().max().unwrap_or(&0)
-    );
-    d.holder(HolderSlot::Sample).await?;
-    println!();
-    println!("sample/white at 550 nm, θi = {inc}°   (ψ = sample rotation to the warp)");
-    print!("{:>8}", "ψ \\ θv");
-    for rcv in views {
-        print!("{rcv:>8.0}°");
-    }
-    println!();
-    let ch = 17; // 550 nm
-    for rot in [0.0, 45.0, 90.0] {
-        print!("{:>7.0}°", rot);
-        for (k, rcv) in views.iter().enumerate() {
-            d.move_to(Pose {
-                inc,
-                rcv: *rcv,
-                tilt: 0.0,
-                rot,
-            })
-            .await?;
-            let s = d.scan(nominal).await?;
-            let ratio = (f64::from(s.counts[ch]) - f64::from(dark.counts[ch]))
-                / (f64::from(whites[k].counts[ch]) - f64::from(dark.counts[ch]));
-            print!("{ratio:>9.3}");
-        }
-        println!();
-    }
-    let stats = d.stats();
-    println!();
-    println!(
-        "{:.1} s of instrument time, {} commands, {} retries",
-        t(start),
-        stats.commands,
-        stats.retries
-    );
-    if let Some(path) = transcript {
-        let text = Transcript {
-            comments: vec![format!("gonio demo, simulator seed {seed}")],
-            settings: vec![],
-            entries: rec.entries(),
-        }
-        .render();
-        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
-        println!("transcript  {}", path.display());
-    }
-    Ok(())
-}
-
-fn mean(v: &[u32]) -> f64 {
-    v.iter().map(|&c| f64::from(c)).sum::<f64>() / v.len().max(1) as f64
 }

@@ -1,0 +1,384 @@
+//! `gonio sweep` and `gonio demo`: a sweep into a session directory, with progress.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::{LinkArgs, UsageError, runtime, sim_config, sweep_config};
+use crate::driver::Driver;
+use crate::protocol::command::GONIO;
+use crate::session::manifest::{self, Manifest, Status};
+use crate::session::transcript::FileRecorder;
+use crate::session::{MANIFEST, SessionWriter, TRANSCRIPT};
+use crate::sim::SimConfig;
+use crate::sweep::event::{Collect, Measurement, Sink, SinkError, SweepEvent, Tee};
+use crate::sweep::plan::SweepConfig;
+use crate::sweep::runner::{Progress, RunError, Runner};
+use crate::transport::tap::Tap;
+use crate::transport::{BoxedTransport, serial, tcp};
+
+/// Options of `gonio sweep`.
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// Sweep plan (TOML); defaults to the built-in plan (`config/sweep.toml`).
+    #[arg(long, conflicts_with = "resume")]
+    pub config: Option<PathBuf>,
+    /// The instrument.
+    #[command(flatten)]
+    pub link: LinkArgs,
+    /// Session directory to create (default: a new one under the plan's output dir).
+    #[arg(long, conflicts_with = "resume")]
+    pub out: Option<PathBuf>,
+    /// Seed of the built-in simulator.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Settings of the built-in simulator (TOML).
+    #[arg(long)]
+    pub sim_config: Option<PathBuf>,
+    /// Continue the interrupted session in this directory.
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+}
+
+/// Options of `gonio demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Session directory to create (default: `sessions/demo-<time>`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Seed of the simulator.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Settings of the simulator (TOML).
+    #[arg(long)]
+    pub sim_config: Option<PathBuf>,
+}
+
+/// A sweep that ended before its plan did; the session can be resumed.
+#[derive(Debug, thiserror::Error)]
+#[error("{reason}; the session in {} resumes with: gonio sweep --resume {}", dir.display(), dir.display())]
+pub struct Interrupted {
+    /// Why.
+    pub reason: String,
+    /// The session.
+    pub dir: PathBuf,
+    /// The device's error, when it was one.
+    pub device: bool,
+}
+
+/// Shows progress: a bar on a terminal, a line every 100 points otherwise.
+struct Display {
+    bar: Option<ProgressBar>,
+    done: usize,
+    total: usize,
+}
+
+impl Display {
+    fn new() -> Display {
+        Display {
+            bar: None,
+            done: 0,
+            total: 0,
+        }
+    }
+}
+
+impl Sink for Display {
+    fn emit(&mut self, e: &SweepEvent) -> Result<(), SinkError> {
+        match e {
+            SweepEvent::Started { total, remaining } => {
+                self.total = *total;
+                self.done = total - remaining;
+                eprintln!("sweep: {remaining} of {total} points to measure");
+                if std::io::stderr().is_terminal() {
+                    let bar = ProgressBar::new(*total as u64).with_position(self.done as u64);
+                    if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} eta {eta} {msg}") {
+                        bar.set_style(style);
+                    }
+                    self.bar = Some(bar);
+                }
+            }
+            SweepEvent::Point { m, .. } => {
+                self.done += 1;
+                let flags: Vec<&str> = m.flags.iter().map(|f| f.word()).collect();
+                let msg = format!(
+                    "θi {:.0}° θv {:+.0}° ψ {:.0}°  Y {:.1} {}",
+                    m.pose.inc,
+                    m.pose.rcv,
+                    m.orientation,
+                    m.xyz.y,
+                    flags.join(" ")
+                );
+                match &self.bar {
+                    Some(b) => {
+                        b.set_position(self.done as u64);
+                        b.set_message(msg);
+                    }
+                    None if self.done.is_multiple_of(100) || self.done == self.total => {
+                        eprintln!("point {}/{}  {msg}", self.done, self.total);
+                    }
+                    None => {}
+                }
+            }
+            SweepEvent::Note(n) => match &self.bar {
+                Some(b) => b.suspend(|| eprintln!("note: {n}")),
+                None => eprintln!("note: {n}"),
+            },
+            SweepEvent::Stopped { .. } | SweepEvent::Finished { .. } => {
+                if let Some(b) = self.bar.take() {
+                    b.finish_and_clear();
+                }
+            }
+            SweepEvent::Reference(_) => {}
+        }
+        Ok(())
+    }
+}
+
+async fn open(link: &LinkArgs, sim: SimConfig) -> Result<(BoxedTransport, String, Option<u64>)> {
+    if let Some(path) = &link.port {
+        return Ok((
+            Box::new(serial::open(path, link.baud)?),
+            format!("serial {path} at {} baud", link.baud),
+            None,
+        ));
+    }
+    if let Some(addr) = &link.tcp {
+        return Ok((Box::new(tcp::connect(addr).await?), format!("tcp {addr}"), None));
+    }
+    eprintln!(
+        "no instrument named (--port or --tcp): measuring the built-in simulator (seed {})",
+        sim.seed
+    );
+    let seed = sim.seed;
+    let (host, _task) = crate::sim::spawn_in_memory(sim);
+    Ok((Box::new(host), format!("built-in simulator, seed {seed}"), Some(seed)))
+}
+
+fn meta(cfg: &SweepConfig, instrument: &str, seed: Option<u64>) -> Vec<(&'static str, String)> {
+    vec![
+        ("software", format!("gonio {}", env!("CARGO_PKG_VERSION"))),
+        ("instrument", instrument.to_string()),
+        ("sample", format!("{} — {}", cfg.sample.name, cfg.sample.description)),
+        (
+            "orientation_reference",
+            "orientation_deg 0 = warp along the plane of incidence; angles in degrees".into(),
+        ),
+        ("wavelengths_nm", "380 to 780 step 10 (41 channels)".into()),
+        (
+            "quantity",
+            "beta = radiance factor (1 = perfect diffuser), f_r = beta/pi; brdf_Y_sr = (Y/100)/pi in 1/sr".into(),
+        ),
+        (
+            "white_standard",
+            "pressed PTFE, beta_w 0.975 at 380 nm to 0.990 at 780 nm, angular term 0.02".into(),
+        ),
+        (
+            "dark_policy",
+            format!(
+                "per integration time, shutter closed, retaken after {} s",
+                cfg.references.dark_max_age_s
+            ),
+        ),
+        ("colorimetry", format!("{}, CIE 15 summation at 10 nm", cfg.colorimetry)),
+        ("start_time", crate::session::now_utc()),
+        ("seed", seed.map_or("none".into(), |s| s.to_string())),
+    ]
+}
+
+fn default_dir(base: &Path, prefix: &str) -> PathBuf {
+    let stamp: String = crate::session::now_utc()
+        .chars()
+        .filter(char::is_ascii_digit)
+        .take(14)
+        .collect();
+    base.join(format!("{prefix}-{stamp}"))
+}
+
+/// Runs a sweep into a (new or resumed) session; returns the directory and the points measured now.
+async fn sweep(
+    cfg: SweepConfig,
+    link: &LinkArgs,
+    sim: SimConfig,
+    dir: PathBuf,
+    resume: bool,
+    collect: &mut Collect,
+) -> Result<(PathBuf, usize)> {
+    let plan = cfg.plan().map_err(|e| UsageError(format!("sweep plan: {e}")))?;
+    let (transport, link_text, seed) = open(link, sim).await?;
+    let (mut writer, progress) = if resume {
+        SessionWriter::resume(&dir, &plan)?
+    } else {
+        if dir.join(MANIFEST).exists() {
+            bail!(UsageError(format!(
+                "{} already holds a session: resume it with --resume",
+                dir.display()
+            )));
+        }
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| UsageError(format!("cannot create the session directory {}: {e}", dir.display())))?;
+        let m = Manifest {
+            format: manifest::FORMAT.into(),
+            version: manifest::VERSION.into(),
+            software: format!("gonio {}", env!("CARGO_PKG_VERSION")),
+            instrument: String::new(),
+            link: link_text.clone(),
+            seed,
+            status: Status::Running,
+            created: crate::session::now_utc(),
+            points_planned: plan.steps.len(),
+            points_measured: 0,
+            runs: vec![],
+            config: cfg.clone(),
+        };
+        (
+            SessionWriter::create(&dir, m, &[]).map_err(|e| UsageError(e.to_string()))?,
+            Progress::default(),
+        )
+    };
+    let recorder = FileRecorder::append(
+        &dir.join(TRANSCRIPT),
+        &format!("run started {} on {link_text}", crate::session::now_utc()),
+    )?;
+    let mut d = Driver::new(Tap::new(transport, recorder));
+    let id = d.identify(GONIO).await?;
+    let instrument = format!("{} {} {}", id.model, id.version, id.serial);
+    if resume && !writer.manifest().instrument.is_empty() && writer.manifest().instrument != instrument {
+        bail!(UsageError(format!(
+            "this session was measured on {}, but the instrument now attached is {instrument}",
+            writer.manifest().instrument
+        )));
+    }
+    writer.set_instrument(&instrument)?;
+    if !resume {
+        // The header names the instrument, so it is written once the instrument has answered.
+        crate::session::measurements::write_header(&dir, &meta(&cfg, &instrument, seed))?;
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    tokio::spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            eprintln!("\nstopping after the current point (Ctrl-C again to kill)");
+            flag.store(true, Ordering::SeqCst);
+        }
+    });
+    let mut display = Display::new();
+    let mut both = Tee(&mut display, collect);
+    let mut sinks = Tee(&mut writer, &mut both);
+    let result = Runner::new(&mut d, &cfg, &plan, &mut sinks, stop).run(&progress).await;
+    match result {
+        Ok(n) => Ok((dir, n)),
+        Err(RunError::Stopped) => Err(Interrupted {
+            reason: "stopped on request".into(),
+            dir,
+            device: false,
+        }
+        .into()),
+        Err(RunError::Device(e)) => Err(Interrupted {
+            reason: format!("the sweep stopped: {e}"),
+            dir,
+            device: true,
+        }
+        .into()),
+        Err(RunError::Sink(e)) => {
+            Err(anyhow::Error::new(e).context(format!("the sweep stopped; finished rows are in {}", dir.display())))
+        }
+    }
+}
+
+/// `gonio sweep`.
+pub fn run_sweep(args: SweepArgs) -> Result<()> {
+    let simulated = args.link.port.is_none() && args.link.tcp.is_none();
+    let (cfg, dir, resume, mut sim) = match &args.resume {
+        Some(dir) => {
+            let m = Manifest::load(&dir.join(MANIFEST))?;
+            if m.status == Status::Complete {
+                bail!(UsageError(format!("{} is complete: nothing to resume", dir.display())));
+            }
+            let mut sim = sim_config(args.sim_config.as_deref(), None)?;
+            if let Some(s) = m.seed {
+                sim.seed = s;
+            }
+            (m.config, dir.clone(), true, sim)
+        }
+        None => {
+            let cfg = sweep_config(args.config.as_deref())?;
+            let dir = args
+                .out
+                .clone()
+                .unwrap_or_else(|| default_dir(&cfg.output.dir, "session"));
+            (cfg, dir, false, sim_config(args.sim_config.as_deref(), None)?)
+        }
+    };
+    if let Some(s) = args.seed {
+        sim.seed = s;
+    }
+    let mut collect = Collect::default();
+    let (dir, n) = runtime(simulated)?.block_on(sweep(cfg, &args.link, sim, dir, resume, &mut collect))?;
+    println!("measured {n} points; session in {}", dir.display());
+    Ok(())
+}
+
+/// `gonio demo`: the default plan on the simulator, then a short summary.
+pub fn run_demo(args: DemoArgs) -> Result<()> {
+    let cfg = SweepConfig::default();
+    let sim = sim_config(args.sim_config.as_deref(), args.seed)?;
+    let dir = args.out.clone().unwrap_or_else(|| default_dir(&cfg.output.dir, "demo"));
+    let link = LinkArgs {
+        port: None,
+        baud: serial::DEFAULT_BAUD,
+        tcp: None,
+        sim: true,
+    };
+    let mut collect = Collect::default();
+    let start = std::time::Instant::now();
+    let (dir, n) = runtime(true)?
+        .block_on(sweep(cfg, &link, sim, dir, false, &mut collect))
+        .context("demo sweep")?;
+    let wall = start.elapsed();
+    let points: Vec<&Measurement> = collect
+        .0
+        .iter()
+        .filter_map(|e| match e {
+            SweepEvent::Point { m, .. } => Some(m.as_ref()),
+            _ => None,
+        })
+        .collect();
+    let instrument_s = points.last().map_or(0.0, |m| m.t_s);
+    println!("gonio demo: the default plan on the built-in simulator (plain-weave silk)");
+    println!(
+        "measured {n} points in {:.0} min of instrument time ({:.2} s wall)",
+        instrument_s / 60.0,
+        wall.as_secs_f64()
+    );
+    println!();
+    println!("Y (D65/10°) at θi = 45°, by sample orientation ψ and viewing angle θv:");
+    let views = [-60.0, -30.0, 0.0, 20.0, 44.0, 60.0, 80.0];
+    print!("{:>10}", "ψ \\ θv");
+    for v in views {
+        print!("{v:>8.0}°");
+    }
+    println!();
+    for o in [0.0, 45.0, 90.0] {
+        print!("{o:>9.0}°");
+        for v in views {
+            let y = points
+                .iter()
+                .filter(|m| m.orientation == o && (m.pose.inc - 45.0).abs() < 0.5)
+                .min_by(|a, b| (a.pose.rcv - v).abs().total_cmp(&(b.pose.rcv - v).abs()))
+                .map_or(f64::NAN, |m| m.xyz.y);
+            print!("{y:>9.1}");
+        }
+        println!();
+    }
+    println!();
+    println!("retro-reflection near θv = −45°, the specular sheen near +45°, and the warp's anisotropy across ψ.");
+    println!("session     {}", dir.display());
+    println!("            manifest.toml, measurements.csv, raw.csv, transcript.log");
+    Ok(())
+}

@@ -1,0 +1,127 @@
+//! `manifest.toml`: what the session is, how it was set up, and how far it got.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::{SessionError, check_version, io_err};
+use crate::sweep::plan::SweepConfig;
+
+/// Format name of the manifest.
+pub const FORMAT: &str = "gonio-session";
+/// Version written.
+pub const VERSION: &str = "1.0";
+
+/// Where a session stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Being measured (or the process died while it was).
+    Running,
+    /// Stopped before the end; can be resumed.
+    Interrupted,
+    /// Every planned point is measured.
+    Complete,
+}
+
+/// One run of the sweep into this session (the first, and each resume).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Run {
+    /// When it started (UTC).
+    pub started: String,
+    /// When it ended, if it ended cleanly.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ended: Option<String>,
+    /// Points it measured.
+    pub measured: usize,
+    /// Why it ended.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ended_because: Option<String>,
+}
+
+/// The manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// `major.minor`.
+    pub version: String,
+    /// The software that wrote it.
+    pub software: String,
+    /// `model version serial` of the instrument.
+    pub instrument: String,
+    /// How the instrument was reached.
+    pub link: String,
+    /// The simulator's seed, when the instrument was simulated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Where the session stands.
+    pub status: Status,
+    /// When it was created (UTC).
+    pub created: String,
+    /// Points in the plan.
+    pub points_planned: usize,
+    /// Points in `measurements.csv`.
+    pub points_measured: usize,
+    /// Every run, oldest first.
+    pub runs: Vec<Run>,
+    /// The sweep configuration, as used.
+    pub config: SweepConfig,
+}
+
+impl Manifest {
+    /// Reads and checks `path`.
+    pub fn load(path: &Path) -> Result<Manifest, SessionError> {
+        if !path.exists() {
+            return Err(SessionError::Missing {
+                path: path.to_path_buf(),
+            });
+        }
+        let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+        #[derive(Deserialize)]
+        struct Head {
+            format: String,
+            version: String,
+        }
+        let corrupt = |e: toml::de::Error| {
+            let line = e
+                .span()
+                .map_or(1, |s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+            SessionError::Corrupt {
+                path: path.to_path_buf(),
+                line,
+                reason: e.message().to_string(),
+            }
+        };
+        let head: Head = toml::from_str(&text).map_err(corrupt)?;
+        if head.format != FORMAT {
+            return Err(SessionError::Corrupt {
+                path: path.to_path_buf(),
+                line: 1,
+                reason: format!("format is {:?}, not {FORMAT:?}", head.format),
+            });
+        }
+        check_version(path, FORMAT, &head.version, 1)?;
+        toml::from_str(&text).map_err(corrupt)
+    }
+
+    /// Writes it atomically (temporary file, sync, rename).
+    pub fn save(&self, path: &Path) -> Result<(), SessionError> {
+        let text = toml::to_string(self).map_err(|e| SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line: 0,
+            reason: e.to_string(),
+        })?;
+        let tmp = path.with_extension("toml.tmp");
+        let write = || -> std::io::Result<()> {
+            use std::io::Write;
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(text.as_bytes())?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, path)
+        };
+        write().map_err(io_err(path))
+    }
+}

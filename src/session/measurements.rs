@@ -1,0 +1,216 @@
+//! `measurements.csv`, "gsp-csv v1": header metadata, then one row per measured geometry.
+//!
+//! Comma separated, `.` decimal sign, UTF-8, LF line endings, RFC 3339 UTC
+//! times: a spreadsheet, pandas or colour-science reads it without options
+//! (`pandas.read_csv(path, comment="#")`).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::{SessionError, check_version, io_err};
+use crate::sweep::event::Measurement;
+
+/// Format name in the header.
+pub const FORMAT: &str = "gsp-csv";
+/// Version written.
+pub const VERSION: &str = "1.0";
+
+/// The column names, in order.
+pub fn columns() -> Vec<String> {
+    let mut c: Vec<String> = [
+        "seq",
+        "timestamp_utc",
+        "orientation_deg",
+        "pos_inc_deg",
+        "pos_rcv_deg",
+        "pos_tilt_deg",
+        "pos_rot_deg",
+        "theta_i_deg",
+        "phi_i_deg",
+        "theta_o_deg",
+        "phi_o_deg",
+        "aspecular_deg",
+        "phase_deg",
+        "int_time_ms",
+        "n_avg",
+        "range",
+        "det_temp_c",
+        "dark_id",
+        "white_id",
+        "flags",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    c.extend((0..41).map(|i| format!("beta_{}nm", 380 + 10 * i)));
+    c.extend(
+        ["u_beta_rel", "X", "Y", "Z", "L", "a", "b", "brdf_Y_sr"]
+            .iter()
+            .map(|s| s.to_string()),
+    );
+    c
+}
+
+/// The `# key: value` header lines and the column row.
+pub fn header(meta: &[(&str, String)]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# format: {FORMAT}");
+    let _ = writeln!(s, "# version: {VERSION}");
+    for (k, v) in meta {
+        let _ = writeln!(s, "# {k}: {}", v.replace('\n', " "));
+    }
+    let _ = writeln!(s, "{}", columns().join(","));
+    s
+}
+
+/// Writes the header into the (empty) `measurements.csv` of session `dir`.
+pub fn write_header(dir: &Path, meta: &[(&str, String)]) -> Result<(), SessionError> {
+    use std::io::Write;
+    let path = dir.join(super::MEASUREMENTS);
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&path)
+        .map_err(io_err(&path))?;
+    f.write_all(header(meta).as_bytes())
+        .and_then(|()| f.sync_data())
+        .map_err(io_err(&path))
+}
+
+/// One row, newline included.
+pub fn row(m: &Measurement, timestamp: &str) -> String {
+    let mut s = String::with_capacity(700);
+    let a = &m.angles;
+    let p = &m.pose;
+    let flags: Vec<&str> = m.flags.iter().map(|f| f.word()).collect();
+    let _ = write!(
+        s,
+        "{},{timestamp},{:.3},{:.3},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{},{},{},{:.2},{},{},{}",
+        m.seq,
+        m.orientation,
+        p.inc,
+        p.rcv,
+        p.tilt,
+        p.rot,
+        a.theta_i,
+        a.phi_i,
+        a.theta_o,
+        a.phi_o,
+        m.aspecular,
+        m.phase,
+        m.int_ms,
+        m.avg,
+        m.range,
+        m.temp_c,
+        m.dark_id,
+        m.white_id,
+        flags.join(";")
+    );
+    for b in &m.beta {
+        if b.is_finite() {
+            let _ = write!(s, ",{b:.6}");
+        } else {
+            s.push_str(",NaN");
+        }
+    }
+    let _ = writeln!(
+        s,
+        ",{:.5},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.6}",
+        m.u_beta_rel, m.xyz.x, m.xyz.y, m.xyz.z, m.lab.l, m.lab.a, m.lab.b, m.brdf_y
+    );
+    s
+}
+
+/// What resuming needs of a row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RowKey {
+    /// Row number.
+    pub seq: u64,
+    /// Nominal orientation.
+    pub orientation: f64,
+    /// Read-back incidence.
+    pub inc: f64,
+    /// Read-back view.
+    pub rcv: f64,
+}
+
+/// The `# key: value` header lines of a file.
+pub type Meta = Vec<(String, String)>;
+
+/// Reads the header metadata and the key columns of every row; a row that
+/// cannot be read is an error naming its line.
+pub fn read_keys(path: &Path) -> Result<(Meta, Vec<RowKey>), SessionError> {
+    if !path.exists() {
+        return Err(SessionError::Missing {
+            path: path.to_path_buf(),
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let mut meta = Vec::new();
+    for line in text.lines().take_while(|l| l.starts_with('#')) {
+        if let Some((k, v)) = line.trim_start_matches('#').trim().split_once(": ") {
+            meta.push((k.to_string(), v.to_string()));
+        }
+    }
+    let get = |k: &str| meta.iter().find(|(mk, _)| mk == k).map(|(_, v)| v.clone());
+    if get("format").as_deref() != Some(FORMAT) {
+        return Err(SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line: 1,
+            reason: format!("not a {FORMAT} file (no `# format: {FORMAT}` header)"),
+        });
+    }
+    check_version(path, FORMAT, &get("version").unwrap_or_default(), 1)?;
+    let mut r = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .from_reader(text.as_bytes());
+    let headers = r.headers().map_err(|e| SessionError::Corrupt {
+        path: path.to_path_buf(),
+        line: meta.len() + 3,
+        reason: e.to_string(),
+    })?;
+    let col = |name: &str| headers.iter().position(|h| h == name);
+    let (Some(cs), Some(co), Some(ci), Some(cr)) = (
+        col("seq"),
+        col("orientation_deg"),
+        col("pos_inc_deg"),
+        col("pos_rcv_deg"),
+    ) else {
+        return Err(SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line: meta.len() + 3,
+            reason: "the header row lacks seq, orientation_deg, pos_inc_deg or pos_rcv_deg".into(),
+        });
+    };
+    let width = headers.len();
+    let mut rows = Vec::new();
+    for rec in r.records() {
+        let rec = rec.map_err(|e| SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line: e.position().map_or(0, |p| p.line() as usize),
+            reason: e.to_string(),
+        })?;
+        let line = rec.position().map_or(0, |p| p.line() as usize);
+        let bad = |reason: String| SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line,
+            reason,
+        };
+        if rec.len() != width {
+            return Err(bad(format!("{} fields where the header has {width}", rec.len())));
+        }
+        let num = |i: usize, name: &str| -> Result<f64, SessionError> {
+            rec[i]
+                .parse::<f64>()
+                .map_err(|_| bad(format!("{name} is {:?}, not a number", &rec[i])))
+        };
+        rows.push(RowKey {
+            seq: rec[cs]
+                .parse()
+                .map_err(|_| bad(format!("seq is {:?}, not a whole number", &rec[cs])))?,
+            orientation: num(co, "orientation_deg")?,
+            inc: num(ci, "pos_inc_deg")?,
+            rcv: num(cr, "pos_rcv_deg")?,
+        });
+    }
+    Ok((meta, rows))
+}

@@ -1,0 +1,69 @@
+//! `raw.csv`: the counts of every sample, dark and white scan, so β can be recomputed.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::{SessionError, io_err};
+use crate::sweep::event::RawScan;
+
+/// The header row.
+pub fn header() -> String {
+    let mut s = String::from("# format: gsp-raw\n# version: 1.0\n");
+    s.push_str("id,kind,t_s,pos_inc_deg,pos_rcv_deg,pos_tilt_deg,pos_rot_deg,int_time_ms,n_avg,range,det_temp_c");
+    for i in 0..41 {
+        let _ = write!(s, ",c_{}nm", 380 + 10 * i);
+    }
+    s.push('\n');
+    s
+}
+
+/// One row, newline included. `id` is the reference id (darks, whites) or the point's seq.
+pub fn row(r: &RawScan) -> String {
+    let p = &r.pose;
+    let mut s = format!(
+        "{},{},{:.6},{:.3},{:.3},{:.3},{:.3},{},{},{},{:.2}",
+        r.id,
+        r.kind.word(),
+        r.t_s,
+        p.inc,
+        p.rcv,
+        p.tilt,
+        p.rot,
+        r.int_ms,
+        r.avg,
+        r.range,
+        r.temp_c
+    );
+    for c in &r.counts {
+        let _ = write!(s, ",{c}");
+    }
+    s.push('\n');
+    s
+}
+
+/// The largest reference id in the file (0 if none).
+pub fn max_reference_id(path: &Path) -> Result<u64, SessionError> {
+    if !path.exists() {
+        return Err(SessionError::Missing {
+            path: path.to_path_buf(),
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let mut max = 0;
+    for (i, line) in text.lines().enumerate() {
+        if line.starts_with('#') || line.starts_with("id,") {
+            continue;
+        }
+        let mut f = line.split(',');
+        let (id, kind) = (f.next().unwrap_or(""), f.next().unwrap_or(""));
+        let id: u64 = id.parse().map_err(|_| SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line: i + 1,
+            reason: format!("id {id:?} is not a whole number"),
+        })?;
+        if kind != "sample" {
+            max = max.max(id);
+        }
+    }
+    Ok(max)
+}

@@ -1,0 +1,67 @@
+//! `transcript.log`: every byte on the wire with its wall and instrument time, as it happens.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+use std::time::SystemTime;
+
+use tokio::time::Instant;
+
+use super::{SessionError, io_err};
+use crate::protocol::transcript::{Direction, Entry};
+use crate::transport::tap::Recorder;
+
+/// A recorder appending entries to a transcript file.
+pub struct FileRecorder {
+    out: BufWriter<File>,
+    wall_start: SystemTime,
+    start: Instant,
+    failed: bool,
+}
+
+impl FileRecorder {
+    /// Appends to `path` (created if missing), with a header comment on creation.
+    pub fn append(path: &Path, about: &str) -> Result<FileRecorder, SessionError> {
+        let new = !path.exists();
+        let f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(io_err(path))?;
+        let mut out = BufWriter::new(f);
+        let head = if new {
+            format!("# GSP ASCII v1 session transcript\n# {about}\n")
+        } else {
+            format!("# {about}\n")
+        };
+        out.write_all(head.as_bytes())
+            .and_then(|()| out.flush())
+            .map_err(io_err(path))?;
+        Ok(FileRecorder {
+            out,
+            wall_start: SystemTime::now(),
+            start: Instant::now(),
+            failed: false,
+        })
+    }
+}
+
+impl Recorder for FileRecorder {
+    fn record(&mut self, dir: Direction, bytes: &[u8]) {
+        let t = self.start.elapsed().as_secs_f64();
+        let e = Entry {
+            wall: Some(super::utc_after(self.wall_start, t)),
+            t,
+            dir,
+            bytes: bytes.to_vec(),
+        };
+        let line = e.to_line() + "\n";
+        if let Err(err) = self.out.write_all(line.as_bytes()).and_then(|()| self.out.flush())
+            && !self.failed
+        {
+            // The measurement files matter more than the transcript: report once, carry on.
+            tracing::error!("transcript could not be written: {err}");
+            self.failed = true;
+        }
+    }
+}

@@ -1,0 +1,209 @@
+//! The session writer: a [`Sink`] that puts a sweep's events on disk.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::SystemTime;
+
+use super::manifest::{Manifest, Run, Status};
+use super::{MANIFEST, MEASUREMENTS, RAW, SYNC_EVERY, SessionError, io_err, measurements, raw, repair_torn_tail};
+use crate::sweep::event::{Sink, SinkError, SweepEvent};
+use crate::sweep::plan::Plan;
+use crate::sweep::runner::Progress;
+
+/// Why a run that never closed the session ended.
+pub const CRASHED: &str = "the process ended without closing the session (killed, crashed or lost power)";
+
+/// Writes one session directory.
+pub struct SessionWriter {
+    dir: PathBuf,
+    meas: BufWriter<File>,
+    raw: BufWriter<File>,
+    manifest: Manifest,
+    wall_start: SystemTime,
+    last_sync: std::time::Instant,
+}
+
+fn open_append(path: &Path) -> Result<BufWriter<File>, SessionError> {
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(io_err(path))?;
+    Ok(BufWriter::new(f))
+}
+
+impl SessionWriter {
+    /// Creates the session in `dir` (which must not hold a session yet). The
+    /// measurements header is written with `meta`, or later by the caller
+    /// with [`measurements::write_header`] when `meta` is empty.
+    pub fn create(dir: &Path, manifest: Manifest, meta: &[(&str, String)]) -> Result<SessionWriter, SessionError> {
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        let mpath = dir.join(MANIFEST);
+        if mpath.exists() {
+            return Err(SessionError::Corrupt {
+                path: mpath,
+                line: 1,
+                reason: "a session is already here; resume it with --resume, or choose another --out".into(),
+            });
+        }
+        manifest.save(&mpath)?;
+        let mut w = SessionWriter {
+            dir: dir.to_path_buf(),
+            meas: open_append(&dir.join(MEASUREMENTS))?,
+            raw: open_append(&dir.join(RAW))?,
+            manifest,
+            wall_start: SystemTime::now(),
+            last_sync: std::time::Instant::now(),
+        };
+        let h = if meta.is_empty() {
+            None
+        } else {
+            Some(measurements::header(meta))
+        };
+        w.write_both(h.as_deref(), Some(&raw::header())).map_err(io_err(dir))?;
+        Ok(w)
+    }
+
+    /// Opens `dir` to continue it: repairs torn last lines, records how the
+    /// last run ended, and says which points of `plan` are already measured.
+    pub fn resume(dir: &Path, plan: &Plan) -> Result<(SessionWriter, Progress), SessionError> {
+        let mpath = dir.join(MANIFEST);
+        let mut manifest = Manifest::load(&mpath)?;
+        let (mp, rp) = (dir.join(MEASUREMENTS), dir.join(RAW));
+        for p in [&mp, &rp] {
+            if !p.exists() {
+                return Err(SessionError::Missing { path: p.clone() });
+            }
+            let cut = repair_torn_tail(p)?;
+            if cut > 0 {
+                tracing::warn!("{}: removed a torn last line ({cut} bytes)", p.display());
+            }
+        }
+        let (_, rows) = measurements::read_keys(&mp)?;
+        let mut progress = Progress {
+            next_seq: rows.iter().map(|r| r.seq).max().unwrap_or(0) + 1,
+            next_ref: raw::max_reference_id(&rp)? + 1,
+            ..Progress::default()
+        };
+        for r in &rows {
+            // A row is the plan point it was measured at: same orientation, read-back within 0.5°.
+            if let Some(s) = plan.steps.iter().find(|s| {
+                (s.point.orientation - r.orientation).abs() < 1e-6
+                    && (s.point.inc - r.inc).abs() < 0.5
+                    && (s.point.rcv - r.rcv).abs() < 0.5
+            }) {
+                progress.done.insert(s.point.key());
+            }
+        }
+        if let Some(last) = manifest.runs.last_mut()
+            && last.ended.is_none()
+        {
+            last.ended_because = Some(CRASHED.into());
+        }
+        manifest.points_measured = rows.len();
+        manifest.save(&mpath)?;
+        let w = SessionWriter {
+            dir: dir.to_path_buf(),
+            meas: open_append(&mp)?,
+            raw: open_append(&rp)?,
+            manifest,
+            wall_start: SystemTime::now(),
+            last_sync: std::time::Instant::now(),
+        };
+        Ok((w, progress))
+    }
+
+    /// Records which instrument the session measures (known once it has answered).
+    pub fn set_instrument(&mut self, instrument: &str) -> Result<(), SessionError> {
+        self.manifest.instrument = instrument.to_string();
+        self.manifest.save(&self.dir.join(MANIFEST))
+    }
+
+    /// The session directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The manifest as it stands.
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
+    }
+
+    fn write_both(&mut self, meas: Option<&str>, raw: Option<&str>) -> std::io::Result<()> {
+        if let Some(m) = meas {
+            self.meas.write_all(m.as_bytes())?;
+            self.meas.flush()?;
+        }
+        if let Some(r) = raw {
+            self.raw.write_all(r.as_bytes())?;
+            self.raw.flush()?;
+        }
+        if self.last_sync.elapsed() >= SYNC_EVERY {
+            self.sync()?;
+        }
+        Ok(())
+    }
+
+    fn sync(&mut self) -> std::io::Result<()> {
+        self.meas.get_ref().sync_data()?;
+        self.raw.get_ref().sync_data()?;
+        self.last_sync = std::time::Instant::now();
+        Ok(())
+    }
+
+    fn save_manifest(&mut self) -> Result<(), SinkError> {
+        let path = self.dir.join(MANIFEST);
+        self.manifest.save(&path).map_err(|e| SinkError {
+            what: format!("writing {}", path.display()),
+            source: std::io::Error::other(e.to_string()),
+        })
+    }
+
+    fn end_run(&mut self, status: Status, because: Option<String>) -> Result<(), SinkError> {
+        let _ = self.sync();
+        self.manifest.status = status;
+        if let Some(run) = self.manifest.runs.last_mut() {
+            run.ended = Some(super::now_utc());
+            run.ended_because = because;
+        }
+        self.save_manifest()
+    }
+}
+
+impl Sink for SessionWriter {
+    fn emit(&mut self, event: &SweepEvent) -> Result<(), SinkError> {
+        let dir = self.dir.display().to_string();
+        let fail = |source| SinkError {
+            what: format!("writing the session in {dir}"),
+            source,
+        };
+        match event {
+            SweepEvent::Started { total, .. } => {
+                self.manifest.status = Status::Running;
+                self.manifest.points_planned = *total;
+                self.manifest.runs.push(Run {
+                    started: super::now_utc(),
+                    ended: None,
+                    measured: 0,
+                    ended_because: None,
+                });
+                self.save_manifest()
+            }
+            SweepEvent::Reference(r) => self.write_both(None, Some(&raw::row(r))).map_err(fail),
+            SweepEvent::Point { raw: r, m } => {
+                let ts = super::utc_after(self.wall_start, m.t_s);
+                self.write_both(Some(&measurements::row(m, &ts)), Some(&raw::row(r)))
+                    .map_err(fail)?;
+                self.manifest.points_measured += 1;
+                if let Some(run) = self.manifest.runs.last_mut() {
+                    run.measured += 1;
+                }
+                Ok(())
+            }
+            SweepEvent::Note(_) => Ok(()),
+            SweepEvent::Stopped { reason } => self.end_run(Status::Interrupted, Some(reason.clone())),
+            SweepEvent::Finished { .. } => self.end_run(Status::Complete, Some("every planned point measured".into())),
+        }
+    }
+}

@@ -1,0 +1,381 @@
+//! The sweep runner: home, warm up, references, then every planned point.
+//!
+//! Layer 4. Drives the instrument through the driver and emits
+//! [`SweepEvent`]s into a sink; it knows nothing of files or terminals. A
+//! reset instrument is re-homed and the point measured again; a lost link, a
+//! limit switch or a lamp failure stops the sweep cleanly after the last
+//! finished point, as does a stop request (Ctrl-C), after parking.
+
+use std::collections::{BTreeSet, HashMap};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use tokio::time::Instant;
+
+use super::event::{Flag, RawScan, ScanKind, Sink, SinkError, SweepEvent};
+use super::plan::{ExposureMode, HOME, Plan, Point, SweepConfig, WarmupPolicy, route};
+use super::reduce::{self, WhiteRef};
+use crate::brdf::PtfeWhite;
+use crate::color::Weights;
+use crate::driver::{Driver, DriverError};
+use crate::protocol::Warning;
+use crate::protocol::command::{HolderSlot, Pose, Scan};
+use crate::transport::Transport;
+use crate::units::phase_angle;
+
+/// Why a sweep ended early.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The instrument failed or could not be reached.
+    #[error("instrument: {0}")]
+    Device(#[from] DriverError),
+    /// The session could not be written.
+    #[error("session: {0}")]
+    Sink(#[from] SinkError),
+    /// The user asked to stop.
+    #[error("stopped on request after the current point; resume to finish")]
+    Stopped,
+}
+
+/// Where to start: points already measured and the numbering to continue.
+#[derive(Debug, Clone, Default)]
+pub struct Progress {
+    /// Keys ([`Point::key`]) of points already in the session.
+    pub done: BTreeSet<(i64, i64, i64)>,
+    /// Next row number.
+    pub next_seq: u64,
+    /// Next reference id.
+    pub next_ref: u64,
+}
+
+/// Resets survived before a step is given up.
+const RESET_RETRIES: u32 = 3;
+
+/// Runs one sweep.
+pub struct Runner<'a, T, S> {
+    d: &'a mut Driver<T>,
+    cfg: &'a SweepConfig,
+    plan: &'a Plan,
+    sink: &'a mut S,
+    stop: Arc<AtomicBool>,
+    weights: Weights,
+    cal: PtfeWhite,
+    start: Instant,
+    at: [f64; 4],
+    exposure: (u32, u8),
+    darks: HashMap<u32, RawScan>,
+    whites: HashMap<i64, WhiteRef>,
+    drift_flag: bool,
+    seq: u64,
+    next_ref: u64,
+    measured: usize,
+}
+
+impl<'a, T: Transport, S: Sink> Runner<'a, T, S> {
+    /// A runner for `plan`, emitting into `sink`; `stop` asks it to stop after the current point.
+    pub fn new(
+        d: &'a mut Driver<T>,
+        cfg: &'a SweepConfig,
+        plan: &'a Plan,
+        sink: &'a mut S,
+        stop: Arc<AtomicBool>,
+    ) -> Self {
+        Runner {
+            d,
+            cfg,
+            plan,
+            sink,
+            stop,
+            weights: Weights::new(cfg.colorimetry),
+            cal: PtfeWhite::DEFAULT,
+            start: Instant::now(),
+            at: HOME,
+            exposure: (0, u8::MAX),
+            darks: HashMap::new(),
+            whites: HashMap::new(),
+            drift_flag: false,
+            seq: 1,
+            next_ref: 1,
+            measured: 0,
+        }
+    }
+
+    fn clear(&self) -> f64 {
+        self.cfg.geometry.occlusion_min_deg + self.cfg.geometry.occlusion_margin_deg.max(0.0)
+    }
+
+    fn t(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    fn emit(&mut self, e: SweepEvent) -> Result<(), RunError> {
+        Ok(self.sink.emit(&e)?)
+    }
+
+    /// Moves to `target`, round the source if the straight path would pass it.
+    async fn go(&mut self, target: [f64; 4]) -> Result<(), DriverError> {
+        for w in route(&self.at, &target, self.clear(), self.cfg.geometry.detour_tilt_deg) {
+            self.d.move_to(Pose::from_array(w)).await?;
+            self.at = w;
+        }
+        self.d.move_to(Pose::from_array(target)).await?;
+        self.at = target;
+        Ok(())
+    }
+
+    async fn home(&mut self) -> Result<(), DriverError> {
+        let mut tries = 0;
+        loop {
+            match self.d.home().await {
+                Err(DriverError::DeviceReset { .. }) if tries < RESET_RETRIES => tries += 1,
+                other => {
+                    self.at = HOME;
+                    return other;
+                }
+            }
+        }
+    }
+
+    async fn set_exposure(&mut self, int_ms: u32, range: u8) -> Result<(), DriverError> {
+        if self.exposure != (int_ms, range) {
+            self.d.set_exposure(int_ms, self.cfg.exposure.avg, range).await?;
+            self.exposure = (int_ms, range);
+        }
+        Ok(())
+    }
+
+    fn raw(&self, id: u64, kind: ScanKind, pose: Pose, s: &Scan) -> RawScan {
+        RawScan {
+            id,
+            kind,
+            t_s: self.t(),
+            pose,
+            int_ms: s.int_ms,
+            avg: s.avg,
+            range: s.range,
+            temp_c: s.temp_c,
+            counts: s.counts.clone(),
+        }
+    }
+
+    fn nominal(&self, int_ms: u32) -> Duration {
+        Duration::from_millis(u64::from(self.cfg.exposure.avg) * (u64::from(int_ms) + 10))
+    }
+
+    /// A fresh dark at `int_ms` (taken now if missing or too old).
+    async fn dark(&mut self, int_ms: u32, range: u8) -> Result<RawScan, RunError> {
+        if let Some(d) = self.darks.get(&int_ms)
+            && self.t() - d.t_s <= self.cfg.references.dark_max_age_s
+        {
+            return Ok(d.clone());
+        }
+        self.set_exposure(int_ms, range).await?;
+        self.d.shutter(false).await?;
+        let s = self.d.scan(self.nominal(int_ms)).await;
+        self.d.shutter(true).await?;
+        let s = s?;
+        let pose = Pose::from_array(self.at);
+        let raw = self.raw(self.next_ref, ScanKind::Dark, pose, &s);
+        self.next_ref += 1;
+        self.darks.insert(int_ms, raw.clone());
+        self.emit(SweepEvent::Reference(raw.clone()))?;
+        Ok(raw)
+    }
+
+    /// Scans with the configured exposure, shortening it (then lowering the
+    /// gain) while the scan saturates, in auto mode. Returns the scan, its dark
+    /// and whether it is still saturated.
+    async fn auto_scan(&mut self) -> Result<(Scan, RawScan, bool), RunError> {
+        let e = &self.cfg.exposure;
+        let (mut int_ms, mut range, min_int, auto) = (e.int_ms, e.range, e.min_int_ms, e.mode == ExposureMode::Auto);
+        loop {
+            let dark = self.dark(int_ms, range).await?;
+            self.set_exposure(int_ms, range).await?;
+            let s = self.d.scan(self.nominal(int_ms)).await?;
+            if s.saturated == 0 || !auto {
+                let sat = s.saturated > 0;
+                return Ok((s, dark, sat));
+            }
+            if int_ms > min_int {
+                int_ms = (int_ms / 2).max(min_int);
+            } else if range < 2 {
+                range += 1;
+                int_ms = e.int_ms;
+            } else {
+                return Ok((s, dark, true));
+            }
+        }
+    }
+
+    fn white_view(&self, inc: f64) -> f64 {
+        let v = self.cfg.references.white_view_deg;
+        if phase_angle(inc, v, 0.0) >= self.clear() + 1.0 {
+            v
+        } else {
+            // Just past the source on the specular side.
+            (-inc + self.clear() + 5.0).min(85.0)
+        }
+    }
+
+    async fn take_white(&mut self, inc: f64, orientation: f64) -> Result<WhiteRef, RunError> {
+        let target = [inc, self.white_view(inc), 0.0, orientation];
+        self.go(target).await?;
+        self.d.holder(HolderSlot::White).await?;
+        let r = self.auto_scan().await;
+        self.d.holder(HolderSlot::Sample).await?;
+        let (s, dark, _) = r?;
+        let pose = self.d.positions().await?;
+        let raw = self.raw(self.next_ref, ScanKind::White, pose, &s);
+        let key = (inc * 1000.0).round() as i64;
+        if let Some(old) = self.whites.get(&key) {
+            let ratio = raw.counts[reduce::U_CHANNEL] as f64 / old.white.counts[reduce::U_CHANNEL].max(1) as f64;
+            if (ratio - 1.0).abs() > 0.001 {
+                self.drift_flag = true;
+                let note = format!(
+                    "white at θi {inc}° changed by {:+.2} %: lamp drift corrected",
+                    100.0 * (ratio - 1.0)
+                );
+                self.emit(SweepEvent::Note(note))?;
+            }
+        }
+        let white = WhiteRef {
+            id: self.next_ref,
+            white: raw.clone(),
+            dark,
+        };
+        self.whites.insert(key, white.clone());
+        self.next_ref += 1;
+        self.emit(SweepEvent::Reference(raw))?;
+        Ok(white)
+    }
+
+    async fn measure(&mut self, p: Point) -> Result<(), RunError> {
+        let key = (p.inc * 1000.0).round() as i64;
+        let recheck = self.cfg.references.white_recheck_s;
+        let now = self.t();
+        let cached = self.whites.get(&key).filter(|w| now - w.white.t_s <= recheck).cloned();
+        let white = match cached {
+            Some(w) => w,
+            None => self.take_white(p.inc, p.orientation).await?,
+        };
+        self.go(p.pose()).await?;
+        let pose = self.d.positions().await?;
+        let (s, dark, saturated) = self.auto_scan().await?;
+        let raw = self.raw(self.seq, ScanKind::Sample, pose, &s);
+        let mut flags = reduce::scan_flags(
+            &raw,
+            saturated,
+            phase_angle(pose.inc, pose.rcv, pose.tilt),
+            self.clear(),
+        );
+        if s.warning == Some(Warning::WW) {
+            flags.push(Flag::Warmup);
+        }
+        if s.warning == Some(Warning::WD) {
+            flags.push(Flag::DarkStale);
+        }
+        if self.drift_flag {
+            flags.push(Flag::DriftCorr);
+        }
+        let m = reduce::measurement(
+            self.seq,
+            p.orientation,
+            &raw,
+            &dark,
+            &white,
+            &self.cal,
+            &self.weights,
+            flags,
+        );
+        self.emit(SweepEvent::Point { raw, m: Box::new(m) })?;
+        self.seq += 1;
+        self.measured += 1;
+        Ok(())
+    }
+
+    async fn park(&mut self) {
+        if let Err(e) = self.go(HOME).await {
+            tracing::warn!("could not park the instrument: {e}");
+        }
+    }
+
+    /// Runs the sweep from `progress`; returns the number of points measured.
+    pub async fn run(&mut self, progress: &Progress) -> Result<usize, RunError> {
+        self.seq = progress.next_seq.max(1);
+        self.next_ref = progress.next_ref.max(1);
+        let todo: Vec<Point> = self
+            .plan
+            .steps
+            .iter()
+            .map(|s| s.point)
+            .filter(|p| !progress.done.contains(&p.key()))
+            .collect();
+        self.emit(SweepEvent::Started {
+            total: self.plan.steps.len(),
+            remaining: todo.len(),
+        })?;
+        let r = self.run_points(&todo).await;
+        match &r {
+            Ok(_) => {
+                self.park().await;
+                self.emit(SweepEvent::Finished {
+                    measured: self.measured,
+                })?;
+            }
+            Err(RunError::Stopped) => {
+                self.park().await;
+                self.emit(SweepEvent::Stopped {
+                    reason: "stopped on request".into(),
+                })?;
+            }
+            Err(RunError::Device(e)) => {
+                if !e.is_link_lost() {
+                    self.park().await;
+                }
+                self.emit(SweepEvent::Stopped { reason: e.to_string() })?;
+            }
+            Err(RunError::Sink(_)) => {}
+        }
+        r.map(|()| self.measured)
+    }
+
+    async fn run_points(&mut self, todo: &[Point]) -> Result<(), RunError> {
+        self.home().await?;
+        self.d.lamp(true).await?;
+        match self.cfg.references.warmup {
+            WarmupPolicy::Wait => {
+                self.d
+                    .wait_lamp_ready(Duration::from_secs_f64(self.cfg.references.warmup_max_s))
+                    .await?
+            }
+            WarmupPolicy::Warn => {
+                self.emit(SweepEvent::Note(
+                    "not waiting for the lamp: points are flagged WARMUP".into(),
+                ))?;
+            }
+        }
+        for p in todo {
+            if self.stop.load(Ordering::SeqCst) {
+                return Err(RunError::Stopped);
+            }
+            let mut resets = 0;
+            loop {
+                match self.measure(*p).await {
+                    Err(RunError::Device(DriverError::DeviceReset { command })) if resets < RESET_RETRIES => {
+                        resets += 1;
+                        self.emit(SweepEvent::Note(format!(
+                            "instrument reset during `{command}`: re-homing"
+                        )))?;
+                        self.home().await?;
+                    }
+                    other => {
+                        other?;
+                        break;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
