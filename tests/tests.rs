@@ -5,4 +5,5 @@ mod common;
 mod driver_sim;
 mod proptests;
 mod pty;
+mod sweep;
 mod transcripts;

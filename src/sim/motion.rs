@@ -23,6 +23,9 @@ pub const TILT: usize = 2;
 /// Sample rotation.
 pub const ROT: usize = 3;
 
+/// Slack the occlusion check allows for the controller's own positioning error, degrees.
+pub const POSITION_SLACK_DEG: f64 = 0.05;
+
 /// Where homing leaves the axes (inc, rcv, tilt, rot), degrees.
 pub const HOME_POSE: [f64; 4] = [0.0, 30.0, 0.0, 0.0];
 
@@ -289,9 +292,13 @@ impl Goniometer {
         }
         self.check_target(&target)?;
         let from = self.positions(now);
-        // A micro-degree of slack: exactly g_min apart is allowed, whatever the trigonometry rounds to.
-        let clear = self.occlusion_min - 1e-6;
-        if phase_angle(target[INC], target[RCV], target[TILT]) < clear || closest_approach(&from, &target) < clear {
+        // The controller allows its own positioning error (0.05°, several read-back σ) as slack,
+        // so a target exactly at the limit, and the paths to and from it, are allowed. A path may
+        // start inside that (after a read-back error) as long as it never comes closer than it starts.
+        let clear = self.occlusion_min - POSITION_SLACK_DEG;
+        let path_clear = clear.min(phase_angle(from[INC], from[RCV], from[TILT]) - 1e-6);
+        if phase_angle(target[INC], target[RCV], target[TILT]) < clear || closest_approach(&from, &target) < path_clear
+        {
             return Err(MoveError::Occluded);
         }
         for i in 0..4 {

@@ -1,0 +1,257 @@
+//! Sweeps on the in-process simulator: physics recovered, faults invisible, stop and resume.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use gonio::brdf::{Brdf, SilkWard, WardAniso};
+use gonio::driver::Driver;
+use gonio::sim::SimConfig;
+use gonio::sim::config::FaultConfig;
+use gonio::sweep::event::{Collect, Measurement, RawScan, Sink, SinkError, SweepEvent};
+use gonio::sweep::plan::{AngleSet, SweepConfig};
+use gonio::sweep::runner::{Progress, RunError, Runner};
+use gonio::units::sample_directions;
+
+fn small_plan() -> SweepConfig {
+    let mut c = SweepConfig::default();
+    c.geometry.incidence_deg = AngleSet::List(vec![15.0, 45.0]);
+    c.geometry.view_deg = AngleSet::List(vec![-60.0, -30.0, 0.0, 30.0, 45.0, 60.0]);
+    c.geometry.orientation_deg = AngleSet::List(vec![0.0, 90.0]);
+    c
+}
+
+async fn sweep_with<S: Sink>(
+    sim: SimConfig,
+    cfg: &SweepConfig,
+    sink: &mut S,
+    stop: Arc<AtomicBool>,
+    from: &Progress,
+) -> Result<usize, RunError> {
+    let (host, _task) = gonio::sim::spawn_in_memory(sim);
+    let mut d = Driver::new(host);
+    let plan = cfg.plan().unwrap();
+    Runner::new(&mut d, cfg, &plan, sink, stop).run(from).await
+}
+
+async fn sweep(sim: SimConfig, cfg: &SweepConfig) -> Vec<SweepEvent> {
+    let mut sink = Collect::default();
+    sweep_with(
+        sim,
+        cfg,
+        &mut sink,
+        Arc::new(AtomicBool::new(false)),
+        &Progress::default(),
+    )
+    .await
+    .unwrap();
+    sink.0
+}
+
+fn points(events: &[SweepEvent]) -> Vec<(&RawScan, &Measurement)> {
+    events
+        .iter()
+        .filter_map(|e| match e {
+            SweepEvent::Point { raw, m } => Some((raw, m.as_ref())),
+            _ => None,
+        })
+        .collect()
+}
+
+fn rho_d_at(table: &[[f64; 2]], nm: f64) -> f64 {
+    let i = table.partition_point(|p| p[0] < nm).clamp(1, table.len() - 1);
+    let (a, b) = (table[i - 1], table[i]);
+    a[1] + (b[1] - a[1]) * ((nm - a[0]) / (b[0] - a[0])).clamp(0.0, 1.0)
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_lambertian_sample_of_known_albedo_is_measured_at_that_albedo() {
+    let mut sim = SimConfig::default();
+    sim.sample.k = 1.0;
+    sim.sample.c_r = 0.0;
+    sim.sample.rho_s = 0.0;
+    sim.sample.rho_d = vec![[380.0, 0.975], [780.0, 0.99]]; // the white standard's own β_w, without its angular term
+    let events = sweep(sim.clone(), &small_plan()).await;
+    let pts = points(&events);
+    assert_eq!(pts.len(), 24);
+    for (_, m) in pts {
+        for (i, b) in m.beta.iter().enumerate().skip(4) {
+            let want = rho_d_at(&sim.sample.rho_d, 380.0 + 10.0 * i as f64);
+            // Counting noise, plus up to ~1 % from the detector's non-linearity and stray light.
+            assert!(
+                (b - want).abs() < want * (0.012 + 5.0 * m.u_beta_rel),
+                "seq {} channel {i}: {b} vs {want}",
+                m.seq
+            );
+        }
+        assert!((m.xyz.y - 98.3).abs() < 1.5, "{}", m.xyz.y);
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_noise_free_run_recovers_the_simulated_brdf() {
+    let mut sim = SimConfig::default();
+    sim.detector.read_noise = 0.0;
+    sim.detector.electrons_per_count = 1e15;
+    sim.detector.dark_rate = 0.0;
+    sim.detector.nonlinearity = 0.0;
+    sim.detector.stray = 0.0;
+    sim.lamp.flicker = 0.0;
+    sim.lamp.drift_per_hour = 0.0;
+    sim.lamp.warmup_depth = 0.0;
+    sim.motion.readback_sigma_deg = 0.0;
+    let events = sweep(sim.clone(), &small_plan()).await;
+    let s = &sim.sample;
+    for (_, m) in points(&events) {
+        let p = m.pose;
+        let (l, v) = sample_directions(p.inc, p.rcv, p.tilt, p.rot);
+        for (i, b) in m.beta.iter().enumerate() {
+            let nm = 380.0 + 10.0 * i as f64;
+            let truth = SilkWard {
+                rho_d: rho_d_at(&s.rho_d, nm),
+                k: s.k,
+                c_r: s.c_r,
+                w_r: s.w_r,
+                lobe: WardAniso {
+                    rho_d: 0.0,
+                    rho_s: s.rho_s,
+                    alpha_x: s.alpha_x,
+                    alpha_y: s.alpha_y,
+                    phi0_deg: s.phi0_deg,
+                },
+            }
+            .eval(l, v)
+                * std::f64::consts::PI;
+            // Only the rounding of counts to integers remains; the blue channels have the fewest counts.
+            let tol = if i < 7 { 0.03 } else { 3e-3 };
+            assert!(
+                ((b - truth) / truth).abs() < tol,
+                "seq {} at {nm} nm: β {b} vs true {truth}",
+                m.seq
+            );
+        }
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn with_wire_faults_on_the_sweep_measures_exactly_what_it_measures_without() {
+    let clean = sweep(
+        SimConfig {
+            seed: 11,
+            ..SimConfig::default()
+        },
+        &small_plan(),
+    )
+    .await;
+    let faulty_sim = SimConfig {
+        seed: 11,
+        faults: FaultConfig::wire(0.02),
+        ..SimConfig::default()
+    };
+    let faulty = sweep(faulty_sim, &small_plan()).await;
+    let (a, b) = (points(&clean), points(&faulty));
+    assert_eq!(a.len(), b.len());
+    for ((ra, ma), (rb, mb)) in a.iter().zip(&b) {
+        assert_eq!(ra.counts, rb.counts, "seq {}", ma.seq);
+        assert_eq!(
+            (&ma.beta, &ma.flags, ma.pose),
+            (&mb.beta, &mb.flags, mb.pose),
+            "seq {}",
+            ma.seq
+        );
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_resetting_instrument_is_re_homed_and_every_point_is_still_measured() {
+    let sim = SimConfig {
+        seed: 4,
+        faults: FaultConfig {
+            reset: 0.05,
+            ..FaultConfig::default()
+        },
+        ..SimConfig::default()
+    };
+    let events = sweep(sim, &small_plan()).await;
+    let notes = events
+        .iter()
+        .filter(|e| matches!(e, SweepEvent::Note(n) if n.contains("reset")))
+        .count();
+    assert!(notes >= 1, "resets happened and were noted");
+    let mut keys: Vec<_> = points(&events)
+        .iter()
+        .map(|(_, m)| {
+            (
+                m.orientation as i64,
+                m.pose.inc.round() as i64,
+                m.pose.rcv.round() as i64,
+            )
+        })
+        .collect();
+    let n = keys.len();
+    keys.sort();
+    keys.dedup();
+    assert_eq!((n, keys.len()), (24, 24), "every point once");
+}
+
+/// Asks the runner to stop once it has seen `after` points.
+struct StopAfter {
+    after: usize,
+    seen: usize,
+    stop: Arc<AtomicBool>,
+    inner: Collect,
+}
+
+impl Sink for StopAfter {
+    fn emit(&mut self, e: &SweepEvent) -> Result<(), SinkError> {
+        if matches!(e, SweepEvent::Point { .. }) {
+            self.seen += 1;
+            if self.seen == self.after {
+                self.stop.store(true, Ordering::SeqCst);
+            }
+        }
+        self.inner.emit(e)
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_stop_request_ends_after_the_current_point_and_the_rest_resumes() {
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut first = StopAfter {
+        after: 7,
+        seen: 0,
+        stop: stop.clone(),
+        inner: Collect::default(),
+    };
+    let r = sweep_with(
+        SimConfig::default(),
+        &small_plan(),
+        &mut first,
+        stop,
+        &Progress::default(),
+    )
+    .await;
+    assert!(matches!(r, Err(RunError::Stopped)));
+    assert!(matches!(first.inner.0.last(), Some(SweepEvent::Stopped { .. })));
+    let done = points(&first.inner.0);
+    assert_eq!(done.len(), 7);
+    let plan = small_plan().plan().unwrap();
+    let progress = Progress {
+        done: plan.steps.iter().take(7).map(|s| s.point.key()).collect(),
+        next_seq: 8,
+        next_ref: 100,
+    };
+    let mut rest = Collect::default();
+    let n = sweep_with(
+        SimConfig::default(),
+        &small_plan(),
+        &mut rest,
+        Arc::new(AtomicBool::new(false)),
+        &progress,
+    )
+    .await
+    .unwrap();
+    assert_eq!(n, plan.steps.len() - 7);
+    let seqs: Vec<u64> = points(&rest.0).iter().map(|(_, m)| m.seq).collect();
+    assert_eq!(seqs.first(), Some(&8));
+    assert!(matches!(rest.0.last(), Some(SweepEvent::Finished { .. })));
+}
