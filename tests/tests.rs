@@ -6,4 +6,5 @@ mod driver_sim;
 mod proptests;
 mod pty;
 mod sweep;
+mod sweep_cli;
 mod transcripts;

@@ -236,10 +236,7 @@ async fn sweep(
             runs: vec![],
             config: cfg.clone(),
         };
-        (
-            SessionWriter::create(&dir, m, &[]).map_err(|e| UsageError(e.to_string()))?,
-            Progress::default(),
-        )
+        (SessionWriter::create(&dir, m, &[])?, Progress::default())
     };
     let recorder = FileRecorder::append(
         &dir.join(TRANSCRIPT),

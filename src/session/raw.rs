@@ -41,15 +41,15 @@ pub fn row(r: &RawScan) -> String {
     s
 }
 
-/// The largest reference id in the file (0 if none).
-pub fn max_reference_id(path: &Path) -> Result<u64, SessionError> {
+/// The largest reference id and the largest sample id in the file (0 if none).
+pub fn max_ids(path: &Path) -> Result<(u64, u64), SessionError> {
     if !path.exists() {
         return Err(SessionError::Missing {
             path: path.to_path_buf(),
         });
     }
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    let mut max = 0;
+    let (mut refs, mut samples) = (0, 0);
     for (i, line) in text.lines().enumerate() {
         if line.starts_with('#') || line.starts_with("id,") {
             continue;
@@ -61,9 +61,17 @@ pub fn max_reference_id(path: &Path) -> Result<u64, SessionError> {
             line: i + 1,
             reason: format!("id {id:?} is not a whole number"),
         })?;
-        if kind != "sample" {
-            max = max.max(id);
+        match kind {
+            "sample" => samples = samples.max(id),
+            "dark" | "white" => refs = refs.max(id),
+            other => {
+                return Err(SessionError::Corrupt {
+                    path: path.to_path_buf(),
+                    line: i + 1,
+                    reason: format!("kind {other:?} is not sample, dark or white"),
+                });
+            }
         }
     }
-    Ok(max)
+    Ok((refs, samples))
 }

@@ -81,9 +81,11 @@ impl SessionWriter {
             }
         }
         let (_, rows) = measurements::read_keys(&mp)?;
+        let (max_ref, max_sample) = raw::max_ids(&rp)?;
         let mut progress = Progress {
-            next_seq: rows.iter().map(|r| r.seq).max().unwrap_or(0) + 1,
-            next_ref: raw::max_reference_id(&rp)? + 1,
+            // Past any orphan raw row of a point that was being written when the process died.
+            next_seq: rows.iter().map(|r| r.seq).max().unwrap_or(0).max(max_sample) + 1,
+            next_ref: max_ref + 1,
             ..Progress::default()
         };
         for r in &rows {
@@ -130,14 +132,17 @@ impl SessionWriter {
         &self.manifest
     }
 
+    /// Raw counts first, then the measurement row: a row in `measurements.csv`
+    /// is the mark that a point is finished, so a crash between the two leaves
+    /// at most an orphan raw row, never a row without its counts.
     fn write_both(&mut self, meas: Option<&str>, raw: Option<&str>) -> std::io::Result<()> {
-        if let Some(m) = meas {
-            self.meas.write_all(m.as_bytes())?;
-            self.meas.flush()?;
-        }
         if let Some(r) = raw {
             self.raw.write_all(r.as_bytes())?;
             self.raw.flush()?;
+        }
+        if let Some(m) = meas {
+            self.meas.write_all(m.as_bytes())?;
+            self.meas.flush()?;
         }
         if self.last_sync.elapsed() >= SYNC_EVERY {
             self.sync()?;

@@ -1,0 +1,234 @@
+//! `gonio sweep` as a process: killed and resumed, and every kind of bad input.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn gonio() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_gonio"))
+}
+
+/// (orientation, nominal inc, nominal rcv) → (seq, brdf_Y_sr, u_beta_rel) of every data row.
+fn rows(path: &Path) -> BTreeMap<(i64, i64, i64), (u64, f64, f64)> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let (cs, co, ci, cr, cy, cu) = (
+        col("seq"),
+        col("orientation_deg"),
+        col("pos_inc_deg"),
+        col("pos_rcv_deg"),
+        col("brdf_Y_sr"),
+        col("u_beta_rel"),
+    );
+    let mut out = BTreeMap::new();
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        let num = |i: usize| f[i].parse::<f64>().unwrap();
+        let key = (num(co).round() as i64, num(ci).round() as i64, num(cr).round() as i64);
+        let prev = out.insert(key, (f[cs].parse().unwrap(), num(cy), num(cu)));
+        assert!(prev.is_none(), "{key:?} measured twice");
+    }
+    out
+}
+
+fn data_rows(path: &Path) -> usize {
+    std::fs::read_to_string(path).map_or(0, |t| {
+        t.lines().filter(|l| !l.starts_with('#')).count().saturating_sub(1)
+    })
+}
+
+#[test]
+fn a_killed_sweep_resumes_to_the_same_points_as_an_uninterrupted_one() {
+    let base = tempfile::tempdir().unwrap();
+    let full_dir = base.path().join("full");
+    let st = gonio()
+        .args(["sweep", "--seed", "9", "--out"])
+        .arg(&full_dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let full = rows(&full_dir.join("measurements.csv"));
+    assert_eq!(full.len(), 1146);
+    for (k, kill_at) in [60usize, 470, 930].into_iter().enumerate() {
+        let dir = base.path().join(format!("killed{k}"));
+        let meas = dir.join("measurements.csv");
+        let mut child = gonio()
+            .args(["sweep", "--seed", "9", "--out"])
+            .arg(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        loop {
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "the sweep finished before it could be killed"
+            );
+            if data_rows(&meas) >= kill_at {
+                child.kill().unwrap(); // SIGKILL: no chance to tidy up
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        child.wait().unwrap();
+        let before = std::fs::read(&meas).unwrap();
+        let intact = &before[..before.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1)];
+        let kept = rows(&meas).len();
+        let out = gonio().args(["sweep", "--resume"]).arg(&dir).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let after = std::fs::read(&meas).unwrap();
+        assert!(after.starts_with(intact), "rows written before the kill changed");
+        let resumed = rows(&meas);
+        assert_eq!(
+            resumed.keys().collect::<Vec<_>>(),
+            full.keys().collect::<Vec<_>>(),
+            "same points, none missing, none twice"
+        );
+        for (key, (seq, y, u)) in &resumed {
+            let (_, y0, _) = full[key];
+            if *seq as usize > kept {
+                // Measured after the resume, with fresh references: equal within the counting noise.
+                assert!((y - y0).abs() <= y0 * (7.0 * u + 0.003), "{key:?}: {y} vs {y0} (u {u})");
+            }
+        }
+        let manifest = std::fs::read_to_string(dir.join("manifest.toml")).unwrap();
+        assert!(
+            manifest.contains("status = \"complete\"") && manifest.contains("killed, crashed or lost power"),
+            "{manifest}"
+        );
+        let raw = std::fs::read_to_string(dir.join("raw.csv")).unwrap();
+        let samples = raw.lines().filter(|l| l.split(',').nth(1) == Some("sample")).count();
+        assert!(
+            (1146..=1147).contains(&samples),
+            "one raw row per point (and at most one orphan): {samples}"
+        );
+    }
+}
+
+fn plan_with(toml: &str) -> std::process::Output {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sweep.toml");
+    std::fs::write(&path, toml).unwrap();
+    gonio().args(["plan", "--config"]).arg(&path).output().unwrap()
+}
+
+#[test]
+fn angles_outside_the_travel_exit_2_naming_the_key() {
+    let out = plan_with("[geometry]\nincidence_deg = [30.0, 88.0]\n");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("geometry.incidence_deg") && err.contains("88"), "{err}");
+}
+
+#[test]
+fn a_plan_with_only_occluded_points_exits_2() {
+    let out = plan_with("[geometry]\nincidence_deg = [20.0]\nview_deg = [-20.0, -18.0]\norientation_deg = [0.0]\n");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("too close to the source"));
+}
+
+#[test]
+fn plan_reports_counts_skipped_points_and_the_saving() {
+    let out = gonio().arg("plan").output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("total        1146 points"), "{text}");
+    assert!(
+        text.contains("skipped      69 occluded") && text.contains("0/0"),
+        "{text}"
+    );
+    assert!(text.contains("saves"), "{text}");
+}
+
+#[test]
+fn a_missing_serial_port_exits_3_and_creates_no_session() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = gonio()
+        .args(["sweep", "--port", "/dev/gonio-absent", "--out"])
+        .arg(dir.path().join("s"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/dev/gonio-absent"));
+    assert!(!dir.path().join("s").exists());
+}
+
+#[test]
+fn an_output_directory_that_cannot_be_made_exits_2() {
+    let out = gonio()
+        .args(["sweep", "--out", "/proc/gonio/session"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/proc/gonio/session"));
+}
+
+#[test]
+fn a_full_disk_stops_the_sweep_with_exit_3() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = dir.path().join("s");
+    std::fs::create_dir(&s).unwrap();
+    // Every write to /dev/full fails with "no space left on device".
+    std::os::unix::fs::symlink("/dev/full", s.join("raw.csv")).unwrap();
+    let out = gonio().args(["sweep", "--out"]).arg(&s).output().unwrap();
+    assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        String::from_utf8_lossy(&out.stderr)
+            .to_lowercase()
+            .contains("no space left"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn resume_refuses_complete_newer_and_corrupt_sessions_clearly() {
+    let base = tempfile::tempdir().unwrap();
+    let dir = base.path().join("s");
+    assert!(
+        gonio()
+            .args(["sweep", "--out"])
+            .arg(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .unwrap()
+            .success()
+    );
+    let out = gonio().args(["sweep", "--resume"]).arg(&dir).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("complete"));
+
+    let manifest = dir.join("manifest.toml");
+    let text = std::fs::read_to_string(&manifest)
+        .unwrap()
+        .replace("status = \"complete\"", "status = \"interrupted\"");
+    std::fs::write(&manifest, &text).unwrap();
+    let meas = dir.join("measurements.csv");
+    let good = std::fs::read_to_string(&meas).unwrap();
+    let mut lines: Vec<String> = good.lines().map(str::to_string).collect();
+    lines[20] = lines[20].replacen(",0.000,", ",zero,", 1);
+    std::fs::write(&meas, lines.join("\n") + "\n").unwrap();
+    let out = gonio().args(["sweep", "--resume"]).arg(&dir).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("measurements.csv:21:") && err.contains("orientation_deg"),
+        "{err}"
+    );
+
+    std::fs::write(&meas, good.replacen("# version: 1.0", "# version: 2.0", 1)).unwrap();
+    let out = gonio().args(["sweep", "--resume"]).arg(&dir).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("newer than this gonio reads"));
+
+    std::fs::remove_file(dir.join("raw.csv")).unwrap();
+    let out = gonio().args(["sweep", "--resume"]).arg(&dir).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("raw.csv: missing"));
+}
