@@ -232,3 +232,108 @@ fn resume_refuses_complete_newer_and_corrupt_sessions_clearly() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("raw.csv: missing"));
 }
+
+/// Waits (polling the file) until the session has at least `n` rows; fails if `child` ends first.
+fn wait_rows(child: &mut std::process::Child, meas: &Path, n: usize) {
+    while data_rows(meas) < n {
+        assert!(child.try_wait().unwrap().is_none(), "the sweep ended before {n} rows");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+#[test]
+fn ctrl_c_stops_after_the_current_point_parks_and_leaves_a_session_that_resumes() {
+    let base = tempfile::tempdir().unwrap();
+    let dir = base.path().join("s");
+    let meas = dir.join("measurements.csv");
+    let mut child = gonio()
+        .args(["sweep", "--out"])
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_rows(&mut child, &meas, 200);
+    let st = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success(), "sending SIGINT");
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("gonio sweep --resume"));
+    let text = std::fs::read_to_string(&meas).unwrap();
+    assert!(text.ends_with('\n'), "the last row is whole");
+    let manifest = std::fs::read_to_string(dir.join("manifest.toml")).unwrap();
+    assert!(
+        manifest.contains("status = \"interrupted\"") && manifest.contains("stopped on request"),
+        "{manifest}"
+    );
+    let st = gonio()
+        .args(["sweep", "--resume"])
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert_eq!(rows(&meas).len(), 1146);
+}
+
+#[test]
+fn a_vanished_instrument_stops_the_sweep_with_every_finished_row_on_disk() {
+    let base = tempfile::tempdir().unwrap();
+    let fast = base.path().join("sim.toml");
+    std::fs::write(&fast, "[lamp]\nwarmup_s = 0.0\n").unwrap();
+    let serve = || {
+        let mut sim = gonio()
+            .args(["sim", "--tcp", "127.0.0.1:0", "--config"])
+            .arg(&fast)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut addr = String::new();
+        std::io::BufRead::read_line(&mut std::io::BufReader::new(sim.stdout.take().unwrap()), &mut addr).unwrap();
+        (sim, addr.trim().to_string())
+    };
+    let (mut sim, addr) = serve();
+    let dir = base.path().join("s");
+    let meas = dir.join("measurements.csv");
+    let mut sweep = gonio()
+        .args(["sweep", "--tcp", &addr, "--out"])
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_rows(&mut sweep, &meas, 150);
+    sim.kill().unwrap(); // the instrument is gone: unplugged, powered off
+    sim.wait().unwrap();
+    let out = sweep.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("connection to the instrument closed") && err.contains("--resume"),
+        "{err}"
+    );
+    let before = rows(&meas);
+    assert!(before.len() >= 150);
+    assert!(std::fs::read_to_string(&meas).unwrap().ends_with('\n'));
+    let (mut sim, addr) = serve();
+    let st = gonio()
+        .args(["sweep", "--tcp", &addr, "--resume"])
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    sim.kill().unwrap();
+    sim.wait().unwrap();
+    assert!(st.success());
+    let after = rows(&meas);
+    assert_eq!(after.len(), 1146);
+    for (k, v) in &before {
+        assert_eq!(after[k], *v, "a finished row changed");
+    }
+}

@@ -299,6 +299,8 @@ async fn serve_sim(cfg: SimConfig, args: &SimArgs) -> Result<()> {
         eprintln!("GSP-SIM listening on {} ({clock} clock)", listener.local_addr()?);
         loop {
             let (stream, peer) = listener.accept().await?;
+            // Line-at-a-time traffic: Nagle's algorithm would hold each reply for the host's delayed ACK.
+            stream.set_nodelay(true)?;
             eprintln!("connection from {peer}");
             if let Err(e) = crate::sim::serve(&mut sim, origin, stream).await {
                 eprintln!("connection from {peer} ended: {e}");
