@@ -9,7 +9,8 @@ fn main() -> ExitCode {
     let cli = gonio::cli::Cli::parse();
     tracing_subscriber::fmt()
         .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("gonio=info")))
-        .with_writer(std::io::stderr)
+        .with_writer(gonio::cli::log::Logs)
+        .with_ansi(false)
         .init();
     match gonio::cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,

@@ -41,6 +41,11 @@ fn demo_sweeps_the_default_plan_into_a_session_on_the_simulator() {
         manifest.contains("status = \"complete\"") && manifest.contains("GSP-SIM 1.0.0 SN0001"),
         "{manifest}"
     );
+    let log = std::fs::read_to_string(session.join("gonio.log")).unwrap();
+    assert!(
+        log.contains("sweep starting") && log.contains("sweep finished"),
+        "{log}"
+    );
     let t = Transcript::parse(&std::fs::read_to_string(session.join("transcript.log")).unwrap()).unwrap();
     assert!(t.entries.len() > 10_000 && t.entries.iter().all(|e| e.wall.is_some()));
 }

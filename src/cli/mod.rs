@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
+pub mod log;
 mod sweep;
 
 use crate::config::{self, ConfigError};

@@ -126,13 +126,20 @@ impl Sink for Display {
                 }
             }
             SweepEvent::Note(n) => match &self.bar {
-                Some(b) => b.suspend(|| eprintln!("note: {n}")),
-                None => eprintln!("note: {n}"),
+                Some(b) => b.suspend(|| tracing::warn!("{n}")),
+                None => tracing::warn!("{n}"),
             },
-            SweepEvent::Stopped { .. } | SweepEvent::Finished { .. } => {
+            SweepEvent::Stopped { reason } => {
                 if let Some(b) = self.bar.take() {
                     b.finish_and_clear();
                 }
+                tracing::warn!("sweep stopped: {reason}");
+            }
+            SweepEvent::Finished { measured } => {
+                if let Some(b) = self.bar.take() {
+                    b.finish_and_clear();
+                }
+                tracing::info!("sweep finished: {measured} points measured in this run");
             }
             SweepEvent::Reference(_) => {}
         }
@@ -238,6 +245,9 @@ async fn sweep(
         };
         (SessionWriter::create(&dir, m, &[])?, Progress::default())
     };
+    super::log::to_file(&dir.join(crate::session::LOG))
+        .with_context(|| format!("cannot write the log in {}", dir.display()))?;
+    tracing::info!(session = %dir.display(), resume, link = %link_text, "sweep starting");
     let recorder = FileRecorder::append(
         &dir.join(TRANSCRIPT),
         &format!("run started {} on {link_text}", crate::session::now_utc()),

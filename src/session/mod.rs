@@ -3,6 +3,7 @@
 //! Layer 2. `manifest.toml` (what, with which settings, how far), the
 //! acquisition log `measurements.csv` (gsp-csv v1), `raw.csv` (every count of
 //! every scan) and `transcript.log` (every byte on the wire). Rows are
+//! `gonio.log` holds the program's log lines. Rows are
 //! flushed as they are written and synced to disk at least every
 //! [`SYNC_EVERY`], so a crash loses at most the line being written, which
 //! [`repair_torn_tail`] removes on resume.
@@ -30,6 +31,8 @@ pub const MEASUREMENTS: &str = "measurements.csv";
 pub const RAW: &str = "raw.csv";
 /// Wire transcript.
 pub const TRANSCRIPT: &str = "transcript.log";
+/// The program's log lines.
+pub const LOG: &str = "gonio.log";
 
 /// A session file that cannot be used.
 #[derive(Debug, thiserror::Error)]
