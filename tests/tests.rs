@@ -5,6 +5,7 @@ mod common;
 mod driver_sim;
 mod proptests;
 mod pty;
+mod replay;
 mod sweep;
 mod sweep_cli;
 mod transcripts;

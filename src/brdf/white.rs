@@ -6,7 +6,8 @@
 /// Source: typical calibration certificates of sintered/pressed PTFE
 /// standards (NIST SRM 2035-class); the exact numbers are the project's model,
 /// shared by the simulator and, as the default calibration, by the host.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct PtfeWhite {
     /// β_w at 380 nm, normal geometry.
     pub beta_380: f64,
@@ -14,6 +15,12 @@ pub struct PtfeWhite {
     pub beta_780: f64,
     /// Relative loss per unit of (1 − cos θi cos θv).
     pub angular: f64,
+}
+
+impl Default for PtfeWhite {
+    fn default() -> Self {
+        PtfeWhite::DEFAULT
+    }
 }
 
 impl PtfeWhite {

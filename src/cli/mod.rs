@@ -11,6 +11,8 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
 pub mod log;
+mod replay;
+mod reprocess;
 mod sweep;
 
 use crate::config::{self, ConfigError};
@@ -38,6 +40,8 @@ pub enum Command {
     Sweep(sweep::SweepArgs),
     /// Serve the simulated instrument on a pseudo-terminal, TCP or standard input/output.
     Sim(SimArgs),
+    /// Replay a recorded session through the driver and check it reproduces (or re-process it).
+    Replay(replay::ReplayArgs),
     /// Check a sweep plan and show what it would measure, in which order, and how long it takes.
     Plan(PlanArgs),
     /// List the serial ports of this machine.
@@ -99,6 +103,9 @@ pub struct LinkArgs {
 
 /// The exit code for an error.
 pub fn exit_code(e: &anyhow::Error) -> u8 {
+    if e.downcast_ref::<replay::Diverged>().is_some() {
+        return 1;
+    }
     if let Some(i) = e.downcast_ref::<sweep::Interrupted>() {
         return if i.device { 3 } else { 1 };
     }
@@ -221,6 +228,7 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo(args) => sweep::run_demo(args),
         Command::Sweep(args) => sweep::run_sweep(args),
+        Command::Replay(args) => replay::run_replay(args),
         Command::Sim(args) => {
             let cfg = sim_config(args.config.as_deref(), args.seed)?;
             if let Some(addr) = args.tcp

@@ -4,6 +4,7 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::SystemTime;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -147,16 +148,30 @@ impl Sink for Display {
     }
 }
 
-async fn open(link: &LinkArgs, sim: SimConfig) -> Result<(BoxedTransport, String, Option<u64>)> {
+/// What a sweep measures through: the transport, how it is described, and the simulator's seed.
+pub(super) struct Source {
+    pub transport: BoxedTransport,
+    pub link: String,
+    pub seed: Option<u64>,
+}
+
+async fn open(link: &LinkArgs, sim: SimConfig) -> Result<Source> {
     if let Some(path) = &link.port {
-        return Ok((
-            Box::new(serial::open(path, link.baud)?),
-            format!("serial {path} at {} baud", link.baud),
-            None,
-        ));
+        let transport = Box::new(serial::open(path, link.baud)?);
+        let link = format!("serial {path} at {} baud", link.baud);
+        return Ok(Source {
+            transport,
+            link,
+            seed: None,
+        });
     }
     if let Some(addr) = &link.tcp {
-        return Ok((Box::new(tcp::connect(addr).await?), format!("tcp {addr}"), None));
+        let transport = Box::new(tcp::connect(addr).await?);
+        return Ok(Source {
+            transport,
+            link: format!("tcp {addr}"),
+            seed: None,
+        });
     }
     eprintln!(
         "no instrument named (--port or --tcp): measuring the built-in simulator (seed {})",
@@ -164,10 +179,20 @@ async fn open(link: &LinkArgs, sim: SimConfig) -> Result<(BoxedTransport, String
     );
     let seed = sim.seed;
     let (host, _task) = crate::sim::spawn_in_memory(sim);
-    Ok((Box::new(host), format!("built-in simulator, seed {seed}"), Some(seed)))
+    let link = format!("built-in simulator, seed {seed}");
+    Ok(Source {
+        transport: Box::new(host),
+        link,
+        seed: Some(seed),
+    })
 }
 
-fn meta(cfg: &SweepConfig, instrument: &str, seed: Option<u64>) -> Vec<(&'static str, String)> {
+pub(super) fn meta(
+    cfg: &SweepConfig,
+    instrument: &str,
+    seed: Option<u64>,
+    start: SystemTime,
+) -> Vec<(&'static str, String)> {
     vec![
         ("software", format!("gonio {}", env!("CARGO_PKG_VERSION"))),
         ("instrument", instrument.to_string()),
@@ -193,7 +218,7 @@ fn meta(cfg: &SweepConfig, instrument: &str, seed: Option<u64>) -> Vec<(&'static
             ),
         ),
         ("colorimetry", format!("{}, CIE 15 summation at 10 nm", cfg.colorimetry)),
-        ("start_time", crate::session::now_utc()),
+        ("start_time", crate::session::utc(start)),
         ("seed", seed.map_or("none".into(), |s| s.to_string())),
     ]
 }
@@ -207,17 +232,22 @@ fn default_dir(base: &Path, prefix: &str) -> PathBuf {
     base.join(format!("{prefix}-{stamp}"))
 }
 
-/// Runs a sweep into a (new or resumed) session; returns the directory and the points measured now.
-async fn sweep(
+/// Runs a sweep through `source` into a (new or resumed) session dated from
+/// `wall_start`; returns the directory and the points measured now.
+pub(super) async fn sweep(
     cfg: SweepConfig,
-    link: &LinkArgs,
-    sim: SimConfig,
+    source: Source,
     dir: PathBuf,
     resume: bool,
     collect: &mut Collect,
+    wall_start: SystemTime,
 ) -> Result<(PathBuf, usize)> {
     let plan = cfg.plan().map_err(|e| UsageError(format!("sweep plan: {e}")))?;
-    let (transport, link_text, seed) = open(link, sim).await?;
+    let Source {
+        transport,
+        link: link_text,
+        seed,
+    } = source;
     let (mut writer, progress) = if resume {
         SessionWriter::resume(&dir, &plan)?
     } else {
@@ -248,9 +278,11 @@ async fn sweep(
     super::log::to_file(&dir.join(crate::session::LOG))
         .with_context(|| format!("cannot write the log in {}", dir.display()))?;
     tracing::info!(session = %dir.display(), resume, link = %link_text, "sweep starting");
+    writer.set_clock(wall_start);
     let recorder = FileRecorder::append(
         &dir.join(TRANSCRIPT),
-        &format!("run started {} on {link_text}", crate::session::now_utc()),
+        &format!("run started {} on {link_text}", crate::session::utc(wall_start)),
+        wall_start,
     )?;
     let mut d = Driver::new(Tap::new(transport, recorder));
     let id = d.identify(GONIO).await?;
@@ -264,7 +296,7 @@ async fn sweep(
     writer.set_instrument(&instrument)?;
     if !resume {
         // The header names the instrument, so it is written once the instrument has answered.
-        crate::session::measurements::write_header(&dir, &meta(&cfg, &instrument, seed))?;
+        crate::session::measurements::write_header(&dir, &meta(&cfg, &instrument, seed, wall_start))?;
     }
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
@@ -326,7 +358,11 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
         sim.seed = s;
     }
     let mut collect = Collect::default();
-    let (dir, n) = runtime(simulated)?.block_on(sweep(cfg, &args.link, sim, dir, resume, &mut collect))?;
+    let start = crate::session::whole_micros(SystemTime::now());
+    let (dir, n) = runtime(simulated)?.block_on(async {
+        let source = open(&args.link, sim).await?;
+        sweep(cfg, source, dir, resume, &mut collect, start).await
+    })?;
     println!("measured {n} points; session in {}", dir.display());
     Ok(())
 }
@@ -344,8 +380,12 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     };
     let mut collect = Collect::default();
     let start = std::time::Instant::now();
+    let wall_start = crate::session::whole_micros(SystemTime::now());
     let (dir, n) = runtime(true)?
-        .block_on(sweep(cfg, &link, sim, dir, false, &mut collect))
+        .block_on(async {
+            let source = open(&link, sim).await?;
+            sweep(cfg, source, dir, false, &mut collect, wall_start).await
+        })
         .context("demo sweep")?;
     let wall = start.elapsed();
     let points: Vec<&Measurement> = collect

@@ -22,7 +22,9 @@ use crate::protocol::command::{
     GetSpectroStatus, GetTemperature, GetWavelengths, Holder, HolderSlot, Home, Identity, LampOff, LampOn, LampState,
     Motion, MoveAbs, MoveGeometry, Pose, SPECTRO, Scan, Set, Shutter, SpectroState, StartScan, Stop, Wavelengths,
 };
-use crate::protocol::{Alert, DEVICE_STARTS, DeviceMessage, Frame, FramedIo, Info, Rejection, Reply, Request, Warning};
+use crate::protocol::{
+    Alert, DEVICE_STARTS, DeviceMessage, Frame, FramedIo, Info, NoiseKind, Rejection, Reply, Request, Warning,
+};
 use crate::transport::Transport;
 
 /// Timing and retry policy.
@@ -84,6 +86,14 @@ pub struct Completed<R> {
     pub reply: Reply,
     /// The message id it went out with.
     pub id: u8,
+}
+
+/// Input that could not be used.
+struct Damage {
+    /// A line cut short by the start of another.
+    torn: bool,
+    /// What it was, for error messages.
+    text: String,
 }
 
 enum WaitError {
@@ -171,19 +181,25 @@ impl<T: Transport> Driver<T> {
         }
     }
 
-    /// Reads a frame and files it; `Some(line)` for a decoded line to consider.
-    fn classify(&mut self, frame: Frame) -> Result<DeviceMessage, Option<String>> {
+    /// Decodes a frame; what could not be used is described as [`Damage`].
+    fn classify(&mut self, frame: Frame) -> Result<DeviceMessage, Damage> {
         match frame {
             Frame::Noise { kind, bytes } => {
                 self.stats.noise += 1;
-                Err(Some(format!("{kind:?} input {:?}", String::from_utf8_lossy(&bytes))))
+                Err(Damage {
+                    torn: kind == NoiseKind::Torn,
+                    text: format!("{kind:?} input {:?}", String::from_utf8_lossy(&bytes)),
+                })
             }
             Frame::Line(line) => match DeviceMessage::decode(&line) {
                 Ok(m) => Ok(m),
                 Err(e) => {
                     self.stats.garbled += 1;
                     tracing::debug!(%line, error = %e, "discarded a damaged line");
-                    Err(Some(format!("damaged line {line:?} ({e})")))
+                    Err(Damage {
+                        torn: false,
+                        text: format!("damaged line {line:?} ({e})"),
+                    })
                 }
             },
         }
@@ -225,8 +241,13 @@ impl<T: Transport> Driver<T> {
             };
             let msg = match self.classify(frame) {
                 Ok(m) => m,
-                Err(what) => {
-                    damage = what.unwrap_or_default();
+                Err(d) if multi_line && info.is_empty() && d.torn => {
+                    // The torn end of an earlier message, cut off by our first line: not our damage.
+                    tracing::debug!(what = %d.text, "dropped the torn end of an earlier message");
+                    continue;
+                }
+                Err(d) => {
+                    damage = d.text;
                     // Our reply may have been the damaged line: do not wait the full time-out.
                     deadline = deadline.min(Instant::now() + self.cfg.garble_grace);
                     continue;
@@ -295,10 +316,16 @@ impl<T: Transport> Driver<T> {
                             }
                         }
                     }
-                    return match cmd.parse(&reply, &info) {
-                        Ok(response) => Ok(Completed { response, reply, id }),
-                        Err(source) => Err(DriverError::BadResponse { command: shown, source }),
-                    };
+                    match cmd.parse(&reply, &info) {
+                        Ok(response) => return Ok(Completed { response, reply, id }),
+                        // Multi-line data that does not hang together lost a line on the way: ask again.
+                        Err(source) if cmd.multi_line() && attempts <= self.cfg.retries => {
+                            tracing::debug!(command = %shown, %source, "incomplete multi-line reply; asking again");
+                            self.stats.retries += 1;
+                            continue;
+                        }
+                        Err(source) => return Err(DriverError::BadResponse { command: shown, source }),
+                    }
                 }
                 Err(WaitError::Reset) => {
                     self.absorb_reset().await;

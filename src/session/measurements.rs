@@ -214,3 +214,64 @@ pub fn read_keys(path: &Path) -> Result<(Meta, Vec<RowKey>), SessionError> {
     }
     Ok((meta, rows))
 }
+
+/// What re-processing needs of a row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RowRefs {
+    /// Row number (= the sample scan's id in `raw.csv`).
+    pub seq: u64,
+    /// The row's timestamp, as written.
+    pub timestamp: String,
+    /// Nominal orientation.
+    pub orientation: f64,
+    /// Dark used.
+    pub dark_id: u64,
+    /// White used.
+    pub white_id: u64,
+    /// Flags, as written.
+    pub flags: Vec<crate::sweep::event::Flag>,
+}
+
+/// Reads the header lines (in order) and each row's references; errors name the line.
+pub fn read_refs(path: &Path) -> Result<(Meta, Vec<RowRefs>), SessionError> {
+    let (meta, keys) = read_keys(path)?;
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.starts_with('#'));
+    let header: Vec<&str> = lines.next().map(|(_, h)| h.split(',').collect()).unwrap_or_default();
+    let col = |n: &str| header.iter().position(|h| *h == n);
+    let cols = (col("timestamp_utc"), col("dark_id"), col("white_id"), col("flags"));
+    let (Some(ct), Some(cd), Some(cw), Some(cf)) = cols else {
+        return Err(SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line: meta.len() + 1,
+            reason: "the header row lacks timestamp_utc, dark_id, white_id or flags".into(),
+        });
+    };
+    let mut rows = Vec::new();
+    for ((i, line), key) in lines.zip(keys) {
+        let f: Vec<&str> = line.split(',').collect();
+        let bad = |reason: String| SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line: i + 1,
+            reason,
+        };
+        let id = |k: usize| {
+            f[k].parse::<u64>()
+                .map_err(|_| bad(format!("{} is {:?}, not a whole number", header[k], f[k])))
+        };
+        let flags = f[cf]
+            .split(';')
+            .filter(|w| !w.is_empty())
+            .map(|w| crate::sweep::event::Flag::from_word(w).ok_or_else(|| bad(format!("unknown flag {w:?}"))))
+            .collect::<Result<Vec<_>, _>>()?;
+        rows.push(RowRefs {
+            seq: key.seq,
+            timestamp: f[ct].to_string(),
+            orientation: key.orientation,
+            dark_id: id(cd)?,
+            white_id: id(cw)?,
+            flags,
+        });
+    }
+    Ok((meta, rows))
+}

@@ -119,6 +119,17 @@ pub fn repair_torn_tail(path: &Path) -> Result<u64, SessionError> {
     Ok(cut)
 }
 
+/// `t` cut to whole microseconds, so that it survives being written and read back.
+pub fn whole_micros(t: std::time::SystemTime) -> std::time::SystemTime {
+    let d = t.duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+    std::time::UNIX_EPOCH + Duration::from_micros(d.as_micros() as u64)
+}
+
+/// `t` as RFC 3339 UTC with microseconds.
+pub fn utc(t: std::time::SystemTime) -> String {
+    humantime::format_rfc3339_micros(t).to_string()
+}
+
 /// Now, as RFC 3339 UTC with microseconds.
 pub fn now_utc() -> String {
     humantime::format_rfc3339_micros(std::time::SystemTime::now()).to_string()

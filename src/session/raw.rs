@@ -75,3 +75,64 @@ pub fn max_ids(path: &Path) -> Result<(u64, u64), SessionError> {
     }
     Ok((refs, samples))
 }
+
+/// Reads every scan of a `raw.csv`; a row that cannot be read is an error naming its line.
+pub fn read_all(path: &Path) -> Result<Vec<RawScan>, SessionError> {
+    use crate::protocol::command::Pose;
+    use crate::sweep::event::ScanKind;
+    if !path.exists() {
+        return Err(SessionError::Missing {
+            path: path.to_path_buf(),
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.starts_with('#') || line.starts_with("id,") {
+            continue;
+        }
+        let bad = |reason: String| SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line: i + 1,
+            reason,
+        };
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != 11 + 41 {
+            return Err(bad(format!("{} fields where a raw row has {}", f.len(), 11 + 41)));
+        }
+        let num = |k: usize| {
+            f[k].parse::<f64>()
+                .map_err(|_| bad(format!("field {} is {:?}, not a number", k + 1, f[k])))
+        };
+        let whole = |k: usize| {
+            f[k].parse::<u64>()
+                .map_err(|_| bad(format!("field {} is {:?}, not a whole number", k + 1, f[k])))
+        };
+        let kind = match f[1] {
+            "sample" => ScanKind::Sample,
+            "dark" => ScanKind::Dark,
+            "white" => ScanKind::White,
+            other => return Err(bad(format!("kind {other:?} is not sample, dark or white"))),
+        };
+        let counts = (11..52)
+            .map(|k| whole(k).map(|c| c as u32))
+            .collect::<Result<Vec<_>, _>>()?;
+        out.push(RawScan {
+            id: whole(0)?,
+            kind,
+            t_s: num(2)?,
+            pose: Pose {
+                inc: num(3)?,
+                rcv: num(4)?,
+                tilt: num(5)?,
+                rot: num(6)?,
+            },
+            int_ms: whole(7)? as u32,
+            avg: whole(8)? as u32,
+            range: whole(9)? as u8,
+            temp_c: num(10)?,
+            counts,
+        });
+    }
+    Ok(out)
+}

@@ -20,8 +20,9 @@ pub struct FileRecorder {
 }
 
 impl FileRecorder {
-    /// Appends to `path` (created if missing), with a header comment on creation.
-    pub fn append(path: &Path, about: &str) -> Result<FileRecorder, SessionError> {
+    /// Appends to `path` (created if missing), with a header comment on
+    /// creation; wall times are `wall_start` plus the instrument clock.
+    pub fn append(path: &Path, about: &str, wall_start: SystemTime) -> Result<FileRecorder, SessionError> {
         let new = !path.exists();
         let f = std::fs::OpenOptions::new()
             .create(true)
@@ -39,7 +40,7 @@ impl FileRecorder {
             .map_err(io_err(path))?;
         Ok(FileRecorder {
             out,
-            wall_start: SystemTime::now(),
+            wall_start,
             start: Instant::now(),
             failed: false,
         })

@@ -122,6 +122,11 @@ impl SessionWriter {
         self.manifest.save(&self.dir.join(MANIFEST))
     }
 
+    /// Dates rows from `wall_start` (plus instrument time) instead of the moment of creation.
+    pub fn set_clock(&mut self, wall_start: SystemTime) {
+        self.wall_start = wall_start;
+    }
+
     /// The session directory.
     pub fn dir(&self) -> &Path {
         &self.dir

@@ -27,6 +27,22 @@ pub enum Flag {
 }
 
 impl Flag {
+    /// Every flag.
+    pub const ALL: [Flag; 7] = [
+        Flag::Sat,
+        Flag::NearSat,
+        Flag::OcclNear,
+        Flag::Grazing,
+        Flag::Warmup,
+        Flag::DarkStale,
+        Flag::DriftCorr,
+    ];
+
+    /// The flag a CSV word names.
+    pub fn from_word(w: &str) -> Option<Flag> {
+        Flag::ALL.into_iter().find(|f| f.word() == w)
+    }
+
     /// The word in the CSV.
     pub fn word(self) -> &'static str {
         match self {

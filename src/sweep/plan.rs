@@ -2,7 +2,8 @@
 //!
 //! Pure: validates the configuration, drops occluded points (and says so),
 //! orders the rest to cut motion time — orientations outermost, incidences
-//! ascending, viewing angles serpentine — routes each move that would pass
+//! ascending, viewing angles serpentine (unless the plain ascending order is
+//! shorter, as on a one-view grid) — routes each move that would pass
 //! the source round it with the tilt raised, and estimates instrument time
 //! with the same trapezoidal motion model the instrument uses.
 
@@ -242,6 +243,8 @@ pub struct SweepConfig {
     pub references: ReferencePlan,
     /// Colour values reported.
     pub colorimetry: Colorimetry,
+    /// Calibration of the white standard: β_w(λ; θi, θv).
+    pub white: crate::brdf::PtfeWhite,
     /// Timing for the estimate.
     pub timing: TimingModel,
     /// Output.
@@ -484,10 +487,16 @@ impl SweepConfig {
         if planned.is_empty() {
             return Err(PlanError::AllOccluded(skipped.len()));
         }
-        let steps = build_steps(HOME, &planned, clear, g.detour_tilt_deg);
+        let serpentine = build_steps(HOME, &planned, clear, g.detour_tilt_deg);
         let naive_steps = build_steps(HOME, &naive, clear, g.detour_tilt_deg);
-        let motion_s = order_motion(&self.timing, HOME, &steps);
+        let serpentine_s = order_motion(&self.timing, HOME, &serpentine);
         let naive_motion_s = order_motion(&self.timing, HOME, &naive_steps);
+        // Serpentine nearly always wins; on odd grids (one view, say) the plain order can be shorter.
+        let (steps, motion_s) = if serpentine_s <= naive_motion_s {
+            (serpentine, serpentine_s)
+        } else {
+            (naive_steps, naive_motion_s)
+        };
         let scan_s = f64::from(e.avg) * (f64::from(e.int_ms) + self.timing.readout_ms) / 1000.0;
         // Per orientation: a dark and a white per incidence, each with a move.
         let refs = orients.len() * (1 + incs_sorted.len());

@@ -88,7 +88,7 @@ impl<'a, T: Transport, S: Sink> Runner<'a, T, S> {
             sink,
             stop,
             weights: Weights::new(cfg.colorimetry),
-            cal: PtfeWhite::DEFAULT,
+            cal: cfg.white,
             start: Instant::now(),
             at: HOME,
             exposure: (0, u8::MAX),
@@ -229,7 +229,17 @@ impl<'a, T: Transport, S: Sink> Runner<'a, T, S> {
         let raw = self.raw(self.next_ref, ScanKind::White, pose, &s);
         let key = (inc * 1000.0).round() as i64;
         if let Some(old) = self.whites.get(&key) {
-            let ratio = raw.counts[reduce::U_CHANNEL] as f64 / old.white.counts[reduce::U_CHANNEL].max(1) as f64;
+            // Signal summed over the spectrum, per unit of gain and time: one channel alone is too noisy.
+            let signal = |w: &RawScan, d: &RawScan| {
+                let s: f64 = w
+                    .counts
+                    .iter()
+                    .zip(&d.counts)
+                    .map(|(a, b)| f64::from(*a) - f64::from(*b))
+                    .sum();
+                s / (10f64.powi(-i32::from(w.range)) * f64::from(w.int_ms))
+            };
+            let ratio = signal(&raw, &dark) / signal(&old.white, &old.dark);
             if (ratio - 1.0).abs() > 0.001 {
                 self.drift_flag = true;
                 let note = format!(

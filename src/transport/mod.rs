@@ -8,6 +8,7 @@
 
 pub mod memory;
 pub mod mock;
+pub mod replay;
 pub mod serial;
 pub mod tap;
 pub mod tcp;

@@ -1,0 +1,230 @@
+//! `gonio replay`: recorded sessions reproduce byte for byte, tampering is caught and named,
+//! bad sessions are refused clearly, and re-processing recomputes colour from the raw counts.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+fn gonio() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_gonio"))
+}
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sessions").join(name)
+}
+
+fn replay(session: &Path, out: &Path) -> Output {
+    gonio()
+        .arg("replay")
+        .arg(session)
+        .arg("--out")
+        .arg(out)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap()
+}
+
+/// A copy of golden session `name` in a temporary directory.
+fn copy_of(name: &str, tmp: &Path) -> PathBuf {
+    let to = tmp.join(name);
+    std::fs::create_dir_all(&to).unwrap();
+    for f in ["manifest.toml", "measurements.csv", "raw.csv", "transcript.log"] {
+        std::fs::copy(data(name).join(f), to.join(f)).unwrap();
+    }
+    to
+}
+
+#[test]
+fn the_golden_sessions_replay_byte_for_byte() {
+    let tmp = tempfile::tempdir().unwrap();
+    for name in ["clean", "faulty-wire"] {
+        let out = replay(&data(name), &tmp.path().join(format!("{name}.replay")));
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{name}: {}{}",
+            text,
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(text.contains("identical measurements.csv (36 rows)"), "{text}");
+    }
+}
+
+#[test]
+fn a_freshly_recorded_session_reproduces_timestamps_included() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = tmp.path().join("s");
+    let plan = data("small-plan.toml");
+    let st = gonio()
+        .args(["sweep", "--seed", "21", "--config"])
+        .arg(&plan)
+        .arg("--out")
+        .arg(&s)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let r = tmp.path().join("r");
+    assert!(replay(&s, &r).status.success());
+    assert_eq!(
+        std::fs::read(s.join("measurements.csv")).unwrap(),
+        std::fs::read(r.join("measurements.csv")).unwrap()
+    );
+}
+
+fn tamper(name: &str, change: impl Fn(&mut Vec<String>)) -> (String, i32) {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = copy_of(name, tmp.path());
+    let path = s.join("transcript.log");
+    let mut lines: Vec<String> = std::fs::read_to_string(&path)
+        .unwrap()
+        .lines()
+        .map(str::to_string)
+        .collect();
+    change(&mut lines);
+    std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+    let out = replay(&s, &tmp.path().join("r"));
+    (
+        String::from_utf8_lossy(&out.stderr).to_string(),
+        out.status.code().unwrap_or(-1),
+    )
+}
+
+fn index_of(lines: &[String], pat: &str, skip: usize) -> usize {
+    lines
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| l.contains(pat))
+        .nth(skip)
+        .map(|(i, _)| i)
+        .unwrap()
+}
+
+#[test]
+fn a_changed_reply_digit_is_caught_and_located() {
+    let (err, code) = tamper("clean", |l| {
+        let i = index_of(l, "OK IDLE -- 30", 3);
+        l[i] = l[i].replacen("OK IDLE -- 30", "OK IDLE -- 31", 1);
+    });
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("diverged at transcript entry") && err.contains("recorded:") && err.contains("it affects row"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_missing_line_is_caught_and_located() {
+    let (err, code) = tamper("clean", |l| {
+        let i = index_of(l, " < !01 0 IDLE", 5);
+        l.remove(i);
+    });
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("diverged at transcript entry"), "{err}");
+}
+
+#[test]
+fn an_extra_command_is_caught_and_located() {
+    let (err, code) = tamper("clean", |l| {
+        let i = index_of(l, " > /01 0", 10);
+        let extra = l[i].replacen("> /01 0", "> /01 0 99 get pos:00\\n#", 1);
+        l.insert(i, extra);
+    });
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("diverged at transcript entry"), "{err}");
+}
+
+#[test]
+fn a_truncated_transcript_is_caught_where_it_ends() {
+    let (err, code) = tamper("clean", |l| l.truncate(l.len() / 2));
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("recording ends here") || err.contains("diverged"), "{err}");
+}
+
+#[test]
+fn a_corrupt_transcript_line_is_named() {
+    let (err, code) = tamper("clean", |l| l[40] = "not a transcript line".into());
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("transcript.log:41:"), "{err}");
+}
+
+#[test]
+fn a_newer_format_and_a_missing_file_are_refused_naming_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = copy_of("clean", tmp.path());
+    let m = s.join("manifest.toml");
+    let text = std::fs::read_to_string(&m).unwrap();
+    std::fs::write(&m, text.replacen("version = \"1.0\"", "version = \"2.1\"", 1)).unwrap();
+    let out = replay(&s, &tmp.path().join("r1"));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("manifest.toml: format gonio-session version 2.1 is newer"));
+    std::fs::write(&m, text).unwrap();
+    std::fs::remove_file(s.join("raw.csv")).unwrap();
+    let out = replay(&s, &tmp.path().join("r2"));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("raw.csv: missing"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn reprocessing_with_the_session_settings_reproduces_its_rows_and_other_settings_change_only_colour() {
+    let tmp = tempfile::tempdir().unwrap();
+    let same = tmp.path().join("same");
+    let out = gonio()
+        .arg("replay")
+        .arg(data("clean"))
+        .args(["--reprocess", "--out"])
+        .arg(&same)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rows = |p: &Path| -> Vec<String> {
+        std::fs::read_to_string(p.join("measurements.csv"))
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .map(str::to_string)
+            .collect()
+    };
+    assert_eq!(rows(&same), rows(&data("clean")));
+
+    let cfg = tmp.path().join("a2.toml");
+    std::fs::write(&cfg, "[colorimetry]\nilluminant = \"A\"\nobserver = \"2\"\n").unwrap();
+    let other = tmp.path().join("a2");
+    let out = gonio()
+        .arg("replay")
+        .arg(data("clean"))
+        .args(["--reprocess", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&other)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (a, b) = (rows(&data("clean")), rows(&other));
+    let header: Vec<&str> = a[0].split(',').collect();
+    let (x, beta) = (
+        header.iter().position(|h| *h == "X").unwrap(),
+        header.iter().position(|h| *h == "beta_560nm").unwrap(),
+    );
+    for (ra, rb) in a.iter().zip(&b).skip(1) {
+        let (fa, fb): (Vec<&str>, Vec<&str>) = (ra.split(',').collect(), rb.split(',').collect());
+        assert_eq!(fa[beta], fb[beta], "β does not depend on the colorimetry");
+        assert_ne!(fa[x], fb[x], "X does");
+    }
+    assert!(
+        std::fs::read_to_string(other.join("measurements.csv"))
+            .unwrap()
+            .contains("# colorimetry: A/2°")
+    );
+}
+
+#[test]
+fn replay_fit_says_the_fitter_is_not_there_yet() {
+    let out = gonio().arg("replay").arg(data("clean")).arg("--fit").output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("fitting core"));
+}
