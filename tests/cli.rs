@@ -133,3 +133,52 @@ fn a_missing_serial_port_exits_3_naming_it() {
     assert_eq!(out.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/dev/gonio-absent"));
 }
+
+#[test]
+fn eval_adds_f_r_to_a_geometry_file_and_names_missing_or_unknown_parameters() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = dir.path().join("g.csv");
+    std::fs::write(
+        &g,
+        "theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,label\n60,0,60,180,G2\n",
+    )
+    .unwrap();
+    let out = gonio()
+        .args([
+            "eval",
+            "--model",
+            "ward-iso",
+            "--params",
+            "rho_d=0,rho_s=1,alpha=0.1",
+            "--geometry",
+        ])
+        .arg(&g)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let v: f64 = text
+        .lines()
+        .nth(1)
+        .unwrap()
+        .rsplit(',')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((v - 15.91549431).abs() < 1e-7, "{text}");
+    let out = gonio()
+        .args(["eval", "--model", "ward-iso", "--params", "rho_d=0", "--geometry"])
+        .arg(&g)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("missing: rho_s, alpha"));
+    let out = gonio()
+        .args(["eval", "--model", "wardd", "--geometry"])
+        .arg(&g)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("the models are: lambert, phong"));
+}

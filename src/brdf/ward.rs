@@ -39,6 +39,16 @@ impl WardAniso {
     }
 }
 
+impl WardAniso {
+    /// The lobe plus a Lambert term ρd/π (0 below the horizon).
+    pub fn eval_lobe(&self, l: Vec3, v: Vec3, rho_d: f64) -> f64 {
+        if l.z <= 0.0 || v.z <= 0.0 {
+            return 0.0;
+        }
+        lambert(rho_d) + self.lobe(l, v)
+    }
+}
+
 impl Brdf for WardAniso {
     fn eval(&self, l: Vec3, v: Vec3) -> f64 {
         if l.z <= 0.0 || v.z <= 0.0 {

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
+mod eval;
 pub mod log;
 mod replay;
 mod reprocess;
@@ -42,6 +43,8 @@ pub enum Command {
     Sim(SimArgs),
     /// Replay a recorded session through the driver and check it reproduces (or re-process it).
     Replay(replay::ReplayArgs),
+    /// Evaluate a BRDF model at the geometries of a CSV file (`--model list` lists the models).
+    Eval(eval::EvalArgs),
     /// Check a sweep plan and show what it would measure, in which order, and how long it takes.
     Plan(PlanArgs),
     /// List the serial ports of this machine.
@@ -229,6 +232,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Demo(args) => sweep::run_demo(args),
         Command::Sweep(args) => sweep::run_sweep(args),
         Command::Replay(args) => replay::run_replay(args),
+        Command::Eval(args) => eval::run(args),
         Command::Sim(args) => {
             let cfg = sim_config(args.config.as_deref(), args.seed)?;
             if let Some(addr) = args.tcp
