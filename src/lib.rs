@@ -12,6 +12,7 @@ pub mod cli;
 pub mod color;
 pub mod config;
 pub mod driver;
+pub mod fit;
 pub mod protocol;
 pub mod session;
 pub mod sim;

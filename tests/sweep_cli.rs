@@ -315,7 +315,8 @@ fn a_vanished_instrument_stops_the_sweep_with_every_finished_row_on_disk() {
     assert_eq!(out.status.code(), Some(3), "{err}");
     // Depending on the moment, the loss shows as the stream ending or as a reset connection.
     assert!(
-        (err.contains("connection to the instrument closed") || err.contains("transport failed")) && err.contains("--resume"),
+        (err.contains("connection to the instrument closed") || err.contains("transport failed"))
+            && err.contains("--resume"),
         "{err}"
     );
     let before = rows(&meas);

@@ -1,0 +1,386 @@
+//! Fitting BRDF models to measurements: GA, local polish, restarts, metrics.
+//!
+//! Layer 1, pure: no tokio, files or ports, so it is benchable and
+//! deterministic. One pinned generator (ChaCha8) seeded explicitly drives
+//! every random choice on one thread; costs are evaluated in parallel.
+
+pub mod ga;
+pub mod polish;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::brdf::models::{Model, Param};
+use crate::units::Vec3;
+pub use ga::{Crossover, GaConfig, Generation, Selection, Stop};
+
+/// One measured value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Direction to the source, sample frame.
+    pub l: Vec3,
+    /// Direction to the detector, sample frame.
+    pub v: Vec3,
+    /// Measured f_r, sr⁻¹.
+    pub y: f64,
+    /// Sample orientation it was measured at, degrees.
+    pub orientation: f64,
+}
+
+/// Measurements ready to fit, and what was left out.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Dataset {
+    /// The samples used.
+    pub samples: Vec<Sample>,
+    /// Left out: NaN or negative values.
+    pub excluded_invalid: usize,
+    /// Left out: θi or θo beyond the limit.
+    pub excluded_grazing: usize,
+}
+
+impl Dataset {
+    /// Builds a dataset from (θi, φi, θo, φo, f_r, orientation) rows, leaving out
+    /// invalid values and angles beyond `max_theta_deg`.
+    pub fn from_rows(rows: impl IntoIterator<Item = [f64; 6]>, max_theta_deg: f64) -> Dataset {
+        let mut d = Dataset::default();
+        for [ti, pi, to, po, y, o] in rows {
+            if !y.is_finite() || y < 0.0 {
+                d.excluded_invalid += 1;
+            } else if ti > max_theta_deg || to > max_theta_deg {
+                d.excluded_grazing += 1;
+            } else {
+                d.samples.push(Sample {
+                    l: Vec3::from_polar_deg(ti, pi),
+                    v: Vec3::from_polar_deg(to, po),
+                    y,
+                    orientation: o,
+                });
+            }
+        }
+        d
+    }
+}
+
+/// How a model parameter is set in a fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Tie {
+    /// Searched.
+    Free,
+    /// Equal to another parameter (by index).
+    Same(usize),
+    /// Held at a value.
+    Fixed(f64),
+}
+
+/// A model with some parameters tied: the thing a fit searches.
+#[derive(Clone, Copy)]
+pub struct Spec<'a> {
+    /// The model.
+    pub model: &'a dyn Model,
+    /// One tie per parameter.
+    pub ties: &'a [Tie],
+}
+
+/// The isotropic variant of a model (αy tied to αx, φ0 held at 0), for fits of one orientation.
+pub fn isotropic_ties(m: &dyn Model) -> Vec<Tie> {
+    let names: Vec<&str> = m.params().iter().map(|p| p.name).collect();
+    let ax = names.iter().position(|n| *n == "alpha_x");
+    names
+        .iter()
+        .map(|n| match (*n, ax) {
+            ("alpha_y", Some(i)) => Tie::Same(i),
+            ("phi0_deg", _) => Tie::Fixed(0.0),
+            _ => Tie::Free,
+        })
+        .collect()
+}
+
+fn from_gene(p: &Param, g: f64) -> f64 {
+    if p.log {
+        p.lo * (p.hi / p.lo).powf(g)
+    } else {
+        p.lo + (p.hi - p.lo) * g
+    }
+}
+
+impl Spec<'_> {
+    /// Indices of the searched parameters.
+    pub fn free(&self) -> Vec<usize> {
+        (0..self.ties.len()).filter(|i| self.ties[*i] == Tie::Free).collect()
+    }
+
+    /// Full parameter vector from normalised genes of the free parameters.
+    pub fn params(&self, genes: &[f64]) -> Vec<f64> {
+        let ps = self.model.params();
+        let mut out = vec![0.0; ps.len()];
+        for (g, i) in genes.iter().zip(self.free()) {
+            out[i] = from_gene(&ps[i], *g);
+        }
+        for (i, t) in self.ties.iter().enumerate() {
+            match t {
+                Tie::Fixed(v) => out[i] = *v,
+                Tie::Same(j) => out[i] = out[*j],
+                Tie::Free => {}
+            }
+        }
+        out
+    }
+}
+
+/// The objective: the log metric of Löw et al. (2012) on cosine-weighted values,
+/// mean of [ln(1 + f cos θi) − ln(1 + y cos θi)]².
+pub fn log_metric(m: &dyn Model, p: &[f64], data: &[Sample]) -> f64 {
+    let s: f64 = data
+        .iter()
+        .map(|d| {
+            let c = d.l.z;
+            let f = m.eval(p, d.l, d.v);
+            ((1.0 + f * c).ln() - (1.0 + d.y * c).ln()).powi(2)
+        })
+        .sum();
+    s / data.len().max(1) as f64
+}
+
+/// The metrics every fit reports.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Metrics {
+    /// The objective (Löw's log metric on cosine-weighted values).
+    pub log: f64,
+    /// Ngan's cosine-weighted RMS: √mean(((f − y) cos θi)²), sr⁻¹.
+    pub rms_cos: f64,
+    /// RMS of cube roots: √mean((∛f − ∛y)²).
+    pub rms_cbrt: f64,
+    /// Largest |f − y|, sr⁻¹.
+    pub max_err: f64,
+}
+
+/// All metrics of parameters `p` on `data`.
+pub fn metrics(m: &dyn Model, p: &[f64], data: &[Sample]) -> Metrics {
+    let n = data.len().max(1) as f64;
+    let (mut a, mut b, mut mx) = (0.0, 0.0, 0.0f64);
+    for d in data {
+        let f = m.eval(p, d.l, d.v);
+        a += ((f - d.y) * d.l.z).powi(2);
+        b += (f.cbrt() - d.y.cbrt()).powi(2);
+        mx = mx.max((f - d.y).abs());
+    }
+    Metrics {
+        log: log_metric(m, p, data),
+        rms_cos: (a / n).sqrt(),
+        rms_cbrt: (b / n).sqrt(),
+        max_err: mx,
+    }
+}
+
+/// Settings of a fit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FitConfig {
+    /// The GA of each restart.
+    pub ga: GaConfig,
+    /// Independent GA + polish runs; their spread gives the uncertainty.
+    pub restarts: usize,
+    /// Cost evaluations of the local polish after each GA run.
+    pub polish_evals: usize,
+}
+
+impl Default for FitConfig {
+    fn default() -> Self {
+        FitConfig {
+            ga: GaConfig::default(),
+            restarts: 4,
+            polish_evals: 1500,
+        }
+    }
+}
+
+/// One restart's outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Run {
+    /// Parameters found.
+    pub params: Vec<f64>,
+    /// Objective.
+    pub cost: f64,
+    /// Why its GA stopped.
+    pub stop: Stop,
+}
+
+/// A fitted model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fit {
+    /// Model name.
+    pub model: &'static str,
+    /// Best parameters, anisotropy in canonical form (φ0 in [−45°, 45°)).
+    pub params: Vec<f64>,
+    /// Standard deviation of each parameter over the restarts that reached the best cost.
+    pub spread: Vec<f64>,
+    /// Parameters the data do not pin down (spread above 5 % of the range).
+    pub unidentified: Vec<&'static str>,
+    /// Metrics of the best parameters.
+    pub metrics: Metrics,
+    /// Every restart.
+    pub runs: Vec<Run>,
+    /// Best cost per generation of the best restart's GA.
+    pub convergence: Vec<Generation>,
+    /// Cost evaluations in all.
+    pub evaluations: usize,
+}
+
+/// Puts (αx, αy, φ0) in the form with φ0 in [−45°, 45°): (αx, αy, φ0) and (αy, αx, φ0 ± 90°) are one BRDF.
+pub fn canonical(m: &dyn Model, p: &mut [f64]) {
+    let names: Vec<&str> = m.params().iter().map(|q| q.name).collect();
+    let (Some(ax), Some(ay), Some(ph)) = (
+        names.iter().position(|n| *n == "alpha_x"),
+        names.iter().position(|n| *n == "alpha_y"),
+        names.iter().position(|n| *n == "phi0_deg"),
+    ) else {
+        return;
+    };
+    let mut phi = (p[ph] + 90.0).rem_euclid(180.0) - 90.0;
+    if phi >= 45.0 {
+        phi -= 90.0;
+        p.swap(ax, ay);
+    } else if phi < -45.0 {
+        phi += 90.0;
+        p.swap(ax, ay);
+    }
+    p[ph] = phi;
+}
+
+/// Fits `spec` to `data`: `cfg.restarts` GA runs, each polished, from one seeded generator.
+pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer: &mut dyn FnMut(&Generation)) -> Fit {
+    let m = spec.model;
+    let dim = spec.free().len();
+    let cost = |g: &[f64]| log_metric(m, &spec.params(g), data);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut runs = Vec::new();
+    let mut best: Option<(Vec<f64>, f64, Vec<Generation>)> = None;
+    let mut evaluations = 0;
+    for _ in 0..cfg.restarts.max(1) {
+        let mut stream = ChaCha8Rng::seed_from_u64(rng.random());
+        let mut gens = Vec::new();
+        let ga = ga::run(&cfg.ga, dim, &cost, &mut stream, &mut |g| gens.push(*g));
+        let (genes, c, e) = polish::nelder_mead(&cost, &ga.best, cfg.polish_evals);
+        evaluations += ga.evaluations + e;
+        let mut params = spec.params(&genes);
+        canonical(m, &mut params);
+        runs.push(Run {
+            params: params.clone(),
+            cost: c,
+            stop: ga.stop,
+        });
+        if best.as_ref().is_none_or(|b| ga::order(c, b.1).is_lt()) {
+            best = Some((params, c, gens));
+        }
+    }
+    let (params, best_cost, convergence) = best.unwrap_or_default();
+    for g in &convergence {
+        observer(g);
+    }
+    // Restarts that reached (nearly) the same optimum say how well each parameter is pinned.
+    let close: Vec<&Run> = runs.iter().filter(|r| r.cost <= best_cost * 1.05 + 1e-12).collect();
+    let ps = m.params();
+    let spread: Vec<f64> = (0..ps.len())
+        .map(|i| {
+            let mean = close.iter().map(|r| r.params[i]).sum::<f64>() / close.len().max(1) as f64;
+            (close.iter().map(|r| (r.params[i] - mean).powi(2)).sum::<f64>() / close.len().max(1) as f64).sqrt()
+        })
+        .collect();
+    let unidentified = ps
+        .iter()
+        .zip(&spread)
+        .zip(spec.ties)
+        .filter(|((q, s), t)| **t == Tie::Free && **s > 0.05 * (q.hi - q.lo))
+        .map(|((q, _), _)| q.name)
+        .collect();
+    Fit {
+        model: m.name(),
+        metrics: metrics(m, &params, data),
+        params,
+        spread,
+        unidentified,
+        runs,
+        convergence,
+        evaluations,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::brdf::models::model;
+
+    /// Noise-free silk-ward values over an in-plane grid at three orientations.
+    pub fn synthetic(p: &[f64]) -> Vec<Sample> {
+        let m = model("silk-ward").unwrap();
+        let mut out = Vec::new();
+        for o in [0.0, 45.0, 90.0] {
+            for inc in [15.0, 30.0, 45.0, 60.0] {
+                for k in -38..=38 {
+                    let rcv = 2.0 * f64::from(k);
+                    if (inc + rcv).abs() < 5.0 {
+                        continue;
+                    }
+                    let (l, v) = crate::units::sample_directions(inc, rcv, 0.0, o);
+                    out.push(Sample {
+                        l,
+                        v,
+                        y: m.eval(p, l, v),
+                        orientation: o,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn canonical_form_keeps_phi0_within_45_degrees_and_the_brdf_unchanged() {
+        let m = model("ward-aniso").unwrap();
+        let mut p = vec![0.1, 0.3, 0.1, 0.3, 80.0];
+        let before = m.eval(&p, Vec3::from_polar_deg(40.0, 10.0), Vec3::from_polar_deg(30.0, 200.0));
+        canonical(m, &mut p);
+        assert_eq!(p, vec![0.1, 0.3, 0.3, 0.1, -10.0]);
+        let after = m.eval(&p, Vec3::from_polar_deg(40.0, 10.0), Vec3::from_polar_deg(30.0, 200.0));
+        assert!((before - after).abs() < 1e-12 * before);
+    }
+
+    #[test]
+    fn a_joint_fit_recovers_noise_free_silk_ward() {
+        let truth = [0.5, 0.8, 1.5, 0.3, 0.05, 0.15, 0.35, 10.0];
+        let data = synthetic(&truth);
+        let m = model("silk-ward").unwrap();
+        let ties = vec![Tie::Free; 8];
+        let f = fit(
+            Spec { model: m, ties: &ties },
+            &data,
+            &FitConfig::default(),
+            1,
+            &mut |_| {},
+        );
+        for (i, (got, want)) in f.params.iter().zip(truth).enumerate() {
+            assert!(
+                ((got - want) / want).abs() < 1e-3,
+                "{} = {got}, want {want} ({f:?})",
+                m.params()[i].name
+            );
+        }
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_fit_at_any_thread_count() {
+        let data = synthetic(&[0.5, 0.8, 1.5, 0.3, 0.05, 0.15, 0.35, 10.0]);
+        let m = model("ward-iso").unwrap();
+        let ties = vec![Tie::Free; 3];
+        let cfg = FitConfig {
+            restarts: 2,
+            ..FitConfig::default()
+        };
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| fit(Spec { model: m, ties: &ties }, &data, &cfg, 7, &mut |_| {}))
+        };
+        assert_eq!(run(1), run(2));
+    }
+}
