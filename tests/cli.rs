@@ -30,7 +30,11 @@ fn spawn_first_line(args: &[&str]) -> (Child, String) {
 fn demo_sweeps_the_default_plan_into_a_session_on_the_simulator() {
     let dir = tempfile::tempdir().unwrap();
     let session = dir.path().join("demo");
-    let out = gonio().args(["demo", "--out"]).arg(&session).output().unwrap();
+    let out = gonio()
+        .args(["demo", "--models", "lambert,silk-ward", "--out"])
+        .arg(&session)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("measured 1146 points"), "{text}");
@@ -40,6 +44,12 @@ fn demo_sweeps_the_default_plan_into_a_session_on_the_simulator() {
     assert!(
         manifest.contains("status = \"complete\"") && manifest.contains("GSP-SIM 1.0.0 SN0001"),
         "{manifest}"
+    );
+    assert!(text.contains("joint fit of"), "{text}");
+    let ranking = std::fs::read_to_string(session.join("fit/ranking.csv")).unwrap();
+    assert!(
+        ranking.lines().nth(1).unwrap().starts_with("joint,1,silk-ward,"),
+        "silk-ward ranks first: {ranking}"
     );
     let log = std::fs::read_to_string(session.join("gonio.log")).unwrap();
     assert!(

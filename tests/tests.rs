@@ -3,6 +3,7 @@
 mod cli;
 mod common;
 mod driver_sim;
+mod fit;
 mod proptests;
 mod pty;
 mod replay;

@@ -11,6 +11,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
 mod eval;
+pub mod fit;
 pub mod log;
 mod replay;
 mod reprocess;
@@ -43,6 +44,8 @@ pub enum Command {
     Sim(SimArgs),
     /// Replay a recorded session through the driver and check it reproduces (or re-process it).
     Replay(replay::ReplayArgs),
+    /// Fit BRDF models to a session or a CSV file and rank them.
+    Fit(fit::FitArgs),
     /// Evaluate a BRDF model at the geometries of a CSV file (`--model list` lists the models).
     Eval(eval::EvalArgs),
     /// Check a sweep plan and show what it would measure, in which order, and how long it takes.
@@ -233,6 +236,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Sweep(args) => sweep::run_sweep(args),
         Command::Replay(args) => replay::run_replay(args),
         Command::Eval(args) => eval::run(args),
+        Command::Fit(args) => fit::run(args),
         Command::Sim(args) => {
             let cfg = sim_config(args.config.as_deref(), args.seed)?;
             if let Some(addr) = args.tcp

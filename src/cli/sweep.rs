@@ -58,6 +58,9 @@ pub struct DemoArgs {
     /// Settings of the simulator (TOML).
     #[arg(long)]
     pub sim_config: Option<PathBuf>,
+    /// Models to fit after the sweep (comma-separated, `all`, or `none`).
+    #[arg(long, default_value = "all")]
+    pub models: String,
 }
 
 /// A sweep that ended before its plan did; the session can be resumed.
@@ -425,7 +428,21 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     }
     println!();
     println!("retro-reflection near θv = −45°, the specular sheen near +45°, and the warp's anisotropy across ψ.");
+    if args.models != "none" {
+        let rows = super::fit::read_rows(&dir.join(crate::session::MEASUREMENTS))?;
+        let data = crate::fit::Dataset::from_rows(rows, 80.0);
+        let start = std::time::Instant::now();
+        let fits = super::fit::fit_all(&data, &args.models, super::fit::Mode::Joint, 1, 2)?;
+        println!();
+        println!(
+            "joint fit of {} samples (θ ≤ 80°) over the three orientations, {:.1} s:",
+            data.samples.len(),
+            start.elapsed().as_secs_f64()
+        );
+        print!("{}", super::fit::ranking_table(&fits));
+        super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;
+    }
     println!("session     {}", dir.display());
-    println!("            manifest.toml, measurements.csv, raw.csv, transcript.log");
+    println!("            manifest.toml, measurements.csv, raw.csv, transcript.log, gonio.log, fit/");
     Ok(())
 }

@@ -1,0 +1,402 @@
+//! `gonio fit`: fit the models to a session or a CSV file, rank them, and write `fit/`.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, bail};
+use clap::{Args, ValueEnum};
+use serde::Serialize;
+
+use super::UsageError;
+use crate::brdf::models::{self, Model, albedo};
+use crate::fit::{Dataset, Fit, FitConfig, Sample, Spec, Tie, fit, isotropic_ties};
+
+/// Which fits to make.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// Each orientation alone, isotropic variants (the thesis's way).
+    PerOrientation,
+    /// All orientations together, anisotropic variants with φ0.
+    Joint,
+    /// Both.
+    Both,
+}
+
+/// Options of `gonio fit`.
+#[derive(Debug, Args)]
+pub struct FitArgs {
+    /// A session directory, or a CSV with theta_i_deg, phi_i_deg, theta_o_deg, phi_o_deg and brdf_Y_sr (or Y).
+    pub input: PathBuf,
+    /// Comma-separated model names, or `all`.
+    #[arg(long, default_value = "all")]
+    pub models: String,
+    /// Per orientation, joint, or both.
+    #[arg(long, value_enum, default_value = "both")]
+    pub mode: Mode,
+    /// Seed of the fitter.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Independent GA + polish runs per fit.
+    #[arg(long, default_value_t = 4)]
+    pub restarts: usize,
+    /// Leave out samples with θi or θo above this, degrees.
+    #[arg(long, default_value_t = 80.0)]
+    pub max_theta: f64,
+    /// Where to write the results (default: `fit/` in the session, or beside the CSV).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Reads (θi, φi, θo, φo, f_r, orientation) rows; errors name the file and line.
+pub fn read_rows(path: &Path) -> Result<Vec<[f64; 6]>> {
+    let text = std::fs::read_to_string(path).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.starts_with('#') && !l.trim().is_empty());
+    let Some((hl, header)) = lines.next() else {
+        bail!(UsageError(format!("{}: no header row", path.display())));
+    };
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let col = |n: &str| cols.iter().position(|c| *c == n);
+    let geo = ["theta_i_deg", "phi_i_deg", "theta_o_deg", "phi_o_deg"].map(col);
+    let [Some(a), Some(b), Some(c), Some(d)] = geo else {
+        bail!(UsageError(format!(
+            "{}:{}: the header needs theta_i_deg, phi_i_deg, theta_o_deg and phi_o_deg",
+            path.display(),
+            hl + 1
+        )));
+    };
+    let (value, from_y) = match (col("brdf_Y_sr"), col("Y")) {
+        (Some(i), _) => (i, false),
+        (None, Some(i)) => (i, true),
+        _ => bail!(UsageError(format!(
+            "{}:{}: the header needs brdf_Y_sr or Y",
+            path.display(),
+            hl + 1
+        ))),
+    };
+    let orient = col("orientation_deg");
+    let mut rows = Vec::new();
+    for (n, line) in lines {
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let num = |i: usize| -> Result<f64> {
+            match f.get(i).map(|v| v.parse::<f64>()) {
+                Some(Ok(x)) => Ok(x),
+                Some(Err(_)) if f[i].eq_ignore_ascii_case("nan") => Ok(f64::NAN),
+                _ => Err(UsageError(format!(
+                    "{}:{}: {} is {:?}, not a number",
+                    path.display(),
+                    n + 1,
+                    cols[i],
+                    f.get(i).copied().unwrap_or("")
+                ))
+                .into()),
+            }
+        };
+        let y = num(value)?;
+        let fr = if from_y { y / 100.0 / std::f64::consts::PI } else { y };
+        rows.push([
+            num(a)?,
+            num(b)?,
+            num(c)?,
+            num(d)?,
+            fr,
+            orient.map(num).transpose()?.unwrap_or(0.0),
+        ]);
+    }
+    Ok(rows)
+}
+
+/// One fit with what it was fitted to.
+pub struct Fitted {
+    /// Per orientation (with the orientation) or joint (None).
+    pub orientation: Option<f64>,
+    /// The fit.
+    pub fit: Fit,
+    /// Directional albedo at each measured incidence.
+    pub albedo: Vec<(f64, f64)>,
+}
+
+fn chosen(models: &str) -> Result<Vec<&'static dyn Model>> {
+    if models == "all" {
+        return Ok(models::MODELS.to_vec());
+    }
+    models
+        .split(',')
+        .map(|n| models::model(n.trim()).map_err(|e| UsageError(e.to_string()).into()))
+        .collect()
+}
+
+/// Fits every chosen model in every chosen mode.
+pub fn fit_all(data: &Dataset, names: &str, mode: Mode, seed: u64, restarts: usize) -> Result<Vec<Fitted>> {
+    let ms = chosen(names)?;
+    if data.samples.is_empty() {
+        bail!(UsageError("no usable samples to fit".into()));
+    }
+    let cfg = FitConfig {
+        restarts,
+        ..FitConfig::default()
+    };
+    let mut orientations: Vec<f64> = data.samples.iter().map(|s| s.orientation).collect();
+    orientations.sort_by(f64::total_cmp);
+    orientations.dedup();
+    let mut incidences: Vec<f64> = data
+        .samples
+        .iter()
+        .map(|s| (s.l.z.acos().to_degrees() * 10.0).round() / 10.0)
+        .collect();
+    incidences.sort_by(f64::total_cmp);
+    incidences.dedup();
+    let mut out = Vec::new();
+    let mut groups: Vec<(Option<f64>, Vec<Sample>)> = Vec::new();
+    if mode != Mode::Joint {
+        for o in &orientations {
+            groups.push((
+                Some(*o),
+                data.samples.iter().filter(|s| s.orientation == *o).copied().collect(),
+            ));
+        }
+    }
+    if mode != Mode::PerOrientation {
+        groups.push((None, data.samples.clone()));
+    }
+    for (orientation, samples) in &groups {
+        for m in &ms {
+            let ties = if orientation.is_some() {
+                isotropic_ties(*m)
+            } else {
+                vec![Tie::Free; m.params().len()]
+            };
+            let f = fit(Spec { model: *m, ties: &ties }, samples, &cfg, seed, &mut |_| {});
+            let albedo = incidences.iter().map(|i| (*i, albedo(*m, &f.params, *i))).collect();
+            out.push(Fitted {
+                orientation: *orientation,
+                fit: f,
+                albedo,
+            });
+        }
+    }
+    Ok(out)
+}
+
+fn group(f: &Fitted) -> String {
+    f.orientation.map_or("joint".to_string(), |o| format!("ψ {o:.0}°"))
+}
+
+/// The ranking table, best first within each group.
+pub fn ranking_table(fits: &[Fitted]) -> String {
+    let mut s = String::new();
+    let mut groups: Vec<String> = fits.iter().map(group).collect();
+    groups.dedup();
+    for g in groups {
+        let mut rows: Vec<&Fitted> = fits.iter().filter(|f| group(f) == g).collect();
+        rows.sort_by(|a, b| crate::fit::ga::order(a.fit.metrics.log, b.fit.metrics.log));
+        let _ = writeln!(s, "{g}");
+        let _ = writeln!(
+            s,
+            "  {:<3} {:<14} {:>10} {:>10} {:>9} {:>9}  parameters (± restart spread)",
+            "#", "model", "log", "rms_cos", "rms_cbrt", "max_err"
+        );
+        for (k, f) in rows.iter().enumerate() {
+            let m = models::model(f.fit.model).ok();
+            let names: Vec<&str> = m
+                .map(|m| m.params().iter().map(|p| p.name).collect())
+                .unwrap_or_default();
+            let ps: Vec<String> = names
+                .iter()
+                .zip(f.fit.params.iter().zip(&f.fit.spread))
+                .map(|(n, (v, sd))| {
+                    let mark = if f.fit.unidentified.contains(n) { "?" } else { "" };
+                    format!("{n}={v:.4}±{sd:.1e}{mark}")
+                })
+                .collect();
+            let _ = writeln!(
+                s,
+                "  {:<3} {:<14} {:>10.3e} {:>10.3e} {:>9.4} {:>9.4}  {}",
+                k + 1,
+                f.fit.model,
+                f.fit.metrics.log,
+                f.fit.metrics.rms_cos,
+                f.fit.metrics.rms_cbrt,
+                f.fit.metrics.max_err,
+                ps.join(" ")
+            );
+            let al: Vec<String> = f.albedo.iter().map(|(i, a)| format!("{i:.0}°:{a:.3}")).collect();
+            let _ = writeln!(s, "      albedo {}", al.join(" "));
+        }
+    }
+    s.push_str("(? marks a parameter the restarts did not agree on: not identifiable from these data)\n");
+    s
+}
+
+#[derive(Serialize)]
+struct SummaryFit<'a> {
+    model: &'a str,
+    group: String,
+    params: toml::Table,
+    spread: toml::Table,
+    unidentified: Vec<&'a str>,
+    log: f64,
+    rms_cos: f64,
+    rms_cbrt: f64,
+    max_err: f64,
+    stops: Vec<String>,
+    evaluations: usize,
+    albedo: toml::Table,
+}
+
+/// Writes `summary.toml`, `ranking.csv`, `predictions.csv` and `convergence.csv` into `dir`.
+pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| UsageError(format!("cannot create {}: {e}", dir.display())))?;
+    let mut summary = toml::Table::new();
+    summary.insert("seed".into(), toml::Value::Integer(seed as i64));
+    summary.insert("samples".into(), toml::Value::Integer(data.samples.len() as i64));
+    summary.insert(
+        "excluded_invalid".into(),
+        toml::Value::Integer(data.excluded_invalid as i64),
+    );
+    summary.insert(
+        "excluded_grazing".into(),
+        toml::Value::Integer(data.excluded_grazing as i64),
+    );
+    let mut list = Vec::new();
+    let mut ranking = String::from("group,rank,model,log,rms_cos,rms_cbrt,max_err,params\n");
+    let mut ranked: Vec<&Fitted> = fits.iter().collect();
+    ranked.sort_by(|a, b| {
+        let ga = fits.iter().position(|f| group(f) == group(a));
+        let gb = fits.iter().position(|f| group(f) == group(b));
+        ga.cmp(&gb)
+            .then(crate::fit::ga::order(a.fit.metrics.log, b.fit.metrics.log))
+    });
+    let mut last = String::new();
+    let mut rank = 0;
+    for f in &ranked {
+        if group(f) != last {
+            last = group(f);
+            rank = 0;
+        }
+        rank += 1;
+        let names: Vec<&str> = models::model(f.fit.model)?.params().iter().map(|p| p.name).collect();
+        let ps: Vec<String> = names
+            .iter()
+            .zip(&f.fit.params)
+            .map(|(n, v)| format!("{n}={v}"))
+            .collect();
+        let m = &f.fit.metrics;
+        let line = format!(
+            "{},{rank},{},{},{},{},{},{}",
+            group(f),
+            f.fit.model,
+            m.log,
+            m.rms_cos,
+            m.rms_cbrt,
+            m.max_err,
+            ps.join(";")
+        );
+        ranking.push_str(&line);
+        ranking.push('\n');
+    }
+    let mut conv = String::from("group,model,generation,best,mean,diversity\n");
+    for f in fits {
+        let m = models::model(f.fit.model)?;
+        let names: Vec<&str> = m.params().iter().map(|p| p.name).collect();
+        let table = |v: &[f64]| {
+            names
+                .iter()
+                .zip(v)
+                .map(|(n, x)| (n.to_string(), toml::Value::Float(*x)))
+                .collect::<toml::Table>()
+        };
+        let sf = SummaryFit {
+            model: f.fit.model,
+            group: group(f),
+            params: table(&f.fit.params),
+            spread: table(&f.fit.spread),
+            unidentified: f.fit.unidentified.clone(),
+            log: f.fit.metrics.log,
+            rms_cos: f.fit.metrics.rms_cos,
+            rms_cbrt: f.fit.metrics.rms_cbrt,
+            max_err: f.fit.metrics.max_err,
+            stops: f.fit.runs.iter().map(|r| format!("{:?}", r.stop)).collect(),
+            evaluations: f.fit.evaluations,
+            albedo: f
+                .albedo
+                .iter()
+                .map(|(i, a)| (format!("{i:.0}"), toml::Value::Float(*a)))
+                .collect(),
+        };
+        list.push(toml::Value::try_from(sf)?);
+        for g in &f.fit.convergence {
+            let _ = writeln!(
+                conv,
+                "{},{},{},{},{},{}",
+                group(f),
+                f.fit.model,
+                g.n,
+                g.best,
+                g.mean,
+                g.diversity
+            );
+        }
+    }
+    summary.insert("fits".into(), toml::Value::Array(list));
+    let mut pred = String::from("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,orientation_deg,measured");
+    let joint: Vec<&Fitted> = fits.iter().filter(|f| f.orientation.is_none()).collect();
+    let shown: Vec<&Fitted> = if joint.is_empty() { fits.iter().collect() } else { joint };
+    for f in &shown {
+        let _ = write!(pred, ",{}@{}", f.fit.model, group(f).replace(' ', ""));
+    }
+    pred.push('\n');
+    for s in &data.samples {
+        let (ti, pi) = s.l.to_polar_deg();
+        let (to, po) = s.v.to_polar_deg();
+        let _ = write!(pred, "{ti:.4},{pi:.4},{to:.4},{po:.4},{},{}", s.orientation, s.y);
+        for f in &shown {
+            let v = if f.orientation.is_none_or(|o| o == s.orientation) {
+                models::model(f.fit.model)
+                    .map(|m| m.eval(&f.fit.params, s.l, s.v))
+                    .unwrap_or(f64::NAN)
+            } else {
+                f64::NAN
+            };
+            let _ = write!(pred, ",{v}");
+        }
+        pred.push('\n');
+    }
+    let write = |name: &str, text: &str| -> Result<()> {
+        let p = dir.join(name);
+        std::fs::write(&p, text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))
+    };
+    write("summary.toml", &toml::to_string(&summary)?)?;
+    write("ranking.csv", &ranking)?;
+    write("predictions.csv", &pred)?;
+    write("convergence.csv", &conv)?;
+    Ok(())
+}
+
+/// `gonio fit`.
+pub fn run(args: FitArgs) -> Result<()> {
+    let (csv, default_out) = if args.input.is_dir() {
+        (args.input.join(crate::session::MEASUREMENTS), args.input.join("fit"))
+    } else {
+        (args.input.clone(), args.input.with_extension("fit"))
+    };
+    let rows = read_rows(&csv)?;
+    let data = Dataset::from_rows(rows, args.max_theta);
+    let fits = fit_all(&data, &args.models, args.mode, args.seed, args.restarts)?;
+    println!(
+        "fitted {} samples ({} left out as invalid, {} beyond {}°), seed {}",
+        data.samples.len(),
+        data.excluded_invalid,
+        data.excluded_grazing,
+        args.max_theta,
+        args.seed
+    );
+    print!("{}", ranking_table(&fits));
+    let out = args.out.unwrap_or(default_out);
+    write_results(&out, &data, &fits, args.seed)?;
+    println!("results in {}", out.display());
+    Ok(())
+}
