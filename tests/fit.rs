@@ -95,3 +95,23 @@ fn bad_fit_input_is_refused_clearly() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown model \"ward\"; the models are: lambert"));
 }
+
+#[test]
+fn sweep_fit_fits_right_after_acquisition() {
+    let tmp = tempfile::tempdir().unwrap();
+    let plan = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sessions/small-plan.toml");
+    let s = tmp.path().join("s");
+    let out = gonio()
+        .args(["sweep", "--fit", "lambert,silk-ward", "--config"])
+        .arg(&plan)
+        .arg("--out")
+        .arg(&s)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let ranking = std::fs::read_to_string(s.join("fit/ranking.csv")).unwrap();
+    assert!(
+        ranking.lines().nth(1).unwrap().starts_with("joint,1,silk-ward,"),
+        "{ranking}"
+    );
+}

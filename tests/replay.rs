@@ -223,8 +223,19 @@ fn reprocessing_with_the_session_settings_reproduces_its_rows_and_other_settings
 }
 
 #[test]
-fn replay_fit_says_the_fitter_is_not_there_yet() {
-    let out = gonio().arg("replay").arg(data("clean")).arg("--fit").output().unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("fitting core"));
+fn replay_fit_fits_the_events_the_replayed_sweep_emits() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = gonio()
+        .arg("replay")
+        .arg(data("clean"))
+        .args(["--fit", "lambert,silk-ward", "--out"])
+        .arg(tmp.path().join("r"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let ranking = std::fs::read_to_string(tmp.path().join("r/fit/ranking.csv")).unwrap();
+    assert!(
+        ranking.lines().nth(1).unwrap().starts_with("joint,1,silk-ward,"),
+        "{ranking}"
+    );
 }

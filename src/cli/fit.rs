@@ -109,6 +109,18 @@ pub fn read_rows(path: &Path) -> Result<Vec<[f64; 6]>> {
     Ok(rows)
 }
 
+/// The samples of the points a sweep (live or replayed) emitted, as the fitter takes them.
+pub fn dataset_from_events(events: &[crate::sweep::event::SweepEvent], max_theta: f64) -> Dataset {
+    let rows = events.iter().filter_map(|e| match e {
+        crate::sweep::event::SweepEvent::Point { m, .. } => {
+            let a = m.angles;
+            Some([a.theta_i, a.phi_i, a.theta_o, a.phi_o, m.brdf_y, m.orientation])
+        }
+        _ => None,
+    });
+    Dataset::from_rows(rows, max_theta)
+}
+
 /// One fit with what it was fitted to.
 pub struct Fitted {
     /// Per orientation (with the orientation) or joint (None).

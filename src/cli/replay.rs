@@ -27,9 +27,9 @@ pub struct ReplayArgs {
     /// With --reprocess: a sweep configuration whose colorimetry to use.
     #[arg(long, requires = "reprocess")]
     pub config: Option<PathBuf>,
-    /// Feed the recorded measurements to the fitter.
-    #[arg(long, conflicts_with = "reprocess")]
-    pub fit: bool,
+    /// Feed the measurements the replay emits to the fitter (comma-separated models, or `all`).
+    #[arg(long, value_name = "MODELS", conflicts_with = "reprocess", num_args = 0..=1, default_missing_value = "all")]
+    pub fit: Option<String>,
 }
 
 /// The replay went another way than the recording.
@@ -122,11 +122,6 @@ fn compare(original: &Path, replay: &Path) -> Result<Vec<(String, usize)>> {
 
 /// `gonio replay SESSION`.
 pub fn run_replay(args: ReplayArgs) -> Result<()> {
-    if args.fit {
-        bail!(UsageError(
-            "replay --fit feeds the fitting core, which this build does not have yet".into()
-        ));
-    }
     if args.reprocess {
         return super::reprocess::run(&args.session, args.out.as_deref(), args.config.as_deref());
     }
@@ -206,5 +201,13 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             .join(", ")
     );
     println!("replayed session in {}", dir.display());
+    if let Some(models) = &args.fit {
+        // The fitter takes the very events the replayed sweep emitted, as it would a live sweep's.
+        let data = super::fit::dataset_from_events(&collect.0, 80.0);
+        let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1, 2)?;
+        print!("{}", super::fit::ranking_table(&fits));
+        super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;
+        println!("fit results in {}", dir.join("fit").display());
+    }
     Ok(())
 }

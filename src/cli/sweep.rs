@@ -44,6 +44,9 @@ pub struct SweepArgs {
     /// Continue the interrupted session in this directory.
     #[arg(long, value_name = "DIR")]
     pub resume: Option<PathBuf>,
+    /// After the sweep, fit these models (comma-separated or `all`) jointly and write `fit/`.
+    #[arg(long, value_name = "MODELS", num_args = 0..=1, default_missing_value = "all")]
+    pub fit: Option<String>,
 }
 
 /// Options of `gonio demo`.
@@ -367,6 +370,27 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
         sweep(cfg, source, dir, resume, &mut collect, start).await
     })?;
     println!("measured {n} points; session in {}", dir.display());
+    if let Some(models) = &args.fit {
+        fit_session(&dir, models)?;
+    }
+    Ok(())
+}
+
+/// Fits `models` jointly to the session in `dir` right after acquisition, prints the ranking and writes `fit/`.
+fn fit_session(dir: &Path, models: &str) -> Result<()> {
+    let rows = super::fit::read_rows(&dir.join(crate::session::MEASUREMENTS))?;
+    let data = crate::fit::Dataset::from_rows(rows, 80.0);
+    let start = std::time::Instant::now();
+    let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1, 2)?;
+    println!();
+    println!(
+        "joint fit of {} samples (θ ≤ 80°) over every orientation, {:.1} s:",
+        data.samples.len(),
+        start.elapsed().as_secs_f64()
+    );
+    print!("{}", super::fit::ranking_table(&fits));
+    super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;
+    println!("fit results in {}", dir.join("fit").display());
     Ok(())
 }
 
@@ -429,18 +453,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     println!();
     println!("retro-reflection near θv = −45°, the specular sheen near +45°, and the warp's anisotropy across ψ.");
     if args.models != "none" {
-        let rows = super::fit::read_rows(&dir.join(crate::session::MEASUREMENTS))?;
-        let data = crate::fit::Dataset::from_rows(rows, 80.0);
-        let start = std::time::Instant::now();
-        let fits = super::fit::fit_all(&data, &args.models, super::fit::Mode::Joint, 1, 2)?;
-        println!();
-        println!(
-            "joint fit of {} samples (θ ≤ 80°) over the three orientations, {:.1} s:",
-            data.samples.len(),
-            start.elapsed().as_secs_f64()
-        );
-        print!("{}", super::fit::ranking_table(&fits));
-        super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;
+        fit_session(&dir, &args.models)?;
     }
     println!("session     {}", dir.display());
     println!("            manifest.toml, measurements.csv, raw.csv, transcript.log, gonio.log, fit/");
