@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::UsageError;
 use crate::brdf::models::{self, Model, albedo};
-use crate::fit::{Dataset, Fit, FitConfig, Sample, Spec, Tie, fit, isotropic_ties};
+use crate::fit::{Crossover, Dataset, Fit, FitConfig, Sample, Selection, Spec, Tie, fit, isotropic_ties};
 
 /// Which fits to make.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
@@ -46,6 +46,60 @@ pub struct FitArgs {
     /// Where to write the results (default: `fit/` in the session, or beside the CSV).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Parent selection: roulette, sus, rank[:s], tournament[:k].
+    #[arg(long, default_value = "tournament:3")]
+    pub selection: String,
+    /// Crossover: single-point, two-point, uniform, blend, extrapolate, heuristic.
+    #[arg(long, default_value = "extrapolate")]
+    pub crossover: String,
+    /// GA population size.
+    #[arg(long, default_value_t = 60)]
+    pub population: usize,
+    /// GA generation limit.
+    #[arg(long, default_value_t = 120)]
+    pub generations: usize,
+}
+
+/// Reads an operator name (`tournament:3`, `rank:1.7`, ...); the error lists the valid names.
+pub fn selection(text: &str) -> Result<Selection> {
+    let (name, arg) = text.split_once(':').map_or((text, None), |(n, a)| (n, Some(a)));
+    let bad = || {
+        UsageError(format!(
+            "unknown selection {text:?}; the selections are: {}",
+            crate::fit::ga::SELECTIONS.join(", ")
+        ))
+    };
+    let num = |d: f64| arg.map_or(Ok(d), |a| a.parse::<f64>().map_err(|_| bad()));
+    Ok(match name {
+        "roulette" => Selection::Roulette,
+        "sus" => Selection::Sus,
+        "rank" => Selection::Rank {
+            s: num(1.7)?.clamp(1.0, 2.0),
+        },
+        "tournament" => Selection::Tournament {
+            k: num(3.0)?.max(1.0) as usize,
+        },
+        _ => return Err(bad().into()),
+    })
+}
+
+/// Reads a crossover name; the error lists the valid names.
+pub fn crossover(text: &str) -> Result<Crossover> {
+    Ok(match text {
+        "single-point" => Crossover::SinglePoint,
+        "two-point" => Crossover::TwoPoint,
+        "uniform" => Crossover::Uniform,
+        "blend" => Crossover::Blend,
+        "extrapolate" => Crossover::Extrapolate,
+        "heuristic" => Crossover::Heuristic,
+        _ => {
+            return Err(UsageError(format!(
+                "unknown crossover {text:?}; the crossovers are: {}",
+                crate::fit::ga::CROSSOVERS.join(", ")
+            ))
+            .into());
+        }
+    })
 }
 
 /// Reads (θi, φi, θo, φo, f_r, orientation) rows; errors name the file and line.
@@ -141,16 +195,26 @@ fn chosen(models: &str) -> Result<Vec<&'static dyn Model>> {
         .collect()
 }
 
-/// Fits every chosen model in every chosen mode.
+/// Fits every chosen model in every chosen mode with the default GA.
 pub fn fit_all(data: &Dataset, names: &str, mode: Mode, seed: u64, restarts: usize) -> Result<Vec<Fitted>> {
+    fit_all_with(
+        data,
+        names,
+        mode,
+        seed,
+        &FitConfig {
+            restarts,
+            ..FitConfig::default()
+        },
+    )
+}
+
+/// Fits every chosen model in every chosen mode.
+pub fn fit_all_with(data: &Dataset, names: &str, mode: Mode, seed: u64, cfg: &FitConfig) -> Result<Vec<Fitted>> {
     let ms = chosen(names)?;
     if data.samples.is_empty() {
         bail!(UsageError("no usable samples to fit".into()));
     }
-    let cfg = FitConfig {
-        restarts,
-        ..FitConfig::default()
-    };
     let mut orientations: Vec<f64> = data.samples.iter().map(|s| s.orientation).collect();
     orientations.sort_by(f64::total_cmp);
     orientations.dedup();
@@ -181,7 +245,7 @@ pub fn fit_all(data: &Dataset, names: &str, mode: Mode, seed: u64, restarts: usi
             } else {
                 vec![Tie::Free; m.params().len()]
             };
-            let f = fit(Spec { model: *m, ties: &ties }, samples, &cfg, seed, &mut |_| {});
+            let f = fit(Spec { model: *m, ties: &ties }, samples, cfg, seed, &mut |_| {});
             let albedo = incidences.iter().map(|i| (*i, albedo(*m, &f.params, *i))).collect();
             out.push(Fitted {
                 orientation: *orientation,
@@ -397,7 +461,18 @@ pub fn run(args: FitArgs) -> Result<()> {
     };
     let rows = read_rows(&csv)?;
     let data = Dataset::from_rows(rows, args.max_theta);
-    let fits = fit_all(&data, &args.models, args.mode, args.seed, args.restarts)?;
+    let cfg = FitConfig {
+        restarts: args.restarts,
+        ga: crate::fit::GaConfig {
+            selection: selection(&args.selection)?,
+            crossover: crossover(&args.crossover)?,
+            population: args.population,
+            generations: args.generations,
+            ..crate::fit::GaConfig::default()
+        },
+        ..FitConfig::default()
+    };
+    let fits = fit_all_with(&data, &args.models, args.mode, args.seed, &cfg)?;
     println!(
         "fitted {} samples ({} left out as invalid, {} beyond {}°), seed {}",
         data.samples.len(),
