@@ -36,7 +36,7 @@ fn copy_of(name: &str, tmp: &Path) -> PathBuf {
 #[test]
 fn the_golden_sessions_replay_byte_for_byte() {
     let tmp = tempfile::tempdir().unwrap();
-    for name in ["clean", "faulty-wire"] {
+    for name in ["clean", "faulty-wire", "faulty-resumed"] {
         let out = replay(&data(name), &tmp.path().join(format!("{name}.replay")));
         let text = String::from_utf8_lossy(&out.stdout);
         assert!(

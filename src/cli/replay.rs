@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Result, bail};
 use clap::Args;
 
+use super::runtime;
 use super::sweep::{Source, sweep};
-use super::{UsageError, runtime};
 use crate::protocol::transcript::Transcript;
 use crate::session::manifest::Manifest;
 use crate::session::{MANIFEST, MEASUREMENTS, RAW, SessionError, TRANSCRIPT, io_err};
@@ -50,6 +50,49 @@ fn start_time(path: &Path) -> Result<std::time::SystemTime, SessionError> {
         .map(|(_, v)| v.clone())
         .ok_or_else(|| corrupt("no `# start_time:` header".into()))?;
     humantime::parse_rfc3339(&v).map_err(|e| corrupt(format!("start_time {v:?}: {e}")))
+}
+
+/// The runs of a session transcript: each one's recorded start time and exchange.
+fn load_runs(path: &Path) -> Result<Vec<(std::time::SystemTime, Transcript)>, SessionError> {
+    if !path.exists() {
+        return Err(SessionError::Missing {
+            path: path.to_path_buf(),
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let mut runs: Vec<(std::time::SystemTime, usize, String)> = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if let Some(rest) = line.strip_prefix("# run started ") {
+            let stamp = rest.split_whitespace().next().unwrap_or("");
+            let t = humantime::parse_rfc3339(stamp).map_err(|e| SessionError::Corrupt {
+                path: path.to_path_buf(),
+                line: i + 1,
+                reason: format!("run start {stamp:?}: {e}"),
+            })?;
+            runs.push((t, i, String::new()));
+        } else if let Some(r) = runs.last_mut() {
+            r.2.push_str(line);
+            r.2.push('\n');
+        }
+    }
+    if runs.is_empty() {
+        return Err(SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line: 1,
+            reason: "no `# run started` line".into(),
+        });
+    }
+    runs.into_iter()
+        .map(|(t, first, body)| {
+            // Line numbers in errors count from the top of the file.
+            let parsed = Transcript::parse(&body).map_err(|e| SessionError::Corrupt {
+                path: path.to_path_buf(),
+                line: first + 1 + e.line,
+                reason: e.reason,
+            })?;
+            Ok((t, parsed))
+        })
+        .collect()
 }
 
 fn load_transcript(path: &Path) -> Result<Transcript, SessionError> {
@@ -127,15 +170,20 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
     }
     let session = &args.session;
     let manifest = Manifest::load(&session.join(MANIFEST))?;
-    if manifest.runs.len() != 1 {
-        bail!(UsageError(format!(
-            "{} was recorded in {} runs (it was resumed); replay reproduces sessions recorded in one run",
-            session.display(),
-            manifest.runs.len()
-        )));
+    let runs = load_runs(&session.join(TRANSCRIPT))?;
+    if runs.len() != manifest.runs.len().max(1) {
+        return Err(SessionError::Corrupt {
+            path: session.join(TRANSCRIPT),
+            line: 1,
+            reason: format!(
+                "{} runs recorded, but the manifest lists {}",
+                runs.len(),
+                manifest.runs.len()
+            ),
+        }
+        .into());
     }
-    let transcript = load_transcript(&session.join(TRANSCRIPT))?;
-    let wall_start = start_time(&session.join(MEASUREMENTS))?;
+    start_time(&session.join(MEASUREMENTS))?;
     if !session.join(RAW).exists() {
         return Err(SessionError::Missing {
             path: session.join(RAW),
@@ -147,49 +195,61 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
         name.push(".replay");
         session.with_file_name(name)
     });
-    let entries = transcript.entries.len();
-    let (transport, handle) = ReplayTransport::new(transcript.entries);
-    let source = Source {
-        transport: Box::new(transport),
-        link: format!("replay of {}", session.display()),
-        seed: manifest.seed,
-    };
     let mut collect = Collect::default();
-    let result = runtime(true)?.block_on(sweep(
-        manifest.config.clone(),
-        source,
-        out.clone(),
-        false,
-        &mut collect,
-        wall_start,
-    ));
-    if let Some(d) = handle.divergence() {
-        let rows = collect
-            .0
-            .iter()
-            .filter(|e| matches!(e, crate::sweep::event::SweepEvent::Point { .. }))
-            .count();
-        bail!(Diverged(format!(
-            "the replay diverged at transcript entry {} of {entries} (t = {:.6} s), during `{}`:\n  recorded: {}\n  sent:     {}\n  it affects row {} of measurements.csv",
-            d.entry + 1,
-            d.t,
-            handle.command_before(d.entry.saturating_sub(1)).unwrap_or_default(),
-            d.expected,
-            d.actual,
-            rows + 1
-        )));
-    }
-    let (dir, n) = match result {
-        Ok(r) => r,
-        Err(e)
-            if e.downcast_ref::<super::sweep::Interrupted>().is_some()
-                && manifest.status != crate::session::manifest::Status::Complete =>
-        {
-            (out.clone(), collect.0.len())
+    let last = runs.len() - 1;
+    for (k, (wall_start, transcript)) in runs.into_iter().enumerate() {
+        let entries = transcript.entries.len();
+        let (transport, handle) = ReplayTransport::new(transcript.entries);
+        let source = Source {
+            transport: Box::new(transport),
+            link: format!("replay of {}", session.display()),
+            seed: manifest.seed,
+        };
+        let before = collect.0.len();
+        let result = runtime(true)?.block_on(sweep(
+            manifest.config.clone(),
+            source,
+            out.clone(),
+            k > 0,
+            &mut collect,
+            wall_start,
+        ));
+        if let Some(d) = handle.divergence() {
+            // An earlier run that was cut short (killed, unplugged) ends where its recording ends.
+            let cut_short = k < last && d.entry >= entries;
+            if !cut_short {
+                let rows = collect.0[before..]
+                    .iter()
+                    .filter(|e| matches!(e, crate::sweep::event::SweepEvent::Point { .. }))
+                    .count()
+                    + collect.0[..before]
+                        .iter()
+                        .filter(|e| matches!(e, crate::sweep::event::SweepEvent::Point { .. }))
+                        .count();
+                bail!(Diverged(format!(
+                    "the replay of run {} diverged at transcript entry {} of {entries} (t = {:.6} s), during `{}`:\n  recorded: {}\n  sent:     {}\n  it affects row {} of measurements.csv",
+                    k + 1,
+                    d.entry + 1,
+                    d.t,
+                    handle.command_before(d.entry.saturating_sub(1)).unwrap_or_default(),
+                    d.expected,
+                    d.actual,
+                    rows + 1
+                )));
+            }
+            continue;
         }
-        Err(e) => return Err(e),
-    };
-    let _ = n;
+        match result {
+            Ok(_) => {}
+            // A run the user stopped, or whose instrument went away, ends the same way in the replay.
+            Err(e) if e.downcast_ref::<super::sweep::Interrupted>().is_some() && k < last => {}
+            Err(e)
+                if e.downcast_ref::<super::sweep::Interrupted>().is_some()
+                    && manifest.status != crate::session::manifest::Status::Complete => {}
+            Err(e) => return Err(e),
+        }
+    }
+    let dir = out.clone();
     let counts = compare(session, &dir)?;
     println!(
         "reproduced {}: identical {}",
