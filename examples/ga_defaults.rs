@@ -6,7 +6,8 @@
 //! recovers every parameter to 1e-3 relative, the median objective and the
 //! evaluations used. Then the chosen default, with its restarts, on 10 seeds.
 //!
-//! Run: `cargo run --release --example ga_defaults` (about 3 minutes on 2 cores).
+//! Run: `cargo run --release --example ga_defaults` (about 12 minutes on 2 cores;
+//! `-- --defaults-only` runs just the 10-seed check of the defaults).
 
 use gonio::brdf::models::model;
 use gonio::fit::ga::{Crossover, GaConfig, Selection};
@@ -59,13 +60,14 @@ fn main() {
         ("heuristic", Crossover::Heuristic),
     ];
     let seeds = 1..=5u64;
+    let defaults_only = std::env::args().any(|a| a == "--defaults-only");
     println!(
         "{} samples; one GA (60 × 120) + Nelder–Mead (1500) run per seed, seeds 1–5",
         data.len()
     );
     println!("| selection | crossover | recovered | median objective | median evaluations | GA alone recovered |");
     println!("|---|---|---|---|---|---|");
-    for (sn, s) in selections {
+    for (sn, s) in selections.into_iter().filter(|_| !defaults_only) {
         for (cn, c) in crossovers {
             let mut ok = 0;
             let mut ga_ok = 0;

@@ -50,7 +50,7 @@ pub struct FitArgs {
     #[arg(long, default_value = "tournament:3")]
     pub selection: String,
     /// Crossover: single-point, two-point, uniform, blend, extrapolate, heuristic.
-    #[arg(long, default_value = "extrapolate")]
+    #[arg(long, default_value = "uniform")]
     pub crossover: String,
     /// GA population size.
     #[arg(long, default_value_t = 60)]

@@ -90,8 +90,9 @@ impl Default for GaConfig {
             generations: 120,
             stall: 40,
             target: 0.0,
+            // Chosen by measurement: docs/ga-defaults.md (examples/ga_defaults.rs).
             selection: Selection::Tournament { k: 3 },
-            crossover: Crossover::Extrapolate,
+            crossover: Crossover::Uniform,
             p_crossover: 0.9,
             p_mutation: 0.05,
             elitism: 2,
