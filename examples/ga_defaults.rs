@@ -83,6 +83,7 @@ fn main() {
                     ga: ga.clone(),
                     restarts: 1,
                     polish_evals: 1500,
+                    bootstrap: 0,
                 };
                 let f = fit(spec, &data, &cfg, seed, &mut |_| {});
                 ok += usize::from(recovered(&f.params));
@@ -95,6 +96,7 @@ fn main() {
                         ga,
                         restarts: 1,
                         polish_evals: 0,
+                        bootstrap: 0,
                     },
                     seed,
                     &mut |_| {},

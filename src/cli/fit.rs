@@ -58,6 +58,9 @@ pub struct FitArgs {
     /// GA generation limit.
     #[arg(long, default_value_t = 120)]
     pub generations: usize,
+    /// Bootstrap resamples for the parameters' uncertainty (0: the spread of the restarts only).
+    #[arg(long, default_value_t = 0)]
+    pub bootstrap: usize,
 }
 
 /// Reads an operator name (`tournament:3`, `rank:1.7`, ...); the error lists the valid names.
@@ -272,7 +275,7 @@ pub fn ranking_table(fits: &[Fitted]) -> String {
         let _ = writeln!(s, "{g}");
         let _ = writeln!(
             s,
-            "  {:<3} {:<14} {:>10} {:>10} {:>9} {:>9}  parameters (± restart spread)",
+            "  {:<3} {:<14} {:>10} {:>10} {:>9} {:>9}  parameters (± bootstrap sd, else restart spread)",
             "#", "model", "log", "rms_cos", "rms_cbrt", "max_err"
         );
         for (k, f) in rows.iter().enumerate() {
@@ -280,9 +283,15 @@ pub fn ranking_table(fits: &[Fitted]) -> String {
             let names: Vec<&str> = m
                 .map(|m| m.params().iter().map(|p| p.name).collect())
                 .unwrap_or_default();
+            // The bootstrap's spread when there is one, else the restarts'.
+            let sd = if f.fit.bootstrap_sd.is_empty() {
+                &f.fit.spread
+            } else {
+                &f.fit.bootstrap_sd
+            };
             let ps: Vec<String> = names
                 .iter()
-                .zip(f.fit.params.iter().zip(&f.fit.spread))
+                .zip(f.fit.params.iter().zip(sd))
                 .map(|(n, (v, sd))| {
                     let mark = if f.fit.unidentified.contains(n) { "?" } else { "" };
                     format!("{n}={v:.4}±{sd:.1e}{mark}")
@@ -313,6 +322,7 @@ struct SummaryFit<'a> {
     group: String,
     params: toml::Table,
     spread: toml::Table,
+    bootstrap_sd: toml::Table,
     unidentified: Vec<&'a str>,
     log: f64,
     rms_cos: f64,
@@ -390,6 +400,7 @@ pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64) -> 
             group: group(f),
             params: table(&f.fit.params),
             spread: table(&f.fit.spread),
+            bootstrap_sd: table(&f.fit.bootstrap_sd),
             unidentified: f.fit.unidentified.clone(),
             log: f.fit.metrics.log,
             rms_cos: f.fit.metrics.rms_cos,
@@ -463,6 +474,7 @@ pub fn run(args: FitArgs) -> Result<()> {
     let data = Dataset::from_rows(rows, args.max_theta);
     let cfg = FitConfig {
         restarts: args.restarts,
+        bootstrap: args.bootstrap,
         ga: crate::fit::GaConfig {
             selection: selection(&args.selection)?,
             crossover: crossover(&args.crossover)?,

@@ -36,7 +36,7 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Measure the default plan on the built-in simulator into a session, and summarise it.
+    /// Measure the default plan on the built-in simulator into a session, fit the models, and summarise it.
     Demo(sweep::DemoArgs),
     /// Measure a sweep plan into a session directory (or resume one).
     Sweep(sweep::SweepArgs),

@@ -183,6 +183,9 @@ pub struct FitConfig {
     pub restarts: usize,
     /// Cost evaluations of the local polish after each GA run.
     pub polish_evals: usize,
+    /// Bootstrap resamples (0 = none): the data are resampled with replacement and the
+    /// best fit polished again on each, and the spread of those fits is the uncertainty.
+    pub bootstrap: usize,
 }
 
 impl Default for FitConfig {
@@ -191,6 +194,7 @@ impl Default for FitConfig {
             ga: GaConfig::default(),
             restarts: 4,
             polish_evals: 1500,
+            bootstrap: 0,
         }
     }
 }
@@ -215,6 +219,8 @@ pub struct Fit {
     pub params: Vec<f64>,
     /// Standard deviation of each parameter over the restarts that reached the best cost.
     pub spread: Vec<f64>,
+    /// Bootstrap standard deviation of each parameter (empty without `bootstrap`).
+    pub bootstrap_sd: Vec<f64>,
     /// Parameters the data do not pin down (spread above 5 % of the range).
     pub unidentified: Vec<&'static str>,
     /// Metrics of the best parameters.
@@ -255,7 +261,9 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
     let cost = |g: &[f64]| log_metric(m, &spec.params(g), data);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut runs = Vec::new();
-    let mut best: Option<(Vec<f64>, f64, Vec<Generation>)> = None;
+    // (parameters, cost, convergence, genes) of the best restart so far.
+    type Best = (Vec<f64>, f64, Vec<Generation>, Vec<f64>);
+    let mut best: Option<Best> = None;
     let mut evaluations = 0;
     for _ in 0..cfg.restarts.max(1) {
         let mut stream = ChaCha8Rng::seed_from_u64(rng.random());
@@ -271,10 +279,30 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
             stop: ga.stop,
         });
         if best.as_ref().is_none_or(|b| ga::order(c, b.1).is_lt()) {
-            best = Some((params, c, gens));
+            best = Some((params, c, gens, genes));
         }
     }
-    let (params, best_cost, convergence) = best.unwrap_or_default();
+    let (params, best_cost, convergence, best_genes) = best.unwrap_or_default();
+    let bootstrap_sd = if cfg.bootstrap > 0 && !data.is_empty() {
+        let mut fits: Vec<Vec<f64>> = Vec::with_capacity(cfg.bootstrap);
+        for _ in 0..cfg.bootstrap {
+            let resample: Vec<Sample> = (0..data.len()).map(|_| data[rng.random_range(0..data.len())]).collect();
+            let c = |g: &[f64]| log_metric(m, &spec.params(g), &resample);
+            let (g, _, e) = polish::nelder_mead(&c, &best_genes, cfg.polish_evals);
+            evaluations += e;
+            let mut p = spec.params(&g);
+            canonical(m, &mut p);
+            fits.push(p);
+        }
+        (0..params.len())
+            .map(|i| {
+                let mean = fits.iter().map(|p| p[i]).sum::<f64>() / fits.len() as f64;
+                (fits.iter().map(|p| (p[i] - mean).powi(2)).sum::<f64>() / (fits.len().max(2) - 1) as f64).sqrt()
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     for g in &convergence {
         observer(g);
     }
@@ -299,6 +327,7 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         metrics: metrics(m, &params, data),
         params,
         spread,
+        bootstrap_sd,
         unidentified,
         runs,
         convergence,
@@ -364,6 +393,46 @@ mod tests {
                 ((got - want) / want).abs() < 1e-3,
                 "{} = {got}, want {want} ({f:?})",
                 m.params()[i].name
+            );
+        }
+    }
+
+    #[test]
+    fn with_one_percent_noise_the_truth_lies_within_the_bootstrap_uncertainty() {
+        use rand_distr::{Distribution, StandardNormal};
+        let truth = [0.6, 0.04, 0.12];
+        let m = model("ward-iso").unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut data = Vec::new();
+        for inc in [15.0, 30.0, 45.0, 60.0] {
+            for k in -30..=30 {
+                let rcv = 2.5 * f64::from(k);
+                if (inc + rcv).abs() < 5.0 {
+                    continue;
+                }
+                let (l, v) = crate::units::sample_directions(inc, rcv, 0.0, 0.0);
+                let z: f64 = StandardNormal.sample(&mut rng);
+                data.push(Sample {
+                    l,
+                    v,
+                    y: m.eval(&truth, l, v) * (1.0 + 0.01 * z),
+                    orientation: 0.0,
+                });
+            }
+        }
+        let ties = vec![Tie::Free; 3];
+        let cfg = FitConfig {
+            restarts: 2,
+            bootstrap: 40,
+            ..FitConfig::default()
+        };
+        let f = fit(Spec { model: m, ties: &ties }, &data, &cfg, 2, &mut |_| {});
+        for (i, want) in truth.iter().enumerate() {
+            let (got, sd) = (f.params[i], f.bootstrap_sd[i]);
+            let name = m.params()[i].name;
+            assert!(
+                sd > 0.0 && (got - want).abs() <= 3.0 * sd,
+                "{name}: {got} ± {sd}, truth {want}"
             );
         }
     }
