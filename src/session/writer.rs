@@ -8,8 +8,7 @@ use std::time::SystemTime;
 use super::manifest::{Manifest, Run, Status};
 use super::{MANIFEST, MEASUREMENTS, RAW, SYNC_EVERY, SessionError, io_err, measurements, raw, repair_torn_tail};
 use crate::sweep::event::{Sink, SinkError, SweepEvent};
-use crate::sweep::plan::Plan;
-use crate::sweep::runner::Progress;
+use crate::sweep::plan::{Plan, Progress};
 
 /// Why a run that never closed the session ended.
 pub const CRASHED: &str = "the process ended without closing the session (killed, crashed or lost power)";

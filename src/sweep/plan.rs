@@ -7,6 +7,7 @@
 //! the source round it with the tilt raised, and estimates instrument time
 //! with the same trapezoidal motion model the instrument uses.
 
+use std::collections::BTreeSet;
 use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
@@ -274,6 +275,17 @@ pub const ANGLE_EPS: f64 = 1e-6;
 pub const INC_TRAVEL: (f64, f64) = (0.0, 85.0);
 /// Travel of the receiver arm, degrees.
 pub const RCV_TRAVEL: (f64, f64) = (-85.0, 85.0);
+
+/// Where to start: points already measured and the numbering to continue.
+#[derive(Debug, Clone, Default)]
+pub struct Progress {
+    /// Keys ([`Point::key`]) of points already in the session.
+    pub done: BTreeSet<(i64, i64, i64)>,
+    /// Next row number.
+    pub next_seq: u64,
+    /// Next reference id.
+    pub next_ref: u64,
+}
 
 /// One geometry to measure.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

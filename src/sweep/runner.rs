@@ -6,7 +6,7 @@
 //! limit switch or a lamp failure stops the sweep cleanly after the last
 //! finished point, as does a stop request (Ctrl-C), after parking.
 
-use std::collections::{BTreeSet, HashMap};
+use std::collections::HashMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -38,16 +38,7 @@ pub enum RunError {
     Stopped,
 }
 
-/// Where to start: points already measured and the numbering to continue.
-#[derive(Debug, Clone, Default)]
-pub struct Progress {
-    /// Keys ([`Point::key`]) of points already in the session.
-    pub done: BTreeSet<(i64, i64, i64)>,
-    /// Next row number.
-    pub next_seq: u64,
-    /// Next reference id.
-    pub next_ref: u64,
-}
+pub use super::plan::Progress;
 
 /// Resets survived before a step is given up.
 const RESET_RETRIES: u32 = 3;
