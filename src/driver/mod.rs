@@ -20,7 +20,8 @@ pub use error::DriverError;
 use crate::protocol::command::{
     AxisState, Command, ErrorWord, FetchScan, GONIO, GetAxisStatus, GetError, GetId, GetLamp, GetPositions,
     GetSpectroStatus, GetTemperature, GetWavelengths, Holder, HolderSlot, Home, Identity, LampOff, LampOn, LampState,
-    Motion, MoveAbs, MoveGeometry, Pose, SPECTRO, Scan, Set, Shutter, SpectroState, StartScan, Stop, Wavelengths,
+    Motion, MoveAbs, MoveGeometry, Pose, Retry, SPECTRO, Scan, Set, Shutter, SpectroState, StartScan, Stop,
+    Wavelengths,
 };
 use crate::protocol::{
     Alert, DEVICE_STARTS, DeviceMessage, Frame, FramedIo, Info, NoiseKind, Rejection, Reply, Request, Warning,
@@ -347,7 +348,11 @@ impl<T: Transport> Driver<T> {
             }
             self.stats.retries += 1;
             tracing::debug!(command = %shown, attempt = attempts, "reply lost; asking again");
-            if let Some(motion) = cmd.motion() {
+            // Queries, settings and actions go out again under the same id (the device
+            // answers a repeat from its last reply); a motion is read back first.
+            if cmd.retry() == Retry::Motion
+                && let Some(motion) = cmd.motion()
+            {
                 // Never send a move twice blindly: read back first. If the axes
                 // are moving or already there, the move was taken.
                 let (state, pose) = self.read_back().await?;
