@@ -48,6 +48,8 @@ fn a_foreign_csv_with_only_geometry_and_y_is_fitted() {
         // A perfect diffuser of albedo 0.6: Y = 60 everywhere.
         text.push_str(&format!("30,0,{to},180,60\n"));
     }
+    // Beyond --max-theta (default 80°): left out, and counted, however wrong its value.
+    text.push_str("30,0,85,180,5\n");
     std::fs::write(&csv, text).unwrap();
     let out = gonio()
         .arg("fit")
@@ -58,6 +60,10 @@ fn a_foreign_csv_with_only_geometry_and_y_is_fitted() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("rho_d=0.6000"), "{text}");
+    assert!(
+        text.contains("fitted 8 samples (0 left out as invalid, 1 beyond 80°)"),
+        "{text}"
+    );
 }
 
 #[test]
