@@ -205,7 +205,6 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             link: format!("replay of {}", session.display()),
             seed: manifest.seed,
         };
-        let before = collect.0.len();
         let result = runtime(true)?.block_on(sweep(
             manifest.config.clone(),
             source,
@@ -218,14 +217,11 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             // An earlier run that was cut short (killed, unplugged) ends where its recording ends.
             let cut_short = k < last && d.entry >= entries;
             if !cut_short {
-                let rows = collect.0[before..]
+                let rows = collect
+                    .0
                     .iter()
                     .filter(|e| matches!(e, crate::sweep::event::SweepEvent::Point { .. }))
-                    .count()
-                    + collect.0[..before]
-                        .iter()
-                        .filter(|e| matches!(e, crate::sweep::event::SweepEvent::Point { .. }))
-                        .count();
+                    .count();
                 bail!(Diverged(format!(
                     "the replay of run {} diverged at transcript entry {} of {entries} (t = {:.6} s), during `{}`:\n  recorded: {}\n  sent:     {}\n  it affects row {} of measurements.csv",
                     k + 1,

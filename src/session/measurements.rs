@@ -139,12 +139,21 @@ pub type Meta = Vec<(String, String)>;
 /// Reads the header metadata and the key columns of every row; a row that
 /// cannot be read is an error naming its line.
 pub fn read_keys(path: &Path) -> Result<(Meta, Vec<RowKey>), SessionError> {
+    let text = read_text(path)?;
+    parse_keys(path, &text)
+}
+
+fn read_text(path: &Path) -> Result<String, SessionError> {
     if !path.exists() {
         return Err(SessionError::Missing {
             path: path.to_path_buf(),
         });
     }
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    std::fs::read_to_string(path).map_err(io_err(path))
+}
+
+/// [`read_keys`] on text already read from `path`.
+fn parse_keys(path: &Path, text: &str) -> Result<(Meta, Vec<RowKey>), SessionError> {
     let mut meta = Vec::new();
     for line in text.lines().take_while(|l| l.starts_with('#')) {
         if let Some((k, v)) = line.trim_start_matches('#').trim().split_once(": ") {
@@ -234,8 +243,8 @@ pub struct RowRefs {
 
 /// Reads the header lines (in order) and each row's references; errors name the line.
 pub fn read_refs(path: &Path) -> Result<(Meta, Vec<RowRefs>), SessionError> {
-    let (meta, keys) = read_keys(path)?;
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let text = read_text(path)?;
+    let (meta, keys) = parse_keys(path, &text)?;
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.starts_with('#'));
     let header: Vec<&str> = lines.next().map(|(_, h)| h.split(',').collect()).unwrap_or_default();
     let col = |n: &str| header.iter().position(|h| *h == n);

@@ -54,11 +54,6 @@ struct ScanRecord {
     flags: BTreeSet<Warning>,
 }
 
-/// What the device does with one parsed command.
-struct Outcome {
-    lines: Vec<DeviceMessage>,
-}
-
 /// The simulated instrument.
 pub struct Simulator {
     cfg: SimConfig,
@@ -159,18 +154,27 @@ impl Simulator {
         }
     }
 
+    /// Earliest motion, scan or pending write, whichever comes first.
+    fn next_activity(&self) -> Option<f64> {
+        [
+            self.gonio.next_event(),
+            self.running_scan.as_ref().map(|(t, _)| *t),
+            self.out.iter().map(|(t, _)| *t).reduce(f64::min),
+        ]
+        .into_iter()
+        .flatten()
+        .reduce(f64::min)
+    }
+
     /// Earliest time something will happen on its own (an event or a pending write).
     ///
     /// The lamp becoming ready counts as an event, so on a virtual clock a
     /// host that waits for the warm-up sees it end at once.
     pub fn next_wake(&self) -> Option<f64> {
-        let events = [
-            self.gonio.next_event(),
-            self.running_scan.as_ref().map(|(t, _)| *t),
-            self.out.iter().map(|(t, _)| *t).reduce(f64::min),
-            self.lamp_ready_at(),
-        ];
-        events.into_iter().flatten().reduce(f64::min)
+        [self.next_activity(), self.lamp_ready_at()]
+            .into_iter()
+            .flatten()
+            .reduce(f64::min)
     }
 
     /// Runs every pending motion and scan to its end (skipping the lamp's
@@ -178,16 +182,7 @@ impl Simulator {
     pub fn drain(&mut self) -> Vec<Vec<u8>> {
         let mut out = Vec::new();
         let mut now = self.last_update;
-        loop {
-            let next = [
-                self.gonio.next_event(),
-                self.running_scan.as_ref().map(|(t, _)| *t),
-                self.out.iter().map(|(t, _)| *t).reduce(f64::min),
-            ]
-            .into_iter()
-            .flatten()
-            .reduce(f64::min);
-            let Some(t) = next else { break };
+        while let Some(t) = self.next_activity() {
             now = now.max(t);
             self.advance(now);
             out.extend(self.take_due(now));
@@ -318,7 +313,7 @@ impl Simulator {
                 // Answer with what the damaged line seems to say, so the host can match the id.
                 let stripped = line.rsplit_once(':').map_or(line.as_str(), |(b, _)| b);
                 if let Ok(r) = Request::decode(stripped) {
-                    let reply = self.reject(now, &r, Rejection::BadCrc);
+                    let reply = self.reject(&r, Rejection::BadCrc);
                     self.emit(now, &[reply]);
                 }
                 return;
@@ -326,7 +321,7 @@ impl Simulator {
             Err(_) => return,
         };
         if req.checksum.is_none() && req.device != 0 && self.checksum_required[dev_index(req.device)] {
-            let reply = self.reject(now, &req, Rejection::BadCrc);
+            let reply = self.reject(&req, Rejection::BadCrc);
             self.emit(now, &[reply]);
             return;
         }
@@ -348,8 +343,8 @@ impl Simulator {
             }
             self.recovering = false;
             let req = Request { device, ..req.clone() };
-            let outcome = self.execute(now, &req);
-            let bytes = self.emit(now, &outcome.lines);
+            let lines = self.execute(now, &req);
+            let bytes = self.emit(now, &lines);
             if let Some(id) = req.id {
                 self.last_command[slot] = Some((id, req.words.clone(), bytes));
             }
@@ -358,7 +353,7 @@ impl Simulator {
     }
 
     fn reset(&mut self, now: f64) {
-        self.gonio.lose_reference(now);
+        // A new, unreferenced controller with the axes where they physically are.
         let motion = self.cfg.motion.clone();
         let keep_pos = self.gonio.positions(now);
         self.gonio = Goniometer::new(
@@ -437,7 +432,7 @@ impl Simulator {
         })
     }
 
-    fn reject(&self, _now: f64, req: &Request, why: Rejection) -> DeviceMessage {
+    fn reject(&self, req: &Request, why: Rejection) -> DeviceMessage {
         self.reply(req, false, &[], why.word().to_string())
     }
 
@@ -450,7 +445,8 @@ impl Simulator {
         })
     }
 
-    fn execute(&mut self, now: f64, req: &Request) -> Outcome {
+    /// The lines the device answers one parsed command with.
+    fn execute(&mut self, now: f64, req: &Request) -> Vec<DeviceMessage> {
         let words: Vec<&str> = req.words.split_whitespace().collect();
         let result = if let Some(r) = self.shared_command(req, &words) {
             r
@@ -459,12 +455,7 @@ impl Simulator {
         } else {
             self.spectrometer_command(now, req, &words)
         };
-        match result {
-            Ok(lines) => Outcome { lines },
-            Err(why) => Outcome {
-                lines: vec![self.reject(now, req, why)],
-            },
-        }
+        result.unwrap_or_else(|why| vec![self.reject(req, why)])
     }
 
     fn ok(&self, req: &Request, data: impl Into<String>) -> Result<Vec<DeviceMessage>, Rejection> {

@@ -167,13 +167,6 @@ impl Goniometer {
         self.homed
     }
 
-    /// Forgets the reference, as after a controller reboot; the axes stay where they are.
-    pub fn lose_reference(&mut self, now: f64) {
-        self.pos = self.positions(now);
-        self.job = None;
-        self.homed = false;
-    }
-
     /// Where the axes are at `now` (interpolated while moving).
     pub fn positions(&self, now: f64) -> [f64; 4] {
         match &self.job {
