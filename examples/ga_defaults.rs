@@ -8,6 +8,13 @@
 //!
 //! Run: `cargo run --release --example ga_defaults` (about 12 minutes on 2 cores;
 //! `-- --defaults-only` runs just the 10-seed check of the defaults).
+//!
+//! `-- --budget` is the second experiment: with the chosen operators, it varies
+//! the population, generations, polish and mutation rate, and fits both the
+//! synthetic data and the default simulated session (`gonio sweep --seed 2`,
+//! noisy) on seeds 1–10 with the default restarts, counting recoveries and fits
+//! within 1 % of the best cost a long run finds there (about 6 minutes;
+//! `-- --budget --mutation-only` runs only the mutation rows).
 
 use gonio::brdf::models::model;
 use gonio::fit::ga::{Crossover, GaConfig, Selection};
@@ -31,6 +38,7 @@ fn data() -> Vec<Sample> {
                 v,
                 y: m.eval(&TRUTH, l, v),
                 orientation: p.orientation,
+                xyz: None,
             }
         })
         .collect()
@@ -40,7 +48,88 @@ fn recovered(p: &[f64]) -> bool {
     p.iter().zip(TRUTH).all(|(g, w)| ((g - w) / w).abs() < 1e-3)
 }
 
+/// The default simulated session's samples (θ ≤ 80°).
+fn session() -> Vec<Sample> {
+    use clap::Parser;
+    let dir = std::env::temp_dir().join(format!("gonio-ga-defaults-{}", std::process::id()));
+    let out = dir.to_string_lossy().to_string();
+    let cli = gonio::cli::Cli::parse_from(["gonio", "sweep", "--seed", "2", "--out", &out]);
+    gonio::cli::run(cli).expect("the simulated sweep runs");
+    let data = gonio::cli::fit::read_dataset(&dir.join("measurements.csv"), 80.0).expect("the session reads back");
+    let _ = std::fs::remove_dir_all(&dir);
+    data.samples
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Population, generations, polish and mutation against reliability and cost.
+fn budget() {
+    let synthetic = data();
+    let session = session();
+    let m = model("silk-ward").expect("silk-ward exists");
+    let ties = vec![Tie::Free; 8];
+    let spec = Spec { model: m, ties: &ties };
+    let long = FitConfig {
+        restarts: 40,
+        polish_evals: 15_000,
+        ..FitConfig::default()
+    };
+    let best = fit(spec, &session, &long, 1, &mut |_| {}).metrics.log;
+    println!(
+        "session: {} samples, best cost of a 40-restart run {best:.6e}",
+        session.len()
+    );
+    println!(
+        "| population | generations | polish | p_mutation | synthetic recovered | session within 1 % | median evaluations | median wall (session) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    let row = |population: usize, generations: usize, polish: usize, p_mutation: f64| {
+        let cfg = FitConfig {
+            ga: GaConfig {
+                population,
+                generations,
+                p_mutation,
+                ..GaConfig::default()
+            },
+            polish_evals: polish,
+            ..FitConfig::default()
+        };
+        let (mut rec, mut near, mut evals, mut wall) = (0, 0, Vec::new(), Vec::new());
+        for seed in 1..=10u64 {
+            rec += usize::from(recovered(&fit(spec, &synthetic, &cfg, seed, &mut |_| {}).params));
+            let t = std::time::Instant::now();
+            let f = fit(spec, &session, &cfg, seed, &mut |_| {});
+            wall.push(t.elapsed().as_secs_f64());
+            near += usize::from(f.metrics.log <= 1.01 * best);
+            evals.push(f.evaluations as f64);
+        }
+        println!(
+            "| {population} | {generations} | {polish} | {p_mutation} | {rec}/10 | {near}/10 | {:.0} | {:.3} s |",
+            median(evals),
+            median(wall)
+        );
+    };
+    if std::env::args().all(|a| a != "--mutation-only") {
+        for population in [20, 30, 40, 60] {
+            for generations in [25, 50, 100] {
+                for polish in [500, 1000, 1500] {
+                    row(population, generations, polish, 0.05);
+                }
+            }
+        }
+    }
+    for p_mutation in [0.02, 0.05, 0.1, 0.2] {
+        row(30, 25, 1000, p_mutation);
+    }
+}
+
 fn main() {
+    if std::env::args().any(|a| a == "--budget") {
+        return budget();
+    }
     let data = data();
     let m = model("silk-ward").expect("silk-ward exists");
     let ties = vec![Tie::Free; 8];
@@ -83,7 +172,7 @@ fn main() {
                     ga: ga.clone(),
                     restarts: 1,
                     polish_evals: 1500,
-                    bootstrap: 0,
+                    ..FitConfig::default()
                 };
                 let f = fit(spec, &data, &cfg, seed, &mut |_| {});
                 ok += usize::from(recovered(&f.params));
@@ -96,7 +185,7 @@ fn main() {
                         ga,
                         restarts: 1,
                         polish_evals: 0,
-                        bootstrap: 0,
+                        ..FitConfig::default()
                     },
                     seed,
                     &mut |_| {},

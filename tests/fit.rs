@@ -10,6 +10,20 @@ fn golden() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sessions/clean")
 }
 
+/// `gonio fit` of the clean golden session with `args`, results into `out`.
+fn fit_clean(args: &[&str], out: &std::path::Path) -> std::process::Output {
+    let out = gonio()
+        .arg("fit")
+        .arg(golden())
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    out
+}
+
 #[test]
 fn fitting_a_session_ranks_silk_ward_first_and_writes_every_result_file() {
     let tmp = tempfile::tempdir().unwrap();
@@ -119,5 +133,147 @@ fn sweep_fit_fits_right_after_acquisition() {
     assert!(
         ranking.lines().nth(1).unwrap().starts_with("joint,1,silk-ward,"),
         "{ranking}"
+    );
+}
+
+/// The default plan's geometry (θ ≤ 80°) with silk-ward values at `truth`, times (1 + noise·z).
+fn default_plan_silk_ward(truth: &[f64], noise: f64, seed: u64) -> Vec<gonio::fit::Sample> {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    let m = gonio::brdf::models::model("silk-ward").unwrap();
+    let plan = gonio::sweep::plan::SweepConfig::default().plan().unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    plan.steps
+        .iter()
+        .map(|s| s.point)
+        .filter(|p| p.inc <= 80.0 && p.rcv.abs() <= 80.0)
+        .map(|p| {
+            let (l, v) = gonio::units::sample_directions(p.inc, p.rcv, 0.0, p.orientation);
+            let z: f64 = StandardNormal.sample(&mut rng);
+            gonio::fit::Sample {
+                l,
+                v,
+                y: m.eval(truth, l, v) * (1.0 + noise * z),
+                orientation: p.orientation,
+                xyz: None,
+            }
+        })
+        .collect()
+}
+
+const SILK: [f64; 8] = [0.5, 0.8, 1.5, 0.3, 0.05, 0.15, 0.35, 10.0];
+
+#[test]
+fn the_default_joint_fit_recovers_noise_free_silk_ward_on_ten_of_ten_seeds() {
+    use gonio::fit::{FitConfig, Spec, Tie, fit};
+    let data = default_plan_silk_ward(&SILK, 0.0, 0);
+    assert!(data.len() > 1000, "{}", data.len());
+    let m = gonio::brdf::models::model("silk-ward").unwrap();
+    let ties = vec![Tie::Free; 8];
+    for seed in 1..=10 {
+        let f = fit(
+            Spec { model: m, ties: &ties },
+            &data,
+            &FitConfig::default(),
+            seed,
+            &mut |_| {},
+        );
+        for (i, (got, want)) in f.params.iter().zip(SILK).enumerate() {
+            assert!(
+                ((got - want) / want).abs() < 1e-3,
+                "seed {seed}: {} = {got}, want {want}",
+                m.params()[i].name
+            );
+        }
+    }
+}
+
+#[test]
+fn with_one_percent_noise_silk_ward_lies_within_its_bootstrap_uncertainty() {
+    use gonio::fit::{FitConfig, Spec, Tie, fit};
+    let data = default_plan_silk_ward(&SILK, 0.01, 4);
+    let m = gonio::brdf::models::model("silk-ward").unwrap();
+    let ties = vec![Tie::Free; 8];
+    let cfg = FitConfig {
+        bootstrap: 30,
+        ..FitConfig::default()
+    };
+    let f = fit(Spec { model: m, ties: &ties }, &data, &cfg, 1, &mut |_| {});
+    for (i, want) in SILK.iter().enumerate() {
+        let (got, sd) = (f.params[i], f.bootstrap_sd[i]);
+        assert!(
+            sd > 0.0 && (got - want).abs() <= 3.0 * sd,
+            "{}: {got} ± {sd}, truth {want}",
+            m.params()[i].name
+        );
+    }
+}
+
+#[test]
+fn an_xyz_fit_shares_the_lobe_and_reports_albedos_and_colour_difference_per_channel() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = fit_clean(
+        &["--models", "silk-ward,lambert", "--mode", "joint", "--channel", "XYZ"],
+        tmp.path(),
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("channels rho_d X/Y/Z="), "{text}");
+    let summary: toml::Table = std::fs::read_to_string(tmp.path().join("summary.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let fits = summary["fits"].as_array().unwrap();
+    let silk = fits.iter().find(|f| f["model"].as_str() == Some("silk-ward")).unwrap();
+    let (x, y, z) = (&silk["params_x"], &silk["params"], &silk["params_z"]);
+    // The shape is shared; the albedos differ by channel (the silk is yellowish: Z lowest).
+    assert_eq!(x["alpha_x"].as_float(), y["alpha_x"].as_float());
+    assert_eq!(z["w_r"].as_float(), y["w_r"].as_float());
+    let rho = |t: &toml::Value| t["rho_d"].as_float().unwrap();
+    assert!(rho(z) < rho(y) && rho(y) < 1.0, "{silk:?}");
+    // The true model predicts the colour to a fraction of a just-noticeable difference;
+    // a grey Lambertian does not.
+    let de = |name: &str| {
+        let f = fits.iter().find(|f| f["model"].as_str() == Some(name)).unwrap();
+        f["de00_mean"].as_float().unwrap()
+    };
+    assert!(de("silk-ward") < 0.5 && de("lambert") > de("silk-ward"), "{fits:?}");
+    let ranking = std::fs::read_to_string(tmp.path().join("ranking.csv")).unwrap();
+    assert!(ranking.starts_with("group,rank,model,log,rms_cos,rms_cbrt,max_err,de00_mean,de00_max,"));
+}
+
+#[test]
+fn an_xyz_fit_of_a_file_without_x_and_z_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let csv = tmp.path().join("y-only.csv");
+    std::fs::write(&csv, "theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,Y\n30,0,10,180,60\n").unwrap();
+    let out = gonio()
+        .arg("fit")
+        .arg(&csv)
+        .args(["--models", "lambert", "--channel", "XYZ"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("an XYZ fit needs X, Y and Z columns"), "{err}");
+}
+
+#[test]
+fn a_time_limit_ends_each_ga_and_the_summary_says_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let args = [
+        "--models",
+        "ward-iso",
+        "--mode",
+        "joint",
+        "--generations",
+        "100000",
+        "--time-limit",
+        "0.000001",
+    ];
+    fit_clean(&args, tmp.path());
+    let summary = std::fs::read_to_string(tmp.path().join("summary.toml")).unwrap();
+    assert!(
+        summary.contains("stops = [\"Time\", \"Time\", \"Time\", \"Time\"]"),
+        "{summary}"
     );
 }

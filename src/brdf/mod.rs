@@ -4,11 +4,13 @@
 //! V (to the detector), N = +z, X = warp. Never touches I/O, clocks or
 //! randomness, so the simulator and the fitter evaluate the same numbers.
 
+pub mod geom;
 pub mod models;
 pub mod silk;
 pub mod ward;
 pub mod white;
 
+pub use geom::Geom;
 pub use silk::SilkWard;
 pub use ward::WardAniso;
 pub use white::PtfeWhite;

@@ -8,8 +8,9 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 
 use super::UsageError;
-use crate::brdf::models::{self, Model, albedo};
-use crate::fit::{Crossover, Dataset, Fit, FitConfig, Sample, Selection, Spec, Tie, fit, isotropic_ties};
+use crate::brdf::models::{self, AlbedoGrid, Model};
+use crate::color::{Colorimetry, Lab, Weights, Xyz, delta_e00, lab};
+use crate::fit::{Channel, Crossover, Dataset, Fit, FitConfig, Row, Sample, Selection, Spec, Tie, fit, isotropic_ties};
 
 /// Which fits to make.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
@@ -37,9 +38,9 @@ pub struct FitArgs {
     /// Seed of the fitter.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Independent GA + polish runs per fit.
-    #[arg(long, default_value_t = 4)]
-    pub restarts: usize,
+    /// Independent GA + polish runs per fit [default: 4].
+    #[arg(long)]
+    pub restarts: Option<usize>,
     /// Leave out samples with θi or θo above this, degrees.
     #[arg(long, default_value_t = 80.0)]
     pub max_theta: f64,
@@ -52,15 +53,30 @@ pub struct FitArgs {
     /// Crossover: single-point, two-point, uniform, blend, extrapolate, heuristic.
     #[arg(long, default_value = "uniform")]
     pub crossover: String,
-    /// GA population size.
-    #[arg(long, default_value_t = 60)]
-    pub population: usize,
-    /// GA generation limit.
-    #[arg(long, default_value_t = 120)]
-    pub generations: usize,
+    /// GA population size [default: the fitter's, see docs/ga-defaults.md].
+    #[arg(long)]
+    pub population: Option<usize>,
+    /// GA generation limit [default: the fitter's].
+    #[arg(long)]
+    pub generations: Option<usize>,
+    /// Stop each GA after this many seconds (the fit is then not reproducible from its seed).
+    #[arg(long, value_name = "SECONDS")]
+    pub time_limit: Option<f64>,
+    /// Channels: Y, or XYZ (one lobe shape, an albedo per channel).
+    #[arg(long, default_value = "Y", value_parser = channel)]
+    pub channel: Channel,
     /// Bootstrap resamples for the parameters' uncertainty (0: the spread of the restarts only).
     #[arg(long, default_value_t = 0)]
     pub bootstrap: usize,
+}
+
+/// Reads a channel choice, `Y` or `XYZ`.
+pub fn channel(text: &str) -> Result<Channel, String> {
+    match text.to_ascii_uppercase().as_str() {
+        "Y" => Ok(Channel::Y),
+        "XYZ" => Ok(Channel::Xyz),
+        _ => Err(format!("unknown channel {text:?}; the channels are Y, XYZ")),
+    }
 }
 
 /// Reads an operator name (`tournament:3`, `rank:1.7`, ...); the error lists the valid names.
@@ -105,8 +121,10 @@ pub fn crossover(text: &str) -> Result<Crossover> {
     })
 }
 
-/// Reads (θi, φi, θo, φo, f_r, orientation) rows; errors name the file and line.
-pub fn read_rows(path: &Path) -> Result<Vec<[f64; 6]>> {
+/// Reads the rows of a gsp-csv file (or any CSV with the geometry columns and
+/// `brdf_Y_sr` or `Y`; `X`, `Y` and `Z` together give the tristimulus channels);
+/// errors name the file and line.
+pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
     let text = std::fs::read_to_string(path).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
     let mut lines = text
         .lines()
@@ -135,6 +153,10 @@ pub fn read_rows(path: &Path) -> Result<Vec<[f64; 6]>> {
         ))),
     };
     let orient = col("orientation_deg");
+    let tristimulus = match (col("X"), col("Y"), col("Z")) {
+        (Some(x), Some(y), Some(z)) => Some([x, y, z]),
+        _ => None,
+    };
     let mut rows = Vec::new();
     for (n, line) in lines {
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
@@ -153,17 +175,36 @@ pub fn read_rows(path: &Path) -> Result<Vec<[f64; 6]>> {
             }
         };
         let y = num(value)?;
-        let fr = if from_y { y / 100.0 / std::f64::consts::PI } else { y };
-        rows.push([
-            num(a)?,
-            num(b)?,
-            num(c)?,
-            num(d)?,
+        let to_fr = |y: f64| y / 100.0 / std::f64::consts::PI;
+        let fr = if from_y { to_fr(y) } else { y };
+        let xyz = match tristimulus {
+            Some([x, y, z]) => Some([to_fr(num(x)?), to_fr(num(y)?), to_fr(num(z)?)]),
+            None => None,
+        };
+        rows.push(Row {
+            geometry: [num(a)?, num(b)?, num(c)?, num(d)?],
             fr,
-            orient.map(num).transpose()?.unwrap_or(0.0),
-        ]);
+            orientation: orient.map(num).transpose()?.unwrap_or(0.0),
+            xyz,
+        });
     }
     Ok(rows)
+}
+
+/// The dataset of a gsp-csv (or foreign) file: its rows, and the white point of the
+/// colorimetry its header names (`# colorimetry: D65/10°, …`), if it names one.
+pub fn read_dataset(path: &Path, max_theta: f64) -> Result<Dataset> {
+    let mut data = Dataset::from_rows(read_rows(path)?, max_theta);
+    let text = std::fs::read_to_string(path).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
+    let header = text.lines().take_while(|l| l.starts_with('#'));
+    if let Some(c) = header
+        .filter_map(|l| l.strip_prefix("# colorimetry:"))
+        .find_map(|v| v.split(',').next()?.parse::<Colorimetry>().ok())
+    {
+        let w = Weights::new(c).white;
+        data.white = Some([w.x, w.y, w.z]);
+    }
+    Ok(data)
 }
 
 /// The samples of the points a sweep (live or replayed) emitted, as the fitter takes them.
@@ -171,7 +212,13 @@ pub fn dataset_from_events(events: &[crate::sweep::event::SweepEvent], max_theta
     let rows = events.iter().filter_map(|e| match e {
         crate::sweep::event::SweepEvent::Point { m, .. } => {
             let a = m.angles;
-            Some([a.theta_i, a.phi_i, a.theta_o, a.phi_o, m.brdf_y, m.orientation])
+            let to_fr = |y: f64| y / 100.0 / std::f64::consts::PI;
+            Some(Row {
+                geometry: [a.theta_i, a.phi_i, a.theta_o, a.phi_o],
+                fr: m.brdf_y,
+                orientation: m.orientation,
+                xyz: Some([to_fr(m.xyz.x), to_fr(m.xyz.y), to_fr(m.xyz.z)]),
+            })
         }
         _ => None,
     });
@@ -186,6 +233,46 @@ pub struct Fitted {
     pub fit: Fit,
     /// Directional albedo at each measured incidence.
     pub albedo: Vec<(f64, f64)>,
+    /// Mean and largest ΔE00 between measured and predicted colour over the samples
+    /// with tristimulus values (a Y fit predicts the measured chromaticity).
+    pub de00: Option<(f64, f64)>,
+}
+
+/// Mean and largest ΔE00 of fit `f` on `samples`: the predicted XYZ is each channel's
+/// model for an XYZ fit, and the measured XYZ scaled by predicted/measured Y for a Y fit.
+fn colour_difference(m: &dyn Model, f: &Fit, samples: &[Sample], white: [f64; 3]) -> Option<(f64, f64)> {
+    let white = Xyz {
+        x: white[0],
+        y: white[1],
+        z: white[2],
+    };
+    let to_xyz = |v: [f64; 3]| {
+        let k = 100.0 * std::f64::consts::PI;
+        Xyz {
+            x: v[0] * k,
+            y: v[1] * k,
+            z: v[2] * k,
+        }
+    };
+    let des: Vec<f64> = samples
+        .iter()
+        .filter_map(|s| {
+            let measured = s.xyz?;
+            let predicted = match &f.xyz {
+                Some(x) => x.params.clone().map(|p| m.eval(&p, s.l, s.v)),
+                None if s.y > 0.0 => measured.map(|c| c * m.eval(&f.params, s.l, s.v) / s.y),
+                None => return None,
+            };
+            let (a, b): (Lab, Lab) = (lab(to_xyz(measured), white), lab(to_xyz(predicted), white));
+            Some(delta_e00(a, b))
+        })
+        .collect();
+    (!des.is_empty()).then(|| {
+        (
+            des.iter().sum::<f64>() / des.len() as f64,
+            des.iter().copied().fold(0.0, f64::max),
+        )
+    })
 }
 
 fn chosen(models: &str) -> Result<Vec<&'static dyn Model>> {
@@ -198,18 +285,9 @@ fn chosen(models: &str) -> Result<Vec<&'static dyn Model>> {
         .collect()
 }
 
-/// Fits every chosen model in every chosen mode with the default GA.
-pub fn fit_all(data: &Dataset, names: &str, mode: Mode, seed: u64, restarts: usize) -> Result<Vec<Fitted>> {
-    fit_all_with(
-        data,
-        names,
-        mode,
-        seed,
-        &FitConfig {
-            restarts,
-            ..FitConfig::default()
-        },
-    )
+/// Fits every chosen model in every chosen mode with the default settings.
+pub fn fit_all(data: &Dataset, names: &str, mode: Mode, seed: u64) -> Result<Vec<Fitted>> {
+    fit_all_with(data, names, mode, seed, &FitConfig::default())
 }
 
 /// Fits every chosen model in every chosen mode.
@@ -218,6 +296,26 @@ pub fn fit_all_with(data: &Dataset, names: &str, mode: Mode, seed: u64, cfg: &Fi
     if data.samples.is_empty() {
         bail!(UsageError("no usable samples to fit".into()));
     }
+    let xyz_only;
+    let data = if cfg.channel == Channel::Xyz {
+        // An XYZ fit uses the samples that have all three channels.
+        xyz_only = Dataset {
+            samples: data.samples.iter().filter(|s| s.xyz.is_some()).copied().collect(),
+            ..data.clone()
+        };
+        if xyz_only.samples.is_empty() {
+            bail!(UsageError(
+                "an XYZ fit needs X, Y and Z columns with valid values; the input has none".into()
+            ));
+        }
+        &xyz_only
+    } else {
+        data
+    };
+    let white = data.white.unwrap_or_else(|| {
+        let w = Weights::new(Colorimetry::default()).white;
+        [w.x, w.y, w.z]
+    });
     let mut orientations: Vec<f64> = data.samples.iter().map(|s| s.orientation).collect();
     orientations.sort_by(f64::total_cmp);
     orientations.dedup();
@@ -228,6 +326,7 @@ pub fn fit_all_with(data: &Dataset, names: &str, mode: Mode, seed: u64, cfg: &Fi
         .collect();
     incidences.sort_by(f64::total_cmp);
     incidences.dedup();
+    let grids: Vec<(f64, AlbedoGrid)> = incidences.iter().map(|i| (*i, AlbedoGrid::new(*i))).collect();
     let mut out = Vec::new();
     let mut groups: Vec<(Option<f64>, Vec<Sample>)> = Vec::new();
     if mode != Mode::Joint {
@@ -249,11 +348,13 @@ pub fn fit_all_with(data: &Dataset, names: &str, mode: Mode, seed: u64, cfg: &Fi
                 vec![Tie::Free; m.params().len()]
             };
             let f = fit(Spec { model: *m, ties: &ties }, samples, cfg, seed, &mut |_| {});
-            let albedo = incidences.iter().map(|i| (*i, albedo(*m, &f.params, *i))).collect();
+            let albedo = grids.iter().map(|(i, g)| (*i, g.albedo(*m, &f.params))).collect();
+            let de00 = colour_difference(*m, &f, samples, white);
             out.push(Fitted {
                 orientation: *orientation,
                 fit: f,
                 albedo,
+                de00,
             });
         }
     }
@@ -275,8 +376,8 @@ pub fn ranking_table(fits: &[Fitted]) -> String {
         let _ = writeln!(s, "{g}");
         let _ = writeln!(
             s,
-            "  {:<3} {:<14} {:>10} {:>10} {:>9} {:>9}  parameters (± bootstrap sd, else restart spread)",
-            "#", "model", "log", "rms_cos", "rms_cbrt", "max_err"
+            "  {:<3} {:<14} {:>10} {:>10} {:>9} {:>9} {:>6}  parameters (± bootstrap sd, else restart spread)",
+            "#", "model", "log", "rms_cos", "rms_cbrt", "max_err", "ΔE00"
         );
         for (k, f) in rows.iter().enumerate() {
             let m = models::model(f.fit.model).ok();
@@ -297,19 +398,35 @@ pub fn ranking_table(fits: &[Fitted]) -> String {
                     format!("{n}={v:.4}±{sd:.1e}{mark}")
                 })
                 .collect();
+            let de = f.de00.map_or("-".to_string(), |d| format!("{:.2}", d.0));
             let _ = writeln!(
                 s,
-                "  {:<3} {:<14} {:>10.3e} {:>10.3e} {:>9.4} {:>9.4}  {}",
+                "  {:<3} {:<14} {:>10.3e} {:>10.3e} {:>9.4} {:>9.4} {:>6}  {}",
                 k + 1,
                 f.fit.model,
                 f.fit.metrics.log,
                 f.fit.metrics.rms_cos,
                 f.fit.metrics.rms_cbrt,
                 f.fit.metrics.max_err,
+                de,
                 ps.join(" ")
             );
+            if let Some(x) = &f.fit.xyz {
+                let per: Vec<String> = names
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, n)| crate::fit::channels::ALBEDOS.contains(n))
+                    .map(|(i, n)| {
+                        format!(
+                            "{n} X/Y/Z={:.4}/{:.4}/{:.4}",
+                            x.params[0][i], x.params[1][i], x.params[2][i]
+                        )
+                    })
+                    .collect();
+                let _ = writeln!(s, "      channels {}", per.join("  "));
+            }
             let al: Vec<String> = f.albedo.iter().map(|(i, a)| format!("{i:.0}°:{a:.3}")).collect();
-            let _ = writeln!(s, "      albedo {}", al.join(" "));
+            let _ = writeln!(s, "      albedo (Y) {}", al.join(" "));
         }
     }
     s.push_str("(? marks a parameter the restarts did not agree on: not identifiable from these data)\n");
@@ -328,6 +445,10 @@ struct SummaryFit<'a> {
     rms_cos: f64,
     rms_cbrt: f64,
     max_err: f64,
+    de00_mean: Option<f64>,
+    de00_max: Option<f64>,
+    params_x: Option<toml::Table>,
+    params_z: Option<toml::Table>,
     stops: Vec<String>,
     evaluations: usize,
     albedo: toml::Table,
@@ -348,7 +469,7 @@ pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64) -> 
         toml::Value::Integer(data.excluded_grazing as i64),
     );
     let mut list = Vec::new();
-    let mut ranking = String::from("group,rank,model,log,rms_cos,rms_cbrt,max_err,params\n");
+    let mut ranking = String::from("group,rank,model,log,rms_cos,rms_cbrt,max_err,de00_mean,de00_max,params\n");
     let mut ranked: Vec<&Fitted> = fits.iter().collect();
     ranked.sort_by(|a, b| {
         let ga = fits.iter().position(|f| group(f) == group(a));
@@ -371,8 +492,11 @@ pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64) -> 
             .map(|(n, v)| format!("{n}={v}"))
             .collect();
         let m = &f.fit.metrics;
+        let (de_mean, de_max) = f
+            .de00
+            .map_or((String::new(), String::new()), |d| (d.0.to_string(), d.1.to_string()));
         let line = format!(
-            "{},{rank},{},{},{},{},{},{}",
+            "{},{rank},{},{},{},{},{},{de_mean},{de_max},{}",
             group(f),
             f.fit.model,
             m.log,
@@ -406,6 +530,10 @@ pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64) -> 
             rms_cos: f.fit.metrics.rms_cos,
             rms_cbrt: f.fit.metrics.rms_cbrt,
             max_err: f.fit.metrics.max_err,
+            de00_mean: f.de00.map(|d| d.0),
+            de00_max: f.de00.map(|d| d.1),
+            params_x: f.fit.xyz.as_ref().map(|x| table(&x.params[0])),
+            params_z: f.fit.xyz.as_ref().map(|x| table(&x.params[2])),
             stops: f.fit.runs.iter().map(|r| format!("{:?}", r.stop)).collect(),
             evaluations: f.fit.evaluations,
             albedo: f
@@ -470,19 +598,21 @@ pub fn run(args: FitArgs) -> Result<()> {
     } else {
         (args.input.clone(), args.input.with_extension("fit"))
     };
-    let rows = read_rows(&csv)?;
-    let data = Dataset::from_rows(rows, args.max_theta);
+    let data = read_dataset(&csv, args.max_theta)?;
+    let d = FitConfig::default();
     let cfg = FitConfig {
-        restarts: args.restarts,
+        restarts: args.restarts.unwrap_or(d.restarts),
         bootstrap: args.bootstrap,
         ga: crate::fit::GaConfig {
             selection: selection(&args.selection)?,
             crossover: crossover(&args.crossover)?,
-            population: args.population,
-            generations: args.generations,
-            ..crate::fit::GaConfig::default()
+            population: args.population.unwrap_or(d.ga.population),
+            generations: args.generations.unwrap_or(d.ga.generations),
+            time_limit_s: args.time_limit,
+            ..d.ga.clone()
         },
-        ..FitConfig::default()
+        channel: args.channel,
+        ..d.clone()
     };
     let fits = fit_all_with(&data, &args.models, args.mode, args.seed, &cfg)?;
     println!(

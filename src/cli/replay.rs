@@ -260,7 +260,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
     if let Some(models) = &args.fit {
         // The fitter takes the very events the replayed sweep emitted, as it would a live sweep's.
         let data = super::fit::dataset_from_events(&collect.0, 80.0);
-        let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1, 2)?;
+        let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1)?;
         print!("{}", super::fit::ranking_table(&fits));
         super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;
         println!("fit results in {}", dir.join("fit").display());

@@ -378,10 +378,9 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
 
 /// Fits `models` jointly to the session in `dir` right after acquisition, prints the ranking and writes `fit/`.
 fn fit_session(dir: &Path, models: &str) -> Result<()> {
-    let rows = super::fit::read_rows(&dir.join(crate::session::MEASUREMENTS))?;
-    let data = crate::fit::Dataset::from_rows(rows, 80.0);
+    let data = super::fit::read_dataset(&dir.join(crate::session::MEASUREMENTS), 80.0)?;
     let start = std::time::Instant::now();
-    let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1, 2)?;
+    let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1)?;
     println!();
     println!(
         "joint fit of {} samples (θ ≤ 80°) over every orientation, {:.1} s:",

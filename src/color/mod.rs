@@ -66,6 +66,29 @@ impl std::fmt::Display for Colorimetry {
     }
 }
 
+impl std::str::FromStr for Colorimetry {
+    type Err = String;
+
+    /// Reads the form [`Display`](std::fmt::Display) writes (`D65/10°`), with or without the degree sign.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (i, o) = s
+            .trim()
+            .split_once('/')
+            .ok_or(format!("{s:?} is not illuminant/observer"))?;
+        let illuminant = match i.trim() {
+            "D65" => Illuminant::D65,
+            "A" => Illuminant::A,
+            _ => return Err(format!("unknown illuminant {i:?}; the illuminants are D65, A")),
+        };
+        let observer = match o.trim().trim_end_matches('°') {
+            "2" => Observer::Deg2,
+            "10" => Observer::Deg10,
+            _ => return Err(format!("unknown observer {o:?}; the observers are 2°, 10°")),
+        };
+        Ok(Colorimetry { illuminant, observer })
+    }
+}
+
 /// Tristimulus values (Y = 100 for the perfect white).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Xyz {
@@ -134,30 +157,71 @@ impl Weights {
 
     /// CIELAB of `xyz` relative to this white.
     pub fn lab(&self, xyz: Xyz) -> Lab {
-        let f = |t: f64| {
-            let d: f64 = 6.0 / 29.0;
-            if t > d.powi(3) {
-                t.cbrt()
-            } else {
-                t / (3.0 * d * d) + 4.0 / 29.0
-            }
-        };
-        let (fx, fy, fz) = (
-            f(xyz.x / self.white.x),
-            f(xyz.y / self.white.y),
-            f(xyz.z / self.white.z),
-        );
-        Lab {
-            l: 116.0 * fy - 16.0,
-            a: 500.0 * (fx - fy),
-            b: 200.0 * (fy - fz),
-        }
+        lab(xyz, self.white)
     }
+}
+
+/// CIELAB of `xyz` relative to the white `white`.
+pub fn lab(xyz: Xyz, white: Xyz) -> Lab {
+    let f = |t: f64| {
+        let d: f64 = 6.0 / 29.0;
+        if t > d.powi(3) {
+            t.cbrt()
+        } else {
+            t / (3.0 * d * d) + 4.0 / 29.0
+        }
+    };
+    let (fx, fy, fz) = (f(xyz.x / white.x), f(xyz.y / white.y), f(xyz.z / white.z));
+    Lab {
+        l: 116.0 * fy - 16.0,
+        a: 500.0 * (fx - fy),
+        b: 200.0 * (fy - fz),
+    }
+}
+
+/// The CIEDE2000 colour difference ΔE00 of two CIELAB colours (Sharma, Wu and Dalal
+/// 2005), computed by the `deltae` crate in single precision, ample for a difference.
+pub fn delta_e00(a: Lab, b: Lab) -> f64 {
+    let lab = |c: Lab| deltae::LabValue {
+        l: c.l as f32,
+        a: c.a as f32,
+        b: c.b as f32,
+    };
+    f64::from(*deltae::DeltaE::new(lab(a), lab(b), deltae::DEMethod::DE2000).value())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn colorimetry_reads_back_what_it_writes() {
+        for c in [
+            Colorimetry::default(),
+            Colorimetry {
+                illuminant: Illuminant::A,
+                observer: Observer::Deg2,
+            },
+        ] {
+            assert_eq!(c.to_string().parse::<Colorimetry>(), Ok(c));
+        }
+        assert!("F2/10".parse::<Colorimetry>().is_err_and(|e| e.contains("D65, A")));
+    }
+
+    #[test]
+    fn delta_e00_matches_sharmas_test_pairs() {
+        // Pairs 1, 7, 17 and 25 of Sharma, Wu and Dalal (2005), table 1.
+        let pairs = [
+            ((50.0, 2.6772, -79.7751), (50.0, 0.0, -82.7485), 2.0425),
+            ((50.0, 0.0, 0.0), (50.0, -1.0, 2.0), 2.3669),
+            ((50.0, 2.5, 0.0), (73.0, 25.0, -18.0), 27.1492),
+            ((60.2574, -34.0099, 36.2677), (60.4626, -34.1751, 39.4387), 1.2644),
+        ];
+        for ((l1, a1, b1), (l2, a2, b2), want) in pairs {
+            let got = delta_e00(Lab { l: l1, a: a1, b: b1 }, Lab { l: l2, a: a2, b: b2 });
+            assert!((got - want).abs() < 1e-3, "{got} vs {want}");
+        }
+    }
 
     fn close(a: Xyz, b: [f64; 3]) {
         let d = [(a.x - b[0]).abs(), (a.y - b[1]).abs(), (a.z - b[2]).abs()];

@@ -81,13 +81,17 @@ pub struct GaConfig {
     pub p_mutation: f64,
     /// Individuals copied unchanged into the next generation.
     pub elitism: usize,
+    /// Stop after this many seconds of wall time (none by default). A run that stops
+    /// on time depends on the machine's speed, so it is not reproducible from its seed.
+    pub time_limit_s: Option<f64>,
 }
 
 impl Default for GaConfig {
     fn default() -> Self {
         GaConfig {
-            population: 60,
-            generations: 120,
+            // Chosen by measurement: docs/ga-defaults.md (examples/ga_defaults.rs --budget).
+            population: 30,
+            generations: 25,
             stall: 40,
             target: 0.0,
             // Chosen by measurement: docs/ga-defaults.md (examples/ga_defaults.rs).
@@ -96,6 +100,7 @@ impl Default for GaConfig {
             p_crossover: 0.9,
             p_mutation: 0.05,
             elitism: 2,
+            time_limit_s: None,
         }
     }
 }
@@ -110,6 +115,8 @@ pub enum Stop {
     Stall,
     /// Reached the target cost.
     Target,
+    /// Ran out of its time limit.
+    Time,
 }
 
 /// What an observer learns of each generation.
@@ -281,6 +288,7 @@ pub fn run(
     rng: &mut ChaCha8Rng,
     observer: &mut dyn FnMut(&Generation),
 ) -> GaResult {
+    let started = std::time::Instant::now();
     let np = cfg.population.max(4);
     let mut pop: Vec<Vec<f64>> = (0..np)
         .map(|_| (0..dim).map(|_| rng.random::<f64>()).collect())
@@ -322,6 +330,10 @@ pub fn run(
         }
         if since_better >= cfg.stall {
             stop = Stop::Stall;
+            break;
+        }
+        if cfg.time_limit_s.is_some_and(|t| started.elapsed().as_secs_f64() >= t) {
+            stop = Stop::Time;
             break;
         }
         let mut next: Vec<Vec<f64>> = idx.iter().take(cfg.elitism.min(np)).map(|i| pop[*i].clone()).collect();
@@ -465,5 +477,29 @@ mod tests {
         let res = run(&cfg, 3, &cost, &mut r, &mut |_| {});
         assert_eq!(res.stop, Stop::Target);
         assert!(res.cost <= 1e-4 && res.generations < 400);
+    }
+
+    #[test]
+    fn a_time_limit_stops_the_ga_and_says_so() {
+        let cost = |g: &[f64]| g.iter().map(|x| (x - 0.3).powi(2)).sum::<f64>();
+        let cfg = GaConfig {
+            generations: 1_000_000,
+            stall: 1_000_000,
+            time_limit_s: Some(1e-9),
+            ..GaConfig::default()
+        };
+        let res = run(&cfg, 3, &cost, &mut rng(), &mut |_| {});
+        assert_eq!(res.stop, Stop::Time);
+        assert!(res.generations < 1_000_000);
+    }
+
+    #[test]
+    fn stall_stops_a_ga_that_cannot_improve() {
+        let cfg = GaConfig {
+            stall: 5,
+            ..GaConfig::default()
+        };
+        let res = run(&cfg, 2, &|_: &[f64]| 1.0, &mut rng(), &mut |_| {});
+        assert_eq!((res.stop, res.generations), (Stop::Stall, 5));
     }
 }

@@ -4,15 +4,20 @@
 //! deterministic. One pinned generator (ChaCha8) seeded explicitly drives
 //! every random choice on one thread; costs are evaluated in parallel.
 
+pub mod channels;
 pub mod ga;
 pub mod polish;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::brdf::Geom;
 use crate::brdf::models::{Model, Param};
 use crate::units::Vec3;
+use channels::Problem;
+pub use channels::{Channel, XyzFit};
 pub use ga::{Crossover, GaConfig, Generation, Selection, Stop};
 
 /// One measured value.
@@ -22,10 +27,25 @@ pub struct Sample {
     pub l: Vec3,
     /// Direction to the detector, sample frame.
     pub v: Vec3,
-    /// Measured f_r, sr⁻¹.
+    /// Measured f_r, sr⁻¹ (from Y).
     pub y: f64,
     /// Sample orientation it was measured at, degrees.
     pub orientation: f64,
+    /// f_r of the X, Y and Z channels, sr⁻¹ (X/100/π, …), when the input has them.
+    pub xyz: Option<[f64; 3]>,
+}
+
+/// One measured row as read from a file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Row {
+    /// θi, φi, θo, φo in degrees, sample frame.
+    pub geometry: [f64; 4],
+    /// f_r of Y, sr⁻¹.
+    pub fr: f64,
+    /// Sample orientation, degrees.
+    pub orientation: f64,
+    /// f_r of X, Y and Z, sr⁻¹, if the file has them.
+    pub xyz: Option<[f64; 3]>,
 }
 
 /// Measurements ready to fit, and what was left out.
@@ -37,24 +57,32 @@ pub struct Dataset {
     pub excluded_invalid: usize,
     /// Left out: θi or θo beyond the limit.
     pub excluded_grazing: usize,
+    /// Kept, but without usable X and Z values (NaN or negative), so not in an XYZ fit.
+    pub without_xyz: usize,
+    /// White point (Y = 100) of the tristimulus values, for CIELAB and ΔE00; None: D65/10°.
+    pub white: Option<[f64; 3]>,
 }
 
 impl Dataset {
-    /// Builds a dataset from (θi, φi, θo, φo, f_r, orientation) rows, leaving out
-    /// invalid values and angles beyond `max_theta_deg`.
-    pub fn from_rows(rows: impl IntoIterator<Item = [f64; 6]>, max_theta_deg: f64) -> Dataset {
+    /// Builds a dataset from rows, leaving out invalid values and angles beyond `max_theta_deg`.
+    pub fn from_rows(rows: impl IntoIterator<Item = Row>, max_theta_deg: f64) -> Dataset {
         let mut d = Dataset::default();
-        for [ti, pi, to, po, y, o] in rows {
-            if !y.is_finite() || y < 0.0 {
+        let valid = |y: f64| y.is_finite() && y >= 0.0;
+        for r in rows {
+            let [ti, pi, to, po] = r.geometry;
+            if !valid(r.fr) {
                 d.excluded_invalid += 1;
             } else if ti > max_theta_deg || to > max_theta_deg {
                 d.excluded_grazing += 1;
             } else {
+                let xyz = r.xyz.filter(|v| v.iter().all(|y| valid(*y)));
+                d.without_xyz += usize::from(xyz.is_none());
                 d.samples.push(Sample {
                     l: Vec3::from_polar_deg(ti, pi),
                     v: Vec3::from_polar_deg(to, po),
-                    y,
-                    orientation: o,
+                    y: r.fr,
+                    orientation: r.orientation,
+                    xyz,
                 });
             }
         }
@@ -96,7 +124,7 @@ pub fn isotropic_ties(m: &dyn Model) -> Vec<Tie> {
         .collect()
 }
 
-fn from_gene(p: &Param, g: f64) -> f64 {
+pub(crate) fn from_gene(p: &Param, g: f64) -> f64 {
     if p.log {
         p.lo * (p.hi / p.lo).powf(g)
     } else {
@@ -114,8 +142,11 @@ impl Spec<'_> {
     pub fn params(&self, genes: &[f64]) -> Vec<f64> {
         let ps = self.model.params();
         let mut out = vec![0.0; ps.len()];
-        for (g, i) in genes.iter().zip(self.free()) {
-            out[i] = from_gene(&ps[i], *g);
+        let mut genes = genes.iter();
+        for (i, t) in self.ties.iter().enumerate() {
+            if *t == Tie::Free {
+                out[i] = genes.next().map_or(0.0, |g| from_gene(&ps[i], *g));
+            }
         }
         for (i, t) in self.ties.iter().enumerate() {
             match t {
@@ -128,18 +159,61 @@ impl Spec<'_> {
     }
 }
 
-/// The objective: the log metric of Löw et al. (2012) on cosine-weighted values,
-/// mean of [ln(1 + f cos θi) − ln(1 + y cos θi)]².
+/// Samples made ready for the objective: the geometry terms, cosine weights and
+/// log targets are computed once, so each evaluation costs only the model.
+#[derive(Debug, Clone, Default)]
+pub struct Prepared {
+    geoms: Vec<Geom>,
+    cos: Vec<f64>,
+    target: Vec<f64>,
+}
+
+impl Prepared {
+    /// Prepares `data` (its Y values).
+    pub fn new(data: &[Sample]) -> Prepared {
+        Prepared::with_values(data, |d| d.y)
+    }
+
+    /// Prepares the geometry of `data` with the values `value` picks (a channel).
+    pub fn with_values(data: &[Sample], value: impl Fn(&Sample) -> f64) -> Prepared {
+        Prepared {
+            geoms: data.iter().map(|d| Geom::new(d.l, d.v)).collect(),
+            cos: data.iter().map(|d| d.l.z).collect(),
+            target: data.iter().map(|d| (1.0 + value(d) * d.l.z).ln()).collect(),
+        }
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.geoms.len()
+    }
+
+    /// True when there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.geoms.is_empty()
+    }
+
+    /// The objective: the log metric of Löw et al. (2012) on cosine-weighted values,
+    /// mean of [ln(1 + f cos θi) − ln(1 + y cos θi)]².
+    pub fn log_metric(&self, m: &dyn Model, p: &[f64]) -> f64 {
+        // A stack buffer keeps the batch in L1 and the evaluation free of allocation.
+        const CHUNK: usize = 128;
+        let mut f = [0.0; CHUNK];
+        let mut s = 0.0;
+        for (start, g) in (0..self.geoms.len()).step_by(CHUNK).zip(self.geoms.chunks(CHUNK)) {
+            let f = &mut f[..g.len()];
+            m.eval_batch(p, g, f);
+            for ((f, c), t) in f.iter().zip(&self.cos[start..]).zip(&self.target[start..]) {
+                s += ((1.0 + f * c).ln() - t).powi(2);
+            }
+        }
+        s / self.geoms.len().max(1) as f64
+    }
+}
+
+/// The objective on `data` (see [`Prepared::log_metric`], the form a fit uses).
 pub fn log_metric(m: &dyn Model, p: &[f64], data: &[Sample]) -> f64 {
-    let s: f64 = data
-        .iter()
-        .map(|d| {
-            let c = d.l.z;
-            let f = m.eval(p, d.l, d.v);
-            ((1.0 + f * c).ln() - (1.0 + d.y * c).ln()).powi(2)
-        })
-        .sum();
-    s / data.len().max(1) as f64
+    Prepared::new(data).log_metric(m, p)
 }
 
 /// The metrics every fit reports.
@@ -186,6 +260,8 @@ pub struct FitConfig {
     /// Bootstrap resamples (0 = none): the data are resampled with replacement and the
     /// best fit polished again on each, and the spread of those fits is the uncertainty.
     pub bootstrap: usize,
+    /// Y alone, or X, Y and Z with per-channel albedos.
+    pub channel: Channel,
 }
 
 impl Default for FitConfig {
@@ -193,8 +269,9 @@ impl Default for FitConfig {
         FitConfig {
             ga: GaConfig::default(),
             restarts: 4,
-            polish_evals: 1500,
+            polish_evals: 1000,
             bootstrap: 0,
+            channel: Channel::Y,
         }
     }
 }
@@ -231,6 +308,8 @@ pub struct Fit {
     pub convergence: Vec<Generation>,
     /// Cost evaluations in all.
     pub evaluations: usize,
+    /// The per-channel parameters and metrics of an XYZ fit.
+    pub xyz: Option<XyzFit>,
 }
 
 /// Puts (αx, αy, φ0) in the form with φ0 in [−45°, 45°): (αx, αy, φ0) and (αy, αx, φ0 ± 90°) are one BRDF.
@@ -257,43 +336,63 @@ pub fn canonical(m: &dyn Model, p: &mut [f64]) {
 /// Fits `spec` to `data`: `cfg.restarts` GA runs, each polished, from one seeded generator.
 pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer: &mut dyn FnMut(&Generation)) -> Fit {
     let m = spec.model;
-    let dim = spec.free().len();
-    let cost = |g: &[f64]| log_metric(m, &spec.params(g), data);
+    let problem = Problem::new(spec, data, cfg.channel);
+    // The GA searches the Y problem; an XYZ fit then polishes all channels from its
+    // result, which is far more reliable than a GA over the wider gene space.
+    let y_problem = problem.is_xyz().then(|| Problem::new(spec, data, Channel::Y));
+    let search = y_problem.as_ref().unwrap_or(&problem);
+    let dim = search.dim();
+    let cost = |g: &[f64]| problem.cost(g);
+    let search_cost = |g: &[f64]| search.cost(g);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut runs = Vec::new();
-    // (parameters, cost, convergence, genes) of the best restart so far.
-    type Best = (Vec<f64>, f64, Vec<Generation>, Vec<f64>);
-    let mut best: Option<Best> = None;
-    let mut evaluations = 0;
-    for _ in 0..cfg.restarts.max(1) {
-        let mut stream = ChaCha8Rng::seed_from_u64(rng.random());
-        let mut gens = Vec::new();
-        let ga = ga::run(&cfg.ga, dim, &cost, &mut stream, &mut |g| gens.push(*g));
-        let (genes, c, e) = polish::nelder_mead(&cost, &ga.best, cfg.polish_evals);
-        evaluations += ga.evaluations + e;
-        let mut params = spec.params(&genes);
-        canonical(m, &mut params);
-        runs.push(Run {
-            params: params.clone(),
-            cost: c,
-            stop: ga.stop,
-        });
-        if best.as_ref().is_none_or(|b| ga::order(c, b.1).is_lt()) {
-            best = Some((params, c, gens, genes));
-        }
-    }
-    let (params, best_cost, convergence, best_genes) = best.unwrap_or_default();
+    // Each restart has its own stream, seeded here in order, so the restarts can run
+    // side by side (their polishes are sequential) and still give the same result.
+    let seeds: Vec<u64> = (0..cfg.restarts.max(1)).map(|_| rng.random()).collect();
+    let restarts: Vec<(Run, Vec<Generation>, Vec<f64>, usize)> = seeds
+        .par_iter()
+        .map(|s| {
+            let mut stream = ChaCha8Rng::seed_from_u64(*s);
+            let mut gens = Vec::new();
+            let ga = ga::run(&cfg.ga, dim, &search_cost, &mut stream, &mut |g| gens.push(*g));
+            let (mut genes, mut c, mut e) = polish::nelder_mead(&search_cost, &ga.best, cfg.polish_evals);
+            if problem.is_xyz() {
+                let (g, cx, ex) = polish::nelder_mead(&cost, &problem.extend(&genes), 2 * cfg.polish_evals);
+                (genes, c, e) = (g, cx, e + ex);
+            }
+            let mut params = problem.params(&genes);
+            canonical(m, &mut params);
+            let run = Run {
+                params,
+                cost: c,
+                stop: ga.stop,
+            };
+            (run, gens, genes, ga.evaluations + e)
+        })
+        .collect();
+    let mut evaluations = restarts.iter().map(|r| r.3).sum();
+    let best = restarts
+        .iter()
+        .reduce(|a, b| if ga::order(b.0.cost, a.0.cost).is_lt() { b } else { a });
+    let (params, best_cost, convergence, best_genes) = best
+        .map(|(r, g, genes, _)| (r.params.clone(), r.cost, g.clone(), genes.clone()))
+        .unwrap_or_default();
+    let runs: Vec<Run> = restarts.into_iter().map(|r| r.0).collect();
     let bootstrap_sd = if cfg.bootstrap > 0 && !data.is_empty() {
-        let mut fits: Vec<Vec<f64>> = Vec::with_capacity(cfg.bootstrap);
-        for _ in 0..cfg.bootstrap {
-            let resample: Vec<Sample> = (0..data.len()).map(|_| data[rng.random_range(0..data.len())]).collect();
-            let c = |g: &[f64]| log_metric(m, &spec.params(g), &resample);
-            let (g, _, e) = polish::nelder_mead(&c, &best_genes, cfg.polish_evals);
-            evaluations += e;
-            let mut p = spec.params(&g);
-            canonical(m, &mut p);
-            fits.push(p);
-        }
+        let resamples: Vec<Vec<Sample>> = (0..cfg.bootstrap)
+            .map(|_| (0..data.len()).map(|_| data[rng.random_range(0..data.len())]).collect())
+            .collect();
+        let polished: Vec<(Vec<f64>, usize)> = resamples
+            .par_iter()
+            .map(|resample| {
+                let resample = Problem::new(spec, resample, cfg.channel);
+                let (g, _, e) = polish::nelder_mead(&|g: &[f64]| resample.cost(g), &best_genes, cfg.polish_evals);
+                let mut p = resample.params(&g);
+                canonical(m, &mut p);
+                (p, e)
+            })
+            .collect();
+        evaluations += polished.iter().map(|p| p.1).sum::<usize>();
+        let fits: Vec<Vec<f64>> = polished.into_iter().map(|p| p.0).collect();
         (0..params.len())
             .map(|i| {
                 let mean = fits.iter().map(|p| p[i]).sum::<f64>() / fits.len() as f64;
@@ -322,6 +421,22 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         .filter(|((q, s), t)| **t == Tie::Free && **s > 0.05 * (q.hi - q.lo))
         .map(|((q, _), _)| q.name)
         .collect();
+    let xyz = problem.xyz_params(&best_genes).map(|mut params| {
+        for p in &mut params {
+            canonical(m, p);
+        }
+        let metrics = [0, 1, 2].map(|c| {
+            let channel: Vec<Sample> = data
+                .iter()
+                .map(|s| Sample {
+                    y: s.xyz.map_or(0.0, |v| v[c]),
+                    ..*s
+                })
+                .collect();
+            metrics(m, &params[c], &channel)
+        });
+        XyzFit { params, metrics }
+    });
     Fit {
         model: m.name(),
         metrics: metrics(m, &params, data),
@@ -332,6 +447,7 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         runs,
         convergence,
         evaluations,
+        xyz,
     }
 }
 
@@ -357,6 +473,7 @@ mod tests {
                         v,
                         y: m.eval(p, l, v),
                         orientation: o,
+                        xyz: None,
                     });
                 }
             }
@@ -373,28 +490,6 @@ mod tests {
         assert_eq!(p, vec![0.1, 0.3, 0.3, 0.1, -10.0]);
         let after = m.eval(&p, Vec3::from_polar_deg(40.0, 10.0), Vec3::from_polar_deg(30.0, 200.0));
         assert!((before - after).abs() < 1e-12 * before);
-    }
-
-    #[test]
-    fn a_joint_fit_recovers_noise_free_silk_ward() {
-        let truth = [0.5, 0.8, 1.5, 0.3, 0.05, 0.15, 0.35, 10.0];
-        let data = synthetic(&truth);
-        let m = model("silk-ward").unwrap();
-        let ties = vec![Tie::Free; 8];
-        let f = fit(
-            Spec { model: m, ties: &ties },
-            &data,
-            &FitConfig::default(),
-            1,
-            &mut |_| {},
-        );
-        for (i, (got, want)) in f.params.iter().zip(truth).enumerate() {
-            assert!(
-                ((got - want) / want).abs() < 1e-3,
-                "{} = {got}, want {want} ({f:?})",
-                m.params()[i].name
-            );
-        }
     }
 
     #[test]
@@ -417,6 +512,7 @@ mod tests {
                     v,
                     y: m.eval(&truth, l, v) * (1.0 + 0.01 * z),
                     orientation: 0.0,
+                    xyz: None,
                 });
             }
         }

@@ -1,0 +1,129 @@
+//! Which colour channels a fit uses: Y alone, or X, Y and Z with one lobe
+//! shape and an albedo per channel (colour lives in the albedos; the lobe's
+//! shape is the same at every wavelength for a dielectric such as silk).
+
+use serde::{Deserialize, Serialize};
+
+use super::{Metrics, Prepared, Sample, Spec, Tie, from_gene};
+
+/// The channels a fit is made to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Channel {
+    /// The luminance channel, brdf_Y.
+    #[default]
+    Y,
+    /// X, Y and Z: shared shape, per-channel albedos.
+    #[serde(rename = "XYZ")]
+    Xyz,
+}
+
+/// Parameters that scale a model's terms linearly: each has its own value per channel
+/// in an XYZ fit. Every other parameter describes the shape and is shared.
+pub const ALBEDOS: &[&str] = &["rho_d", "rho_s", "ks", "rho"];
+
+/// The per-channel result of an XYZ fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct XyzFit {
+    /// Full parameters of the X, Y and Z channels (shape shared, albedos per channel).
+    pub params: [Vec<f64>; 3],
+    /// Metrics of each channel.
+    pub metrics: [Metrics; 3],
+}
+
+/// What a fit searches: a model with its ties and the data of each channel, as a
+/// cost of normalised genes. The first genes are the spec's free parameters (the Y
+/// channel's values); an XYZ fit appends the free albedos of X, then of Z.
+pub(crate) struct Problem<'a> {
+    pub spec: Spec<'a>,
+    free: usize,
+    albedos: Vec<usize>,
+    channels: Vec<Prepared>,
+}
+
+impl<'a> Problem<'a> {
+    /// The problem of fitting `spec` to `data` in `channel`. An XYZ fit needs every
+    /// sample's tristimulus values; samples without them count as zero there.
+    pub fn new(spec: Spec<'a>, data: &[Sample], channel: Channel) -> Problem<'a> {
+        let free = spec.ties.iter().filter(|t| **t == Tie::Free).count();
+        let (albedos, channels) = match channel {
+            Channel::Y => (Vec::new(), vec![Prepared::new(data)]),
+            Channel::Xyz => (
+                spec.model
+                    .params()
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, p)| spec.ties[*i] == Tie::Free && ALBEDOS.contains(&p.name))
+                    .map(|(i, _)| i)
+                    .collect(),
+                (0..3)
+                    .map(|c| Prepared::with_values(data, |s| s.xyz.map_or(0.0, |v| v[c])))
+                    .collect(),
+            ),
+        };
+        Problem {
+            spec,
+            free,
+            albedos,
+            channels,
+        }
+    }
+
+    /// True for an XYZ fit.
+    pub fn is_xyz(&self) -> bool {
+        self.channels.len() == 3
+    }
+
+    /// Genes of this problem that start from a Y fit's genes: X and Z take Y's albedos.
+    pub fn extend(&self, y_genes: &[f64]) -> Vec<f64> {
+        let mut g = y_genes[..self.free.min(y_genes.len())].to_vec();
+        if self.is_xyz() {
+            // An albedo's gene among the free genes is its rank among the free parameters.
+            let pos = |i: usize| self.spec.ties[..i].iter().filter(|t| **t == Tie::Free).count();
+            for _ in 0..2 {
+                g.extend(self.albedos.iter().map(|i| y_genes[pos(*i)]));
+            }
+        }
+        g
+    }
+
+    /// Number of genes.
+    pub fn dim(&self) -> usize {
+        self.free + (self.channels.len() - 1) * self.albedos.len()
+    }
+
+    /// Index of the Y channel among the channels.
+    fn y(&self) -> usize {
+        if self.channels.len() == 3 { 1 } else { 0 }
+    }
+
+    /// Full parameters of channel `c` (an index into the channels) from genes.
+    fn channel_params(&self, genes: &[f64], c: usize) -> Vec<f64> {
+        let mut p = self.spec.params(&genes[..self.free.min(genes.len())]);
+        if c != self.y() {
+            let ps = self.spec.model.params();
+            let offset = self.free + if c == 0 { 0 } else { self.albedos.len() };
+            for (k, i) in self.albedos.iter().enumerate() {
+                p[*i] = from_gene(&ps[*i], genes[offset + k]);
+            }
+        }
+        p
+    }
+
+    /// The Y channel's full parameters.
+    pub fn params(&self, genes: &[f64]) -> Vec<f64> {
+        self.channel_params(genes, self.y())
+    }
+
+    /// The X, Y and Z parameters of an XYZ fit (None for a Y fit).
+    pub fn xyz_params(&self, genes: &[f64]) -> Option<[Vec<f64>; 3]> {
+        (self.channels.len() == 3).then(|| [0, 1, 2].map(|c| self.channel_params(genes, c)))
+    }
+
+    /// The objective: the sum over channels of each channel's log metric.
+    pub fn cost(&self, genes: &[f64]) -> f64 {
+        let m = self.spec.model;
+        (0..self.channels.len())
+            .map(|c| self.channels[c].log_metric(m, &self.channel_params(genes, c)))
+            .sum()
+    }
+}
