@@ -132,7 +132,7 @@ pub fn sample_directions(inc: f64, rcv: f64, tilt: f64, rot: f64) -> (Vec3, Vec3
 }
 
 /// Sample-frame angles of a measured geometry, degrees.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SampleAngles {
     /// Polar angle of the light.
     pub theta_i: f64,

@@ -134,6 +134,12 @@ fn sweep_fit_fits_right_after_acquisition() {
         ranking.lines().nth(1).unwrap().starts_with("joint,1,silk-ward,"),
         "{ranking}"
     );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("ψ 90° measured, fitted on 18 points: silk-ward"),
+        "{text}"
+    );
+    assert!(text.contains("2 orientations fitted while the sweep ran"), "{text}");
 }
 
 /// The default plan's geometry (θ ≤ 80°) with silk-ward values at `truth`, times (1 + noise·z).

@@ -228,7 +228,7 @@ fn replay_fit_fits_the_events_the_replayed_sweep_emits() {
     let out = gonio()
         .arg("replay")
         .arg(data("clean"))
-        .args(["--fit", "lambert,silk-ward", "--out"])
+        .args(["--fit", "lambert,silk-ward", "--speed", "2000", "--out"])
         .arg(tmp.path().join("r"))
         .output()
         .unwrap();
@@ -238,4 +238,22 @@ fn replay_fit_fits_the_events_the_replayed_sweep_emits() {
         ranking.lines().nth(1).unwrap().starts_with("joint,1,silk-ward,"),
         "{ranking}"
     );
+    // Each orientation was fitted while the (paced) replay went on, and still reproduced.
+    let text = String::from_utf8(out.stdout).unwrap();
+    let first = text.find("ψ 0° measured, fitted on 18 points: silk-ward").expect(&text);
+    let second = text
+        .find("ψ 90° measured, fitted on 18 points: silk-ward")
+        .expect(&text);
+    let reproduced = text.find("reproduced ").expect(&text);
+    assert!(first < second && second < reproduced, "{text}");
+    assert!(text.contains("2 orientations fitted while the replay ran"), "{text}");
+}
+
+#[test]
+fn replay_speed_needs_fit_and_a_positive_factor() {
+    let bad = |args: &[&str]| gonio().arg("replay").arg(data("clean")).args(args).output().unwrap();
+    assert_eq!(bad(&["--speed", "10"]).status.code(), Some(2));
+    let zero = bad(&["--fit", "lambert", "--speed", "0"]);
+    assert_eq!(zero.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&zero.stderr).contains("--speed must be a positive number"));
 }

@@ -207,22 +207,24 @@ pub fn read_dataset(path: &Path, max_theta: f64) -> Result<Dataset> {
     Ok(data)
 }
 
+/// The row of a measured point event (None for any other event).
+pub fn row_of(event: &crate::sweep::event::SweepEvent) -> Option<Row> {
+    let crate::sweep::event::SweepEvent::Point { m, .. } = event else {
+        return None;
+    };
+    let a = m.angles;
+    let to_fr = |y: f64| y / 100.0 / std::f64::consts::PI;
+    Some(Row {
+        geometry: [a.theta_i, a.phi_i, a.theta_o, a.phi_o],
+        fr: m.brdf_y,
+        orientation: m.orientation,
+        xyz: Some([to_fr(m.xyz.x), to_fr(m.xyz.y), to_fr(m.xyz.z)]),
+    })
+}
+
 /// The samples of the points a sweep (live or replayed) emitted, as the fitter takes them.
 pub fn dataset_from_events(events: &[crate::sweep::event::SweepEvent], max_theta: f64) -> Dataset {
-    let rows = events.iter().filter_map(|e| match e {
-        crate::sweep::event::SweepEvent::Point { m, .. } => {
-            let a = m.angles;
-            let to_fr = |y: f64| y / 100.0 / std::f64::consts::PI;
-            Some(Row {
-                geometry: [a.theta_i, a.phi_i, a.theta_o, a.phi_o],
-                fr: m.brdf_y,
-                orientation: m.orientation,
-                xyz: Some([to_fr(m.xyz.x), to_fr(m.xyz.y), to_fr(m.xyz.z)]),
-            })
-        }
-        _ => None,
-    });
-    Dataset::from_rows(rows, max_theta)
+    Dataset::from_rows(events.iter().filter_map(row_of), max_theta)
 }
 
 /// One fit with what it was fitted to.
@@ -275,7 +277,8 @@ fn colour_difference(m: &dyn Model, f: &Fit, samples: &[Sample], white: [f64; 3]
     })
 }
 
-fn chosen(models: &str) -> Result<Vec<&'static dyn Model>> {
+/// The models a list names (`all`, or comma-separated names).
+pub fn chosen(models: &str) -> Result<Vec<&'static dyn Model>> {
     if models == "all" {
         return Ok(models::MODELS.to_vec());
     }

@@ -5,12 +5,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{Result, bail};
 use clap::Args;
 
-use super::runtime;
+use super::live_fit::{Interim, LiveFit, Paced, Wall};
 use super::sweep::{Source, sweep};
+use super::{UsageError, runtime};
 use crate::protocol::transcript::Transcript;
 use crate::session::manifest::Manifest;
 use crate::session::{MANIFEST, MEASUREMENTS, RAW, SessionError, TRANSCRIPT, io_err};
-use crate::sweep::event::Collect;
+use crate::sweep::event::{Collect, Sink, Tee};
 use crate::transport::replay::ReplayTransport;
 
 /// Options of `gonio replay`.
@@ -30,6 +31,10 @@ pub struct ReplayArgs {
     /// Feed the measurements the replay emits to the fitter (comma-separated models, or `all`).
     #[arg(long, value_name = "MODELS", conflicts_with = "reprocess", num_args = 0..=1, default_missing_value = "all")]
     pub fit: Option<String>,
+    /// With --fit: deliver the recorded points to the fitter at X times the pace they
+    /// were measured at (default: as fast as the replay runs).
+    #[arg(long, value_name = "X", requires = "fit")]
+    pub speed: Option<f64>,
 }
 
 /// The replay went another way than the recording.
@@ -195,6 +200,18 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
         name.push(".replay");
         session.with_file_name(name)
     });
+    if args.speed.is_some_and(|x| !(x.is_finite() && x > 0.0)) {
+        bail!(UsageError("--speed must be a positive number".into()));
+    }
+    let printer = super::sweep::Printer::default();
+    // The fitter takes each orientation while the replay goes on, as it would a live sweep's.
+    let mut live = match &args.fit {
+        Some(models) => {
+            let p = printer.clone();
+            Some(LiveFit::start(models, move |i: &Interim| p.line(&i.line()))?)
+        }
+        None => None,
+    };
     let mut collect = Collect::default();
     let last = runs.len() - 1;
     for (k, (wall_start, transcript)) in runs.into_iter().enumerate() {
@@ -205,12 +222,27 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             link: format!("replay of {}", session.display()),
             seed: manifest.seed,
         };
+        let mut none = Collect::default();
+        let live_sink: &mut dyn Sink = match live.as_mut() {
+            Some(l) => l,
+            None => &mut none,
+        };
+        let mut paced;
+        let fit_sink: &mut dyn Sink = match args.speed {
+            Some(x) => {
+                paced = Paced::new(live_sink, x, Wall::new());
+                &mut paced
+            }
+            None => live_sink,
+        };
+        let mut sinks = Tee(&mut collect, fit_sink);
         let result = runtime(true)?.block_on(sweep(
             manifest.config.clone(),
             source,
             out.clone(),
             k > 0,
-            &mut collect,
+            &mut sinks,
+            printer.clone(),
             wall_start,
         ));
         if let Some(d) = handle.divergence() {
@@ -245,6 +277,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             Err(e) => return Err(e),
         }
     }
+    let interim = live.map(LiveFit::finish).unwrap_or_default();
     let dir = out.clone();
     let counts = compare(session, &dir)?;
     println!(
@@ -258,8 +291,11 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
     );
     println!("replayed session in {}", dir.display());
     if let Some(models) = &args.fit {
-        // The fitter takes the very events the replayed sweep emitted, as it would a live sweep's.
-        let data = super::fit::dataset_from_events(&collect.0, 80.0);
+        println!("{} orientations fitted while the replay ran", interim.len());
+        // The final fit takes the very events the replayed sweep emitted, as it would a live sweep's.
+        let mut data = super::fit::dataset_from_events(&collect.0, 80.0);
+        let white = crate::color::Weights::new(manifest.config.colorimetry).white;
+        data.white = Some([white.x, white.y, white.z]);
         let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1)?;
         print!("{}", super::fit::ranking_table(&fits));
         super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;

@@ -2,14 +2,15 @@
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::SystemTime;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use super::live_fit::{Interim, LiveFit};
 use super::{LinkArgs, UsageError, runtime, sim_config, sweep_config};
 use crate::driver::Driver;
 use crate::protocol::command::GONIO;
@@ -79,16 +80,38 @@ pub struct Interrupted {
 }
 
 /// Shows progress: a bar on a terminal, a line every 100 points otherwise.
+/// Where lines go while a sweep runs: above the progress bar when there is one.
+#[derive(Clone, Default)]
+pub struct Printer(Arc<Mutex<Option<ProgressBar>>>);
+
+impl Printer {
+    /// Prints `line` on stdout without breaking the bar.
+    pub fn line(&self, line: &str) {
+        match self.0.lock().ok().and_then(|b| b.clone()) {
+            Some(bar) => bar.suspend(|| println!("{line}")),
+            None => println!("{line}"),
+        }
+    }
+
+    fn set(&self, bar: Option<ProgressBar>) {
+        if let Ok(mut b) = self.0.lock() {
+            *b = bar;
+        }
+    }
+}
+
 struct Display {
     bar: Option<ProgressBar>,
+    printer: Printer,
     done: usize,
     total: usize,
 }
 
 impl Display {
-    fn new() -> Display {
+    fn new(printer: Printer) -> Display {
         Display {
             bar: None,
+            printer,
             done: 0,
             total: 0,
         }
@@ -108,6 +131,7 @@ impl Sink for Display {
                         bar.set_style(style);
                     }
                     self.bar = Some(bar);
+                    self.printer.set(self.bar.clone());
                 }
             }
             SweepEvent::Point { m, .. } => {
@@ -137,12 +161,14 @@ impl Sink for Display {
                 None => tracing::warn!("{n}"),
             },
             SweepEvent::Stopped { reason } => {
+                self.printer.set(None);
                 if let Some(b) = self.bar.take() {
                     b.finish_and_clear();
                 }
                 tracing::warn!("sweep stopped: {reason}");
             }
             SweepEvent::Finished { measured } => {
+                self.printer.set(None);
                 if let Some(b) = self.bar.take() {
                     b.finish_and_clear();
                 }
@@ -245,7 +271,8 @@ pub(super) async fn sweep(
     source: Source,
     dir: PathBuf,
     resume: bool,
-    collect: &mut Collect,
+    extra: &mut dyn Sink,
+    printer: Printer,
     wall_start: SystemTime,
 ) -> Result<(PathBuf, usize)> {
     let plan = cfg.plan().map_err(|e| UsageError(format!("sweep plan: {e}")))?;
@@ -312,8 +339,8 @@ pub(super) async fn sweep(
             flag.store(true, Ordering::SeqCst);
         }
     });
-    let mut display = Display::new();
-    let mut both = Tee(&mut display, collect);
+    let mut display = Display::new(printer);
+    let mut both = Tee(&mut display, extra);
     let mut sinks = Tee(&mut writer, &mut both);
     let result = Runner::new(&mut d, &cfg, &plan, &mut sinks, stop).run(&progress).await;
     match result {
@@ -363,14 +390,32 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
     if let Some(s) = args.seed {
         sim.seed = s;
     }
-    let mut collect = Collect::default();
     let start = crate::session::whole_micros(SystemTime::now());
-    let (dir, n) = runtime(simulated)?.block_on(async {
+    let printer = Printer::default();
+    // With --fit, each orientation is fitted while the next is measured.
+    let live = match &args.fit {
+        Some(models) => {
+            let p = printer.clone();
+            Some(LiveFit::start(models, move |i: &Interim| p.line(&i.line()))?)
+        }
+        None => None,
+    };
+    let mut live_sink = live;
+    let mut none = Collect::default();
+    let extra: &mut dyn Sink = match &mut live_sink {
+        Some(l) => l,
+        None => &mut none,
+    };
+    let result = runtime(simulated)?.block_on(async {
         let source = open(&args.link, sim).await?;
-        sweep(cfg, source, dir, resume, &mut collect, start).await
-    })?;
+        sweep(cfg, source, dir, resume, extra, printer, start).await
+    });
+    // The worker finishes the orientation in hand even if the sweep stopped.
+    let interim = live_sink.map(LiveFit::finish).unwrap_or_default();
+    let (dir, n) = result?;
     println!("measured {n} points; session in {}", dir.display());
     if let Some(models) = &args.fit {
+        println!("{} orientations fitted while the sweep ran", interim.len());
         fit_session(&dir, models)?;
     }
     Ok(())
@@ -410,7 +455,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     let (dir, n) = runtime(true)?
         .block_on(async {
             let source = open(&link, sim).await?;
-            sweep(cfg, source, dir, false, &mut collect, wall_start).await
+            sweep(cfg, source, dir, false, &mut collect, Printer::default(), wall_start).await
         })
         .context("demo sweep")?;
     let wall = start.elapsed();

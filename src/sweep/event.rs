@@ -58,13 +58,14 @@ impl Flag {
 }
 
 /// What a raw scan was of.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ScanKind {
     /// Shutter closed.
     Dark,
     /// The white standard.
     White,
     /// The sample.
+    #[default]
     Sample,
 }
 
@@ -80,7 +81,7 @@ impl ScanKind {
 }
 
 /// One raw scan, as fetched.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct RawScan {
     /// Reference id (darks and whites) or the point's `seq` (samples).
     pub id: u64,
@@ -103,7 +104,7 @@ pub struct RawScan {
 }
 
 /// One measured geometry with everything computed from it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Measurement {
     /// Row number, from 1, never reused in a session.
     pub seq: u64,
@@ -206,9 +207,9 @@ impl Sink for Collect {
 }
 
 /// Sends every event to two sinks in turn.
-pub struct Tee<'a, A, B>(pub &'a mut A, pub &'a mut B);
+pub struct Tee<'a, A: ?Sized, B: ?Sized>(pub &'a mut A, pub &'a mut B);
 
-impl<A: Sink, B: Sink> Sink for Tee<'_, A, B> {
+impl<A: Sink + ?Sized, B: Sink + ?Sized> Sink for Tee<'_, A, B> {
     fn emit(&mut self, event: &SweepEvent) -> Result<(), SinkError> {
         self.0.emit(event)?;
         self.1.emit(event)
