@@ -72,6 +72,74 @@ fn a_freshly_recorded_session_reproduces_timestamps_included() {
     );
 }
 
+/// Keeps the lines of `path` that `keep` (given the line) accepts.
+fn keep_lines(path: &Path, mut keep: impl FnMut(&str) -> bool) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let kept: Vec<&str> = text.lines().filter(|l| keep(l)).collect();
+    std::fs::write(path, kept.join("\n") + "\n").unwrap();
+}
+
+#[test]
+fn a_run_killed_between_a_fetched_scan_and_its_row_replays_as_it_ended() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = copy_of("clean", tmp.path());
+    // The files as a SIGKILL would leave them just after the 10th sample's scan reached the
+    // transcript and before its raw counts and its row reached the CSV files.
+    let raw = std::fs::read_to_string(s.join("raw.csv")).unwrap();
+    let fetches = raw
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .position(|l| l.starts_with("10,sample,"))
+        .unwrap();
+    let mut seen = 0;
+    keep_lines(&s.join("raw.csv"), |l| {
+        let row = !l.starts_with('#') && !l.starts_with("id,");
+        seen += usize::from(row);
+        !row || seen <= fetches
+    });
+    keep_lines(&s.join("measurements.csv"), |l| {
+        l.split(',')
+            .next()
+            .unwrap()
+            .parse::<u64>()
+            .ok()
+            .is_none_or(|seq| seq < 10)
+    });
+    let (mut scans, mut done) = (0, false);
+    keep_lines(&s.join("transcript.log"), |l| {
+        let keep = !done;
+        scans += usize::from(l.contains(" > ") && l.contains(" get scan:"));
+        // The fetch ends with the reply's final `@` line.
+        done |= scans == fetches + 1 && l.contains(" < @");
+        keep
+    });
+    let mut m: toml::Table = std::fs::read_to_string(s.join("manifest.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    m.insert("status".into(), "running".into());
+    m.insert("points_measured".into(), 0.into());
+    let run = m["runs"].as_array_mut().unwrap()[0].as_table_mut().unwrap();
+    run.remove("ended");
+    run.remove("ended_because");
+    run.insert("measured".into(), 0.into());
+    std::fs::write(s.join("manifest.toml"), toml::to_string(&m).unwrap()).unwrap();
+
+    let resumed = gonio().args(["sweep", "--resume"]).arg(&s).output().unwrap();
+    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
+    let m: toml::Table = std::fs::read_to_string(s.join("manifest.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(m["runs"][0]["measured"].as_integer(), Some(9), "{m}");
+    // The first run's transcript holds a reply whose row was never written; the replay stops there too.
+    let out = replay(&s, &tmp.path().join("r"));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("identical measurements.csv (36 rows)"), "{text}");
+}
+
 fn tamper(name: &str, change: impl Fn(&mut Vec<String>)) -> (String, i32) {
     let tmp = tempfile::tempdir().unwrap();
     let s = copy_of(name, tmp.path());

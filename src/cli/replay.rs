@@ -9,9 +9,10 @@ use super::live_fit::{Interim, LiveFit, Paced, Wall};
 use super::sweep::{Source, sweep};
 use super::{UsageError, runtime};
 use crate::protocol::transcript::Transcript;
+use crate::session::CRASHED;
 use crate::session::manifest::Manifest;
 use crate::session::{MANIFEST, MEASUREMENTS, RAW, SessionError, TRANSCRIPT, io_err};
-use crate::sweep::event::{Collect, Sink, Tee};
+use crate::sweep::event::{Collect, Sink, SinkError, SweepEvent, Tee};
 use crate::transport::replay::ReplayTransport;
 
 /// Options of `gonio replay`.
@@ -55,6 +56,31 @@ fn start_time(path: &Path) -> Result<std::time::SystemTime, SessionError> {
         .map(|(_, v)| v.clone())
         .ok_or_else(|| corrupt("no `# start_time:` header".into()))?;
     humantime::parse_rfc3339(&v).map_err(|e| corrupt(format!("start_time {v:?}: {e}")))
+}
+
+/// Ends a replayed run where the recorded run stopped writing rows. A run killed after
+/// the instrument's reply reached the transcript, but before its row reached
+/// `measurements.csv`, is replayed that far and no further, as it ended.
+struct RowLimit {
+    rows: Option<usize>,
+    seen: usize,
+    reached: bool,
+}
+
+impl Sink for RowLimit {
+    fn emit(&mut self, event: &SweepEvent) -> Result<(), SinkError> {
+        if let SweepEvent::Point { .. } = event {
+            if self.rows.is_some_and(|r| self.seen >= r) {
+                self.reached = true;
+                return Err(SinkError {
+                    what: "replaying a run that ended here".into(),
+                    source: std::io::Error::other("the recorded run wrote no further rows"),
+                });
+            }
+            self.seen += 1;
+        }
+        Ok(())
+    }
 }
 
 /// The runs of a session transcript: each one's recorded start time and exchange.
@@ -214,6 +240,17 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
     };
     let mut collect = Collect::default();
     let last = runs.len() - 1;
+    // A run that was killed is replayed as far as the rows it finished, which resuming
+    // recorded; a kill can land after a reply reached the transcript but before its row.
+    let limits: Vec<Option<usize>> = (0..runs.len())
+        .map(|k| {
+            let run = manifest
+                .runs
+                .get(k)
+                .filter(|r| k < last && r.ended_because.as_deref() == Some(CRASHED));
+            run.map(|r| r.measured)
+        })
+        .collect();
     for (k, (wall_start, transcript)) in runs.into_iter().enumerate() {
         let entries = transcript.entries.len();
         let (transport, handle) = ReplayTransport::new(transcript.entries);
@@ -235,7 +272,13 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             }
             None => live_sink,
         };
-        let mut sinks = Tee(&mut collect, fit_sink);
+        let mut limit = RowLimit {
+            rows: limits[k],
+            seen: 0,
+            reached: false,
+        };
+        let mut fed = Tee(&mut collect, fit_sink);
+        let mut sinks = Tee(&mut limit, &mut fed);
         let result = runtime(true)?.block_on(sweep(
             manifest.config.clone(),
             source,
@@ -245,6 +288,10 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             printer.clone(),
             wall_start,
         ));
+        if limit.reached {
+            // What the replay sends after that point (parking, say) was never recorded.
+            continue;
+        }
         if let Some(d) = handle.divergence() {
             // An earlier run that was cut short (killed, unplugged) ends where its recording ends.
             let cut_short = k < last && d.entry >= entries;

@@ -340,8 +340,10 @@ pub(super) async fn sweep(
         }
     });
     let mut display = Display::new(printer);
-    let mut both = Tee(&mut display, extra);
-    let mut sinks = Tee(&mut writer, &mut both);
+    let mut both = Tee(&mut writer, &mut display);
+    // `extra` sees each event first, so a replay can end a run before a row the
+    // recorded run never wrote (see `cli::replay`).
+    let mut sinks = Tee(extra, &mut both);
     let result = Runner::new(&mut d, &cfg, &plan, &mut sinks, stop).run(&progress).await;
     match result {
         Ok(n) => Ok((dir, n)),

@@ -97,10 +97,13 @@ impl SessionWriter {
                 progress.done.insert(s.point.key());
             }
         }
+        let earlier: usize = manifest.runs.iter().rev().skip(1).map(|r| r.measured).sum();
         if let Some(last) = manifest.runs.last_mut()
             && last.ended.is_none()
         {
             last.ended_because = Some(CRASHED.into());
+            // Its count was never saved; the rows on disk say what it finished.
+            last.measured = rows.len().saturating_sub(earlier);
         }
         manifest.points_measured = rows.len();
         manifest.save(&mpath)?;
