@@ -104,14 +104,19 @@ def scipy_fit(L, V, y, seed):
     c = L[2]
     target = np.log1p(y * c)
 
+    evaluations = 0
+
     def cost(x):
+        nonlocal evaluations
+        evaluations += 1 if x.ndim == 1 else x.shape[1]
         f = silk_ward(to_params(x), L, V)
         return np.mean((np.log1p(f * c) - target) ** 2, axis=-1)
 
     bounds = [(math.log10(lo), math.log10(hi)) if log else (lo, hi) for _, lo, hi, log in PARAMS]
     t = time.perf_counter()
     r = differential_evolution(cost, bounds, seed=seed, vectorized=True, updating="deferred")
-    return time.perf_counter() - t, float(r.fun), int(r.nfev)
+    # Population members evaluated, and L-BFGS-B's evaluations in the polish.
+    return time.perf_counter() - t, float(r.fun), evaluations
 
 
 def gonio_fit(session, seed):
@@ -145,8 +150,8 @@ def main():
     for seed in range(1, a.runs + 1):
         results["scipy differential_evolution"].append(scipy_fit(L, V, y, seed))
         results["gonio fit"].append(gonio_fit(session, seed))
-    print(f"| tool | median wall | median cost | best cost | worst cost | median evaluations |")
-    print(f"|---|---|---|---|---|---|")
+    print("| tool | median wall | median cost | best cost | worst cost | median evaluations |")
+    print("|---|---|---|---|---|---|")
     med = {}
     for name, rs in results.items():
         walls, costs, evals = zip(*rs)
