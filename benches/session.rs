@@ -2,8 +2,9 @@
 //!
 //! `cargo bench --bench session` records a session of the default plan
 //! (1 146 points) on the simulator, then times `gonio replay` (which must
-//! reproduce it) and `gonio replay --reprocess`, 7 runs each, and prints the
-//! median, minimum and maximum wall time.
+//! reproduce it), `gonio replay --reprocess` and, after fitting every model in
+//! both modes, `gonio report`, 7 runs each, and prints the median, minimum and
+//! maximum wall time.
 
 use std::process::{Command, Stdio};
 use std::time::Instant;
@@ -53,5 +54,13 @@ fn main() {
         })
         .collect();
     report("replay --reprocess", reprocess);
+    run(&["fit", &s, "--mode", "both"]);
+    let reports: Vec<f64> = (0..7)
+        .map(|i| {
+            let out = tmp.join(format!("report{i}"));
+            run(&["report", &s, "--out", out.to_str().unwrap_or_default()])
+        })
+        .collect();
+    report("report (fitted, both modes)", reports);
     let _ = std::fs::remove_dir_all(&tmp);
 }

@@ -14,6 +14,7 @@ pub mod config;
 pub mod driver;
 pub mod fit;
 pub mod protocol;
+pub mod report;
 pub mod session;
 pub mod sim;
 pub mod sweep;

@@ -7,6 +7,7 @@ mod fit;
 mod proptests;
 mod pty;
 mod replay;
+mod report;
 mod sweep;
 mod sweep_cli;
 mod transcripts;

@@ -49,12 +49,24 @@ pub enum Command {
     Fit(fit::FitArgs),
     /// Evaluate a BRDF model at the geometries of a CSV file (`--model list` lists the models).
     Eval(eval::EvalArgs),
+    /// Write a session's report: one self-contained HTML page, every figure as SVG and PNG, a rendered preview.
+    Report(ReportArgs),
     /// Check a sweep plan and show what it would measure, in which order, and how long it takes.
     Plan(PlanArgs),
     /// List the serial ports of this machine.
     Ports,
     /// Ask an instrument who it is and what state it is in.
     Identify(LinkArgs),
+}
+
+/// Options of `gonio report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The session directory.
+    pub session: PathBuf,
+    /// Where to write it (default: `report/` in the session).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 /// Options of `gonio plan`.
@@ -237,6 +249,15 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Sweep(args) => sweep::run_sweep(args),
         Command::Replay(args) => replay::run_replay(args),
         Command::Eval(args) => eval::run(args),
+        Command::Report(args) => {
+            let w = crate::report::write(&args.session, args.out.as_deref())?;
+            println!(
+                "report in {} ({} figures, each also as SVG and PNG)",
+                w.index.display(),
+                w.figures.len()
+            );
+            Ok(())
+        }
         Command::Fit(args) => fit::run(args),
         Command::Sim(args) => {
             let cfg = sim_config(args.config.as_deref(), args.seed)?;

@@ -501,7 +501,9 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     if args.models != "none" {
         fit_session(&dir, &args.models)?;
     }
+    let report = crate::report::write(&dir, None)?;
     println!("session     {}", dir.display());
-    println!("            manifest.toml, measurements.csv, raw.csv, transcript.log, gonio.log, fit/");
+    println!("            manifest.toml, measurements.csv, raw.csv, transcript.log, gonio.log, fit/, report/");
+    println!("report      {}", report.index.display());
     Ok(())
 }

@@ -1,0 +1,235 @@
+//! What a report is made of, read from a session directory: the manifest, the
+//! measured rows, and the fits in `fit/` when there are any.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+use crate::brdf::models::{self, Model};
+use crate::session::manifest::Manifest;
+use crate::session::{MANIFEST, MEASUREMENTS};
+
+/// One measured row, as a report uses it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Point {
+    /// Sample orientation ψ, degrees.
+    pub orientation: f64,
+    /// Nominal incidence (read back), degrees.
+    pub inc: f64,
+    /// Signed viewing angle (read back), degrees.
+    pub rcv: f64,
+    /// f_r of Y, sr⁻¹.
+    pub fr: f64,
+    /// Relative standard uncertainty of β.
+    pub u_rel: f64,
+    /// Tristimulus values (Y = 100 for the perfect diffuser).
+    pub xyz: [f64; 3],
+}
+
+/// One fitted model, from `fit/summary.toml`.
+#[derive(Clone)]
+pub struct FitRecord {
+    /// The model.
+    pub model: &'static dyn Model,
+    /// `joint`, or `ψ 0°` etc.
+    pub group: String,
+    /// Parameters in the model's order.
+    pub params: Vec<f64>,
+    /// The objective.
+    pub log: f64,
+    /// Ngan's cosine-weighted RMS.
+    pub rms_cos: f64,
+    /// Cube-root RMS.
+    pub rms_cbrt: f64,
+    /// Largest error.
+    pub max_err: f64,
+    /// Mean ΔE00, if computed.
+    pub de00: Option<f64>,
+}
+
+/// Best cost per generation of one fit, from `fit/convergence.csv`.
+#[derive(Debug, Clone, Default)]
+pub struct Convergence {
+    /// `joint`, or `ψ 0°` etc.
+    pub group: String,
+    /// Model name.
+    pub model: String,
+    /// Best cost of each generation.
+    pub best: Vec<f64>,
+}
+
+/// A session as the report sees it.
+pub struct SessionData {
+    /// The directory.
+    pub dir: PathBuf,
+    /// Its manifest.
+    pub manifest: Manifest,
+    /// The `# key: value` header of measurements.csv.
+    pub meta: Vec<(String, String)>,
+    /// Every measured row.
+    pub points: Vec<Point>,
+    /// Every fit (empty when the session has not been fitted).
+    pub fits: Vec<FitRecord>,
+    /// Convergence of every fit.
+    pub convergence: Vec<Convergence>,
+    /// Flags seen, with how many rows carry each.
+    pub flags: FlagCounts,
+}
+
+impl SessionData {
+    /// Reads the session in `dir`; missing fits are not an error.
+    pub fn load(dir: &Path) -> Result<SessionData> {
+        let manifest = Manifest::load(&dir.join(MANIFEST))?;
+        let (meta, _) = crate::session::measurements::read_keys(&dir.join(MEASUREMENTS))?;
+        let (points, flags) = read_points(&dir.join(MEASUREMENTS))?;
+        let fits = read_fits(&dir.join("fit/summary.toml"))?;
+        let convergence = read_convergence(&dir.join("fit/convergence.csv"))?;
+        Ok(SessionData {
+            dir: dir.to_path_buf(),
+            manifest,
+            meta,
+            points,
+            fits,
+            convergence,
+            flags,
+        })
+    }
+
+    /// The orientations measured, ascending.
+    pub fn orientations(&self) -> Vec<f64> {
+        distinct(self.points.iter().map(|p| p.orientation))
+    }
+
+    /// The incidences measured (to 1°), ascending.
+    pub fn incidences(&self) -> Vec<f64> {
+        distinct(self.points.iter().map(|p| p.inc.round()))
+    }
+
+    /// The joint fits, best first.
+    pub fn joint(&self) -> Vec<&FitRecord> {
+        let mut v: Vec<&FitRecord> = self.fits.iter().filter(|f| f.group == "joint").collect();
+        v.sort_by(|a, b| crate::fit::ga::order(a.log, b.log));
+        v
+    }
+}
+
+fn distinct(values: impl Iterator<Item = f64>) -> Vec<f64> {
+    let mut v: Vec<f64> = values.collect();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    v
+}
+
+/// Each flag seen, with how many rows carry it.
+pub type FlagCounts = Vec<(String, usize)>;
+
+fn read_points(path: &Path) -> Result<(Vec<Point>, FlagCounts)> {
+    let mut r = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .from_path(path)
+        .with_context(|| format!("{}", path.display()))?;
+    let headers = r.headers()?.clone();
+    let col = |name: &str| {
+        headers
+            .iter()
+            .position(|h| h == name)
+            .with_context(|| format!("{}: no column {name}", path.display()))
+    };
+    let cols = [
+        col("orientation_deg")?,
+        col("pos_inc_deg")?,
+        col("pos_rcv_deg")?,
+        col("brdf_Y_sr")?,
+        col("u_beta_rel")?,
+        col("X")?,
+        col("Y")?,
+        col("Z")?,
+    ];
+    let flag_col = col("flags")?;
+    let mut points = Vec::new();
+    let mut flags = FlagCounts::new();
+    for (i, rec) in r.records().enumerate() {
+        let rec = rec.with_context(|| format!("{}: row {}", path.display(), i + 1))?;
+        let v: Vec<f64> = cols
+            .iter()
+            .map(|c| rec.get(*c).and_then(|s| s.parse().ok()).unwrap_or(f64::NAN))
+            .collect();
+        points.push(Point {
+            orientation: v[0],
+            inc: v[1],
+            rcv: v[2],
+            fr: v[3],
+            u_rel: v[4],
+            xyz: [v[5], v[6], v[7]],
+        });
+        for f in rec.get(flag_col).unwrap_or_default().split_whitespace() {
+            match flags.iter_mut().find(|(n, _)| n == f) {
+                Some(e) => e.1 += 1,
+                None => flags.push((f.to_string(), 1)),
+            }
+        }
+    }
+    Ok((points, flags))
+}
+
+fn read_fits(path: &Path) -> Result<Vec<FitRecord>> {
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let t: toml::Table = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+    let mut out = Vec::new();
+    for f in t.get("fits").and_then(|v| v.as_array()).into_iter().flatten() {
+        let Some(model) = f
+            .get("model")
+            .and_then(|m| m.as_str())
+            .and_then(|m| models::model(m).ok())
+        else {
+            continue;
+        };
+        let num = |k: &str| f.get(k).and_then(|v| v.as_float()).unwrap_or(f64::NAN);
+        let ps = f.get("params").and_then(|p| p.as_table());
+        let params = model
+            .params()
+            .iter()
+            .map(|q| {
+                ps.and_then(|p| p.get(q.name))
+                    .and_then(|v| v.as_float())
+                    .unwrap_or(f64::NAN)
+            })
+            .collect();
+        out.push(FitRecord {
+            model,
+            group: f.get("group").and_then(|g| g.as_str()).unwrap_or("joint").to_string(),
+            params,
+            log: num("log"),
+            rms_cos: num("rms_cos"),
+            rms_cbrt: num("rms_cbrt"),
+            max_err: num("max_err"),
+            de00: f.get("de00_mean").and_then(|v| v.as_float()),
+        });
+    }
+    Ok(out)
+}
+
+fn read_convergence(path: &Path) -> Result<Vec<Convergence>> {
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    let mut r = csv::Reader::from_path(path).with_context(|| format!("{}", path.display()))?;
+    let mut out: Vec<Convergence> = Vec::new();
+    for rec in r.records() {
+        let rec = rec?;
+        let (group, model) = (rec.get(0).unwrap_or_default(), rec.get(1).unwrap_or_default());
+        let best: f64 = rec.get(3).and_then(|s| s.parse().ok()).unwrap_or(f64::NAN);
+        match out.iter_mut().find(|c| c.group == group && c.model == model) {
+            Some(c) => c.best.push(best),
+            None => out.push(Convergence {
+                group: group.to_string(),
+                model: model.to_string(),
+                best: vec![best],
+            }),
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,297 @@
+//! The report's figures, each drawn once into SVG (for the page, inline) and once
+//! into PNG (for slides and papers), from the same code.
+
+use std::path::Path;
+
+use anyhow::{Result, anyhow};
+use plotters::coord::Shift;
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::prelude::*;
+
+use super::data::{FitRecord, SessionData};
+use crate::units::sample_directions;
+
+/// A drawn figure.
+pub struct Figure {
+    /// File stem (`curves-psi0-linear`, …).
+    pub name: String,
+    /// Caption.
+    pub title: String,
+    /// The SVG text, as written to `<name>.svg`.
+    pub svg: String,
+}
+
+/// Something that can draw itself on any plotters backend.
+pub trait Plot {
+    /// Draws on `root`.
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
+}
+
+fn err<E: std::fmt::Debug>(e: E) -> String {
+    format!("{e:?}")
+}
+
+/// Registers the embedded font once, so text renders on a machine without fonts.
+fn fonts() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, epaint_default_fonts::UBUNTU_LIGHT);
+    });
+}
+
+/// The series legend every plot uses.
+fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(err)
+}
+
+/// Pixel size of every plot.
+pub const SIZE: (u32, u32) = (900, 560);
+
+/// Draws `plot` into `dir/<name>.svg` and `dir/<name>.png` and returns it.
+pub fn render(plot: &impl Plot, dir: &Path, name: &str, title: &str) -> Result<Figure> {
+    fonts();
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+        plot.draw(&root).map_err(|e| anyhow!("{name}: {e}"))?;
+        root.present().map_err(|e| anyhow!("{name}: {e:?}"))?;
+    }
+    let png = dir.join(format!("{name}.png"));
+    {
+        let root = BitMapBackend::new(&png, SIZE).into_drawing_area();
+        plot.draw(&root).map_err(|e| anyhow!("{name}: {e}"))?;
+        root.present().map_err(|e| anyhow!("{}: {e:?}", png.display()))?;
+    }
+    let path = dir.join(format!("{name}.svg"));
+    std::fs::write(&path, &svg).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    Ok(Figure {
+        name: name.to_string(),
+        title: title.to_string(),
+        svg,
+    })
+}
+
+/// Eight distinguishable colours (Okabe–Ito, safe for colour-blind readers).
+pub const PALETTE: [RGBColor; 8] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(120, 120, 120),
+    RGBColor(0, 0, 0),
+];
+
+/// f_r in the plane of incidence at one orientation: measured points with their
+/// uncertainty, the fitted silk-ward and the best other model, every incidence.
+pub struct Curves<'a> {
+    /// The session.
+    pub data: &'a SessionData,
+    /// Orientation ψ, degrees.
+    pub orientation: f64,
+    /// Logarithmic f_r axis.
+    pub log: bool,
+    /// The models drawn (joint fits).
+    pub models: Vec<&'a FitRecord>,
+}
+
+impl Curves<'_> {
+    fn body<DB: DrawingBackend, Y>(&self, root: &DrawingArea<DB, Shift>, y: Y) -> Result<(), String>
+    where
+        Y: AsRangedCoord<Value = f64>,
+        Y::CoordDescType: ValueFormatter<f64>,
+    {
+        root.fill(&WHITE).map_err(err)?;
+        let scale = if self.log { "log" } else { "linear" };
+        let mut chart = ChartBuilder::on(root)
+            .caption(
+                format!("ψ {:.0}°: f_r in the plane of incidence ({scale})", self.orientation),
+                ("sans-serif", 22),
+            )
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(-90f64..90f64, y)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("viewing angle θv (°); negative: retro side")
+            .y_desc("f_r (1/sr)")
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(err)?;
+        let points: Vec<_> = self
+            .data
+            .points
+            .iter()
+            .filter(|p| p.orientation == self.orientation && p.fr > 0.0)
+            .collect();
+        for (k, inc) in self.data.incidences().iter().enumerate() {
+            let color = PALETTE[k % PALETTE.len()];
+            let mine: Vec<_> = points.iter().filter(|p| p.inc.round() == *inc).collect();
+            chart
+                .draw_series(mine.iter().map(|p| {
+                    let u = p.fr * p.u_rel.max(0.0);
+                    ErrorBar::new_vertical(p.rcv, (p.fr - u).max(p.fr * 0.5), p.fr, p.fr + u, color.filled(), 4)
+                }))
+                .map_err(err)?;
+            chart
+                .draw_series(mine.iter().map(|p| Circle::new((p.rcv, p.fr), 3, color.filled())))
+                .map_err(err)?
+                .label(format!("measured θi {:.0}°", inc + 0.0))
+                .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
+            for (j, f) in self.models.iter().enumerate() {
+                let curve: Vec<(f64, f64)> = (-170..=170)
+                    .map(|i| f64::from(i) * 0.5)
+                    .filter(|v| (inc + v).abs() >= 5.0)
+                    .map(|v| {
+                        let (l, d) = sample_directions(*inc, v, 0.0, self.orientation);
+                        (v, f.model.eval(&f.params, l, d))
+                    })
+                    .filter(|(_, y)| *y > 0.0)
+                    .collect();
+                let style = color.stroke_width(if j == 0 { 2 } else { 1 });
+                let series = chart.draw_series(LineSeries::new(curve, style)).map_err(err)?;
+                if k == 0 {
+                    series.label(f.model.name()).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2 - j.min(1) as u32))
+                    });
+                }
+            }
+        }
+        legend(&mut chart)
+    }
+}
+
+impl Plot for Curves<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        let values: Vec<f64> = self
+            .data
+            .points
+            .iter()
+            .filter(|p| p.orientation == self.orientation && p.fr > 0.0)
+            .map(|p| p.fr)
+            .collect();
+        let hi = values.iter().copied().fold(0.0, f64::max).max(1e-3);
+        if self.log {
+            let lo = values.iter().copied().fold(f64::INFINITY, f64::min).min(hi) / 2.0;
+            self.body(root, (lo..hi * 2.0).log_scale())
+        } else {
+            self.body(root, 0.0..hi * 1.15)
+        }
+    }
+}
+
+/// The objective of every joint fit, as bars on a log axis, best at the top.
+pub struct Ranking<'a> {
+    /// The fits, best first.
+    pub fits: Vec<&'a FitRecord>,
+    /// Which group they are.
+    pub group: String,
+}
+
+impl Plot for Ranking<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        root.fill(&WHITE).map_err(err)?;
+        let logs: Vec<f64> = self.fits.iter().map(|f| f.log.max(1e-300)).collect();
+        let lo = logs.iter().copied().fold(f64::INFINITY, f64::min) / 3.0;
+        let hi = logs.iter().copied().fold(0.0, f64::max) * 3.0;
+        let n = self.fits.len();
+        let names: Vec<&str> = self.fits.iter().map(|f| f.model.name()).collect();
+        let mut chart = ChartBuilder::on(root)
+            .caption(
+                format!("model ranking ({}): objective, lower is better", self.group),
+                ("sans-serif", 22),
+            )
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(120)
+            .build_cartesian_2d((lo..hi).log_scale(), 0f64..n as f64)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .y_labels(n.max(1))
+            .y_label_formatter(&|y| {
+                let i = (n as f64 - y - 0.5).round();
+                if (y - y.floor() - 0.5).abs() < 0.26 && i >= 0.0 && (i as usize) < n {
+                    names[i as usize].to_string()
+                } else {
+                    String::new()
+                }
+            })
+            .x_desc("Löw's log metric on cosine-weighted values")
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(self.fits.iter().enumerate().map(|(i, f)| {
+                let top = n as f64 - i as f64;
+                Rectangle::new(
+                    [(lo, top - 0.8), (f.log.max(lo), top - 0.2)],
+                    PALETTE[i % PALETTE.len()].filled(),
+                )
+            }))
+            .map_err(err)?;
+        Ok(())
+    }
+}
+
+/// Best cost per generation of each model's GA (the best restart).
+pub struct ConvergencePlot<'a> {
+    /// The curves: (model, best per generation).
+    pub curves: Vec<(&'a str, &'a [f64])>,
+    /// Which group they are.
+    pub group: String,
+}
+
+impl Plot for ConvergencePlot<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        root.fill(&WHITE).map_err(err)?;
+        let all = self
+            .curves
+            .iter()
+            .flat_map(|c| c.1.iter().copied())
+            .filter(|v| *v > 0.0);
+        let (lo, hi) = all.fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
+        let (lo, hi) = if lo < hi { (lo / 2.0, hi * 2.0) } else { (1e-9, 1.0) };
+        let gens = self.curves.iter().map(|c| c.1.len()).max().unwrap_or(1).max(2);
+        let mut chart = ChartBuilder::on(root)
+            .caption(format!("GA convergence ({})", self.group), ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(80)
+            .build_cartesian_2d(0f64..(gens - 1) as f64, (lo..hi).log_scale())
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("generation")
+            .y_desc("best objective")
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(err)?;
+        for (i, (model, best)) in self.curves.iter().enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            chart
+                .draw_series(LineSeries::new(
+                    best.iter()
+                        .enumerate()
+                        .filter(|(_, v)| **v > 0.0)
+                        .map(|(g, v)| (g as f64, *v)),
+                    color.stroke_width(2),
+                ))
+                .map_err(err)?
+                .label(*model)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        }
+        legend(&mut chart)
+    }
+}

@@ -1,0 +1,123 @@
+//! `gonio report`: one self-contained HTML page per session (inline SVG, the
+//! preview as an embedded PNG, no network), and every figure also as SVG and PNG.
+//!
+//! Edge layer: reads the session's files (`data`), draws the plots
+//! (`figures`), renders the preview (`render`) and writes the page (`page`).
+//! Whatever is missing — fits, orientations, the end of an interrupted sweep —
+//! is said on the page instead of failing.
+
+pub mod data;
+pub mod figures;
+pub mod page;
+pub mod render;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, anyhow};
+
+use crate::color::{Colorimetry, Weights};
+use data::{FitRecord, SessionData};
+use figures::{ConvergencePlot, Curves, Figure, Ranking, render as draw};
+
+/// What was written.
+pub struct Written {
+    /// The page.
+    pub index: PathBuf,
+    /// Every figure's file stem.
+    pub figures: Vec<String>,
+    /// The preview's panels, left to right.
+    pub preview_panels: Vec<String>,
+}
+
+/// The session's colorimetry white, from its header (D65/10° when it names none).
+fn white(data: &SessionData) -> [f64; 3] {
+    let c = data
+        .meta
+        .iter()
+        .find(|(k, _)| k == "colorimetry")
+        .and_then(|(_, v)| v.split(',').next()?.parse::<Colorimetry>().ok())
+        .unwrap_or_default();
+    let w = Weights::new(c).white;
+    [w.x, w.y, w.z]
+}
+
+/// The models a curve plot and the preview show: the fitted silk-ward, and the best
+/// other model (the thesis's best standard model), both joint fits.
+fn shown(data: &SessionData) -> Vec<&FitRecord> {
+    let joint = data.joint();
+    let silk = joint.iter().find(|f| f.model.name() == "silk-ward").copied();
+    let other = joint.iter().find(|f| f.model.name() != "silk-ward").copied();
+    silk.into_iter().chain(other).collect()
+}
+
+/// Writes the report of the session in `session` into `out` (default `session/report`).
+pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
+    let data = SessionData::load(session)?;
+    let dir = out.map_or_else(|| session.join("report"), Path::to_path_buf);
+    std::fs::create_dir_all(&dir).map_err(|e| anyhow!("cannot create {}: {e}", dir.display()))?;
+    let mut figs: Vec<Figure> = Vec::new();
+    let models = shown(&data);
+    for o in data.orientations() {
+        for log in [false, true] {
+            let scale = if log { "log" } else { "linear" };
+            let plot = Curves {
+                data: &data,
+                orientation: o,
+                log,
+                models: models.clone(),
+            };
+            let title = format!("ψ {o:.0}°: measured f_r and the fitted models, {scale} scale");
+            figs.push(draw(&plot, &dir, &format!("curves-psi{o:.0}-{scale}"), &title)?);
+        }
+    }
+    let joint = data.joint();
+    if !joint.is_empty() {
+        let plot = Ranking {
+            fits: joint.clone(),
+            group: "joint".into(),
+        };
+        figs.push(draw(&plot, &dir, "ranking-joint", "Model ranking, joint fits")?);
+    }
+    let curves: Vec<(&str, &[f64])> = data
+        .convergence
+        .iter()
+        .filter(|c| c.group == "joint")
+        .map(|c| (c.model.as_str(), c.best.as_slice()))
+        .collect();
+    if !curves.is_empty() {
+        let plot = ConvergencePlot {
+            curves,
+            group: "joint".into(),
+        };
+        figs.push(draw(&plot, &dir, "convergence-joint", "GA convergence, joint fits")?);
+    }
+    let white = white(&data);
+    let mut panels: Vec<render::Panel<'_>> = models
+        .iter()
+        .map(|f| {
+            let f = *f;
+            let p: render::Panel<'_> = (
+                format!("{} (fitted)", f.model.name()),
+                Box::new(move |l, v| f.model.eval(&f.params, l, v)),
+            );
+            p
+        })
+        .collect();
+    let points = &data.points;
+    panels.push((
+        "measured (nearest in-plane sample)".into(),
+        Box::new(move |l, v| render::nearest_measured(points, l, v)),
+    ));
+    let preview = dir.join("preview.png");
+    render::write_preview(&data, white, &panels, &preview)?;
+    let png = std::fs::read(&preview).map_err(|e| anyhow!("{}: {e}", preview.display()))?;
+    let names: Vec<String> = panels.iter().map(|p| p.0.clone()).collect();
+    let html = page::html(&data, &figs, &names, &png, white);
+    let index = dir.join("index.html");
+    std::fs::write(&index, html).map_err(|e| anyhow!("{}: {e}", index.display()))?;
+    Ok(Written {
+        index,
+        figures: figs.into_iter().map(|f| f.name).collect(),
+        preview_panels: names,
+    })
+}

@@ -1,0 +1,269 @@
+//! The report page: well-formed XHTML (so any XML parser reads it), every figure
+//! inline, the preview as an embedded PNG, and nothing fetched from anywhere.
+
+use std::fmt::Write as _;
+
+use base64::Engine as _;
+
+use super::data::SessionData;
+use super::figures::Figure;
+use super::render;
+
+/// Escapes text for XML.
+pub fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// The SVG of figure `f` without any XML declaration, ready to inline.
+fn inline(f: &Figure) -> &str {
+    f.svg.find("<svg").map_or("", |i| &f.svg[i..])
+}
+
+const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:2em auto;max-width:1000px;color:#222}\
+h1{font-weight:500}h2{font-weight:500;border-bottom:1px solid #ccc;margin-top:2em}\
+table{border-collapse:collapse;font-size:0.9em}td,th{padding:2px 8px;border-bottom:1px solid #eee;text-align:right}\
+td.l,th.l{text-align:left}.note{background:#fff6e0;padding:0.6em 1em;border-left:4px solid #e6a000}\
+figure{margin:1em 0}figcaption{color:#555;font-size:0.9em}svg{max-width:100%;height:auto}";
+
+/// The whole page.
+pub fn html(data: &SessionData, figs: &[Figure], panels: &[String], preview_png: &[u8], white: [f64; 3]) -> String {
+    let m = &data.manifest;
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<!DOCTYPE html>\n<html xmlns=\"http://www.w3.org/1999/xhtml\" lang=\"en\">\n<head><meta charset=\"UTF-8\"/><title>gonio report: {}</title><style>{STYLE}</style></head>\n<body>\n",
+        esc(&m.config.sample.name)
+    );
+    let _ = writeln!(
+        h,
+        "<h1>{} — goniospectrophotometric session</h1>",
+        esc(&m.config.sample.name)
+    );
+    let _ = writeln!(h, "<p>{}</p>", esc(&m.config.sample.description));
+
+    // What the reader should know first: what is missing or incomplete.
+    let mut notes = Vec::new();
+    if data.fits.is_empty() {
+        notes.push(format!(
+            "This session has not been fitted: there is no fit/summary.toml. Run <code>gonio fit {}</code> and then <code>gonio report</code> again for the model curves, ranking and convergence.",
+            esc(&data.dir.display().to_string())
+        ));
+    } else if data.joint().is_empty() {
+        notes.push(
+            "There are no joint fits (only per-orientation ones): the curves and preview show the measurements alone."
+                .into(),
+        );
+    }
+    if m.points_measured < m.points_planned {
+        notes.push(format!(
+            "The sweep is incomplete: {} of {} planned points were measured (status {:?}); resume it with <code>gonio sweep --resume</code>.",
+            m.points_measured, m.points_planned, m.status
+        ));
+    }
+    if data.orientations().len() == 1 {
+        notes.push("Only one sample orientation was measured, so anisotropy (the yarn axis φ0) is not determined by these data.".into());
+    }
+    for n in &notes {
+        let _ = writeln!(h, "<p class=\"note\">{n}</p>");
+    }
+
+    let _ = writeln!(h, "<h2>Preview</h2>");
+    let b64 = base64::engine::general_purpose::STANDARD.encode(preview_png);
+    let _ = writeln!(
+        h,
+        "<figure><img alt=\"rendered spheres\" src=\"data:image/png;base64,{b64}\"/><figcaption>A sphere of the fabric lit by a point light above-left of the camera, warp running left–right; left to right: {}.</figcaption></figure>",
+        esc(&panels.join("; "))
+    );
+
+    let _ = writeln!(h, "<h2>Model ranking</h2>");
+    if data.fits.is_empty() {
+        let _ = writeln!(h, "<p>No fits.</p>");
+    } else {
+        h.push_str(&ranking_table(data));
+    }
+    for f in figs.iter().filter(|f| f.name.starts_with("ranking")) {
+        h.push_str(&figure(f));
+    }
+
+    let _ = writeln!(h, "<h2>BRDF in the plane of incidence</h2>");
+    for f in figs.iter().filter(|f| f.name.starts_with("curves")) {
+        h.push_str(&figure(f));
+    }
+
+    let _ = writeln!(h, "<h2>Colour at each geometry</h2>");
+    h.push_str(&swatches(data, white));
+
+    let _ = writeln!(h, "<h2>Convergence</h2>");
+    let conv: Vec<&Figure> = figs.iter().filter(|f| f.name.starts_with("convergence")).collect();
+    if conv.is_empty() {
+        let _ = writeln!(h, "<p>No convergence records (no fits).</p>");
+    }
+    for f in conv {
+        h.push_str(&figure(f));
+    }
+
+    let _ = writeln!(h, "<h2>Session</h2>");
+    h.push_str(&metadata(data));
+    h.push_str("</body>\n</html>\n");
+    h
+}
+
+fn figure(f: &Figure) -> String {
+    format!(
+        "<figure id=\"{0}\">{1}<figcaption>{2} (also <code>{0}.svg</code>, <code>{0}.png</code>)</figcaption></figure>\n",
+        esc(&f.name),
+        inline(f),
+        esc(&f.title)
+    )
+}
+
+fn ranking_table(data: &SessionData) -> String {
+    let mut groups: Vec<&str> = data.fits.iter().map(|f| f.group.as_str()).collect();
+    groups.dedup();
+    let mut h = String::from(
+        "<table><tr><th class=\"l\">group</th><th>#</th><th class=\"l\">model</th><th>log metric</th><th>RMS (cos)</th><th>RMS (∛)</th><th>max error</th><th>ΔE00</th><th class=\"l\">parameters</th></tr>\n",
+    );
+    for g in groups {
+        let mut fits: Vec<_> = data.fits.iter().filter(|f| f.group == g).collect();
+        fits.sort_by(|a, b| crate::fit::ga::order(a.log, b.log));
+        for (i, f) in fits.iter().enumerate() {
+            let ps: Vec<String> = f
+                .model
+                .params()
+                .iter()
+                .zip(&f.params)
+                .map(|(q, v)| format!("{}={v:.4}", q.name))
+                .collect();
+            let _ = writeln!(
+                h,
+                "<tr><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td><td>{:.3e}</td><td>{:.3e}</td><td>{:.4}</td><td>{:.4}</td><td>{}</td><td class=\"l\">{}</td></tr>",
+                esc(g),
+                i + 1,
+                f.model.name(),
+                f.log,
+                f.rms_cos,
+                f.rms_cbrt,
+                f.max_err,
+                f.de00.map_or("–".into(), |d| format!("{d:.2}")),
+                esc(&ps.join(" "))
+            );
+        }
+    }
+    h.push_str("</table>\n");
+    h
+}
+
+/// One SVG of swatches: a row per orientation and incidence, a cell per view.
+fn swatches(data: &SessionData, white: [f64; 3]) -> String {
+    let rows: Vec<(f64, f64)> = data
+        .orientations()
+        .into_iter()
+        .flat_map(|o| data.incidences().into_iter().map(move |i| (o, i)))
+        .collect();
+    let mut views: Vec<f64> = data.points.iter().map(|p| p.rcv.round()).collect();
+    views.sort_by(f64::total_cmp);
+    views.dedup();
+    let (cell, left, top) = (12.0, 110.0, 20.0);
+    let width = left + cell * views.len() as f64 + 10.0;
+    let height = top + cell * 1.6 * rows.len() as f64 + 10.0;
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width:.0}\" height=\"{height:.0}\" viewBox=\"0 0 {width:.0} {height:.0}\" id=\"swatches\">\n<text x=\"{left}\" y=\"12\" font-size=\"11\">viewing angle θv {:.0}° … {:.0}° (sRGB, D65)</text>\n",
+        views.first().copied().unwrap_or(0.0),
+        views.last().copied().unwrap_or(0.0)
+    );
+    for (r, (o, inc)) in rows.iter().enumerate() {
+        let y = top + cell * 1.6 * r as f64;
+        let _ = writeln!(
+            s,
+            "<text x=\"4\" y=\"{:.1}\" font-size=\"11\">ψ {o:.0}° θi {inc:.0}°</text>",
+            y + cell * 0.8
+        );
+        for p in data
+            .points
+            .iter()
+            .filter(|p| p.orientation == *o && p.inc.round() == *inc)
+        {
+            let Some(k) = views.iter().position(|v| *v == p.rcv.round()) else {
+                continue;
+            };
+            let y_rel = p.xyz[1] / white[1];
+            let (xr, zr) = render::chromaticity(std::slice::from_ref(p), white);
+            let [red, green, blue] = render::srgb(y_rel, xr, zr);
+            let _ = writeln!(
+                s,
+                "<rect x=\"{:.1}\" y=\"{y:.1}\" width=\"{cell}\" height=\"{cell}\" fill=\"rgb({red},{green},{blue})\"><title>θv {:.0}°: Y {:.1}</title></rect>",
+                left + cell * k as f64,
+                p.rcv,
+                p.xyz[1]
+            );
+        }
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+fn metadata(data: &SessionData) -> String {
+    let m = &data.manifest;
+    let mut rows: Vec<(String, String)> = vec![
+        ("instrument".into(), m.instrument.clone()),
+        ("link".into(), m.link.clone()),
+        ("software".into(), m.software.clone()),
+        ("status".into(), format!("{:?}", m.status)),
+        ("created".into(), m.created.clone()),
+        (
+            "points".into(),
+            format!("{} measured of {} planned", m.points_measured, m.points_planned),
+        ),
+        (
+            "orientations".into(),
+            format!("{:?}", m.config.geometry.orientation_deg),
+        ),
+    ];
+    for (k, v) in &data.meta {
+        if [
+            "white_standard",
+            "dark_policy",
+            "colorimetry",
+            "quantity",
+            "wavelengths_nm",
+        ]
+        .contains(&k.as_str())
+        {
+            rows.push((k.clone(), v.clone()));
+        }
+    }
+    let flags: Vec<String> = data.flags.iter().map(|(f, n)| format!("{f} ×{n}")).collect();
+    rows.push((
+        "warnings (row flags)".into(),
+        if flags.is_empty() {
+            "none".into()
+        } else {
+            flags.join(", ")
+        },
+    ));
+    for (i, r) in m.runs.iter().enumerate() {
+        rows.push((
+            format!("run {}", i + 1),
+            format!(
+                "started {}, {} points, {}",
+                r.started,
+                r.measured,
+                r.ended_because.clone().unwrap_or_else(|| "did not end cleanly".into())
+            ),
+        ));
+    }
+    let mut h = String::from("<table>\n");
+    for (k, v) in rows {
+        let _ = writeln!(
+            h,
+            "<tr><th class=\"l\">{}</th><td class=\"l\">{}</td></tr>",
+            esc(&k),
+            esc(&v)
+        );
+    }
+    h.push_str("</table>\n");
+    h
+}
