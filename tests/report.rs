@@ -197,3 +197,99 @@ fn a_session_without_fits_or_end_or_second_orientation_still_reports_what_is_mis
     assert!(s.join("report/curves-psi0-linear.svg").exists());
     assert!(!s.join("report/curves-psi90-linear.svg").exists());
 }
+
+#[test]
+fn exports_round_trip_and_name_what_they_hold() {
+    use gonio::report::export::merl;
+    let tmp = tempfile::tempdir().unwrap();
+    let s = clean(tmp.path());
+    run(&["fit", "--models", "silk-ward,lambert", "--mode", "joint"], &s);
+    let export = |format: &str| {
+        let out = gonio()
+            .arg("export")
+            .arg(&s)
+            .args(["--format", format])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{format}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    for f in ["toml", "json", "merl", "explorer", "astm"] {
+        export(f);
+    }
+    let data = gonio::report::data::SessionData::load(&s).unwrap();
+    let silk = data.fits.iter().find(|f| f.model.name() == "silk-ward").unwrap();
+
+    // MERL: the standard header, and the model's values at the grid's geometries.
+    let bytes = std::fs::read(s.join("export/silk-ward.binary")).unwrap();
+    let dims: Vec<i32> = bytes[..12]
+        .chunks(4)
+        .map(|c| i32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    assert_eq!(dims, [90, 90, 180]);
+    assert_eq!(bytes.len(), 12 + 3 * 90 * 90 * 180 * 8);
+    let table = merl::Table::read(&bytes[..]).unwrap();
+    let mut checked = 0;
+    for (i, j, kk) in [
+        (10, 20, 30),
+        (45, 45, 90),
+        (0, 0, 0),
+        (60, 10, 179),
+        (89, 5, 7),
+        (30, 80, 100),
+    ] {
+        let (th, td, pd) = merl::cell_angles(i, j, kk);
+        let want = gonio::report::export::merl_value(silk, th, td, pd);
+        if want < 0.0 {
+            assert_eq!(table.rgb[1][merl::index(i, j, kk)], -1.0);
+            continue;
+        }
+        let k = gonio::report::export::rgb_factors(&data, gonio::report::white(&data));
+        for (c, block) in table.rgb.iter().enumerate() {
+            let (got, want) = (block[merl::index(i, j, kk)], k[c] * want);
+            assert!(
+                (got - want).abs() <= 1e-12 * want.abs(),
+                "({i},{j},{kk}) channel {c}: {got} vs {want}"
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked >= 4);
+
+    // BRDF Explorer: the fitted values are the parameters' defaults, and there is a shader.
+    let brdf = std::fs::read_to_string(s.join("export/silk-ward.brdf")).unwrap();
+    assert!(brdf.starts_with("analytic") && brdf.contains("vec3 BRDF(vec3 L, vec3 V, vec3 N, vec3 X, vec3 Y)"));
+    for (q, v) in silk.model.params().iter().zip(&silk.params) {
+        assert!(
+            brdf.contains(&format!("float {} {} {} {v}\n", q.name, q.lo, q.hi)),
+            "{}",
+            q.name
+        );
+    }
+
+    // TOML and JSON carry every fit.
+    let t: toml::Table = std::fs::read_to_string(s.join("export/params.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(t["fits"].as_array().unwrap().len(), data.fits.len());
+    let j = std::fs::read_to_string(s.join("export/params.json")).unwrap();
+    assert!(j.contains("\"model\": \"silk-ward\"") && j.contains("\"alpha_y\""));
+
+    // ASTM table: a row per measurement, the header naming the channel.
+    let astm = std::fs::read_to_string(s.join("export/astm-e1392.csv")).unwrap();
+    assert!(astm.contains("# wavelength: CIE Y channel, D65/10°"));
+    assert_eq!(astm.lines().filter(|l| !l.starts_with('#')).count(), 1 + 36);
+
+    let bad = gonio()
+        .arg("export")
+        .arg(&s)
+        .args(["--format", "obj"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("the formats are: toml, json, merl, explorer, astm"));
+}

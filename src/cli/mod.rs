@@ -51,6 +51,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Write a session's report: one self-contained HTML page, every figure as SVG and PNG, a rendered preview.
     Report(ReportArgs),
+    /// Export a session's fits or measurements: toml, json, merl, explorer (BRDF Explorer), astm (E1392 table).
+    Export(ExportArgs),
     /// Check a sweep plan and show what it would measure, in which order, and how long it takes.
     Plan(PlanArgs),
     /// List the serial ports of this machine.
@@ -65,6 +67,25 @@ pub struct ReportArgs {
     /// The session directory.
     pub session: PathBuf,
     /// Where to write it (default: `report/` in the session).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Options of `gonio export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The session directory.
+    pub session: PathBuf,
+    /// toml, json, merl, explorer or astm.
+    #[arg(long)]
+    pub format: String,
+    /// The model to export (merl, explorer; default silk-ward).
+    #[arg(long)]
+    pub model: Option<String>,
+    /// The fit group: `joint`, or `ψ 0°` etc. (merl, explorer).
+    #[arg(long, default_value = "joint")]
+    pub group: String,
+    /// Where to write (default: `export/` in the session).
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
@@ -249,6 +270,17 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Sweep(args) => sweep::run_sweep(args),
         Command::Replay(args) => replay::run_replay(args),
         Command::Eval(args) => eval::run(args),
+        Command::Export(args) => {
+            let path = crate::report::export::write(
+                &args.session,
+                &args.format,
+                args.model.as_deref(),
+                &args.group,
+                args.out.as_deref(),
+            )?;
+            println!("wrote {}", path.display());
+            Ok(())
+        }
         Command::Report(args) => {
             let w = crate::report::write(&args.session, args.out.as_deref())?;
             println!(

@@ -24,6 +24,8 @@ pub struct Point {
     pub u_rel: f64,
     /// Tristimulus values (Y = 100 for the perfect diffuser).
     pub xyz: [f64; 3],
+    /// θi, φi, θo, φo in the sample frame, degrees.
+    pub geometry: [f64; 4],
 }
 
 /// One fitted model, from `fit/summary.toml`.
@@ -144,6 +146,10 @@ fn read_points(path: &Path) -> Result<(Vec<Point>, FlagCounts)> {
         col("X")?,
         col("Y")?,
         col("Z")?,
+        col("theta_i_deg")?,
+        col("phi_i_deg")?,
+        col("theta_o_deg")?,
+        col("phi_o_deg")?,
     ];
     let flag_col = col("flags")?;
     let mut points = Vec::new();
@@ -161,6 +167,7 @@ fn read_points(path: &Path) -> Result<(Vec<Point>, FlagCounts)> {
             fr: v[3],
             u_rel: v[4],
             xyz: [v[5], v[6], v[7]],
+            geometry: [v[8], v[9], v[10], v[11]],
         });
         for f in rec.get(flag_col).unwrap_or_default().split_whitespace() {
             match flags.iter_mut().find(|(n, _)| n == f) {

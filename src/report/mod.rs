@@ -7,6 +7,7 @@
 //! is said on the page instead of failing.
 
 pub mod data;
+pub mod export;
 pub mod figures;
 pub mod page;
 pub mod render;
@@ -29,8 +30,8 @@ pub struct Written {
     pub preview_panels: Vec<String>,
 }
 
-/// The session's colorimetry white, from its header (D65/10° when it names none).
-fn white(data: &SessionData) -> [f64; 3] {
+/// The session's colorimetry white (Y = 100), from its header (D65/10° when it names none).
+pub fn white(data: &SessionData) -> [f64; 3] {
     let c = data
         .meta
         .iter()
