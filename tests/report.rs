@@ -68,7 +68,15 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
         "curves-psi90-linear",
         "curves-psi90-log",
         "ranking-joint",
+        "metrics-joint",
+        "metrics-psi0",
+        "metrics-psi90",
         "convergence-joint",
+        "convergence-psi0",
+        "polar-inc30",
+        "polar-inc60",
+        "residuals-silk-ward",
+        "residuals-phong",
     ];
     for name in names {
         let fig = doc
@@ -196,6 +204,7 @@ fn a_session_without_fits_or_end_or_second_orientation_still_reports_what_is_mis
     assert!(html.contains("Only one sample orientation"), "{html}");
     assert!(s.join("report/curves-psi0-linear.svg").exists());
     assert!(!s.join("report/curves-psi90-linear.svg").exists());
+    assert!(html.contains("No joint fits, so no residual maps."), "{html}");
 }
 
 #[test]

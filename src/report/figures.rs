@@ -39,6 +39,29 @@ fn fonts() {
     });
 }
 
+/// A compact tick label: plain for ordinary magnitudes, `1e-5` style otherwise.
+fn tick(v: &f64) -> String {
+    let a = v.abs();
+    if a == 0.0 || (1e-3..1e4).contains(&a) {
+        let t = format!("{v:.3}");
+        t.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        format!("{v:.0e}")
+    }
+}
+
+/// The label of the bar or row whose one-unit slot, counted from the top, is centred
+/// at `y`; empty elsewhere, so only the centre ticks are labelled.
+fn slot_label<S: AsRef<str>>(y: f64, labels: &[S]) -> String {
+    let slot = labels.len() as f64 - y;
+    let i = slot.floor();
+    if (slot - i - 0.5).abs() < 0.2 && i >= 0.0 && (i as usize) < labels.len() {
+        labels[i as usize].as_ref().to_string()
+    } else {
+        String::new()
+    }
+}
+
 /// The series legend every plot uses.
 fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
@@ -126,6 +149,8 @@ impl Curves<'_> {
             .configure_mesh()
             .x_desc("viewing angle θv (°); negative: retro side")
             .y_desc("f_r (1/sr)")
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(err)?;
@@ -219,16 +244,10 @@ impl Plot for Ranking<'_> {
             .map_err(err)?;
         chart
             .configure_mesh()
-            .y_labels(n.max(1))
-            .y_label_formatter(&|y| {
-                let i = (n as f64 - y - 0.5).round();
-                if (y - y.floor() - 0.5).abs() < 0.26 && i >= 0.0 && (i as usize) < n {
-                    names[i as usize].to_string()
-                } else {
-                    String::new()
-                }
-            })
+            .y_labels(2 * n.max(1) + 1)
+            .y_label_formatter(&|y| slot_label(*y, &names))
             .x_desc("Löw's log metric on cosine-weighted values")
+            .x_label_formatter(&tick)
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(err)?;
@@ -275,6 +294,7 @@ impl Plot for ConvergencePlot<'_> {
             .configure_mesh()
             .x_desc("generation")
             .y_desc("best objective")
+            .y_label_formatter(&tick)
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(err)?;
@@ -293,5 +313,231 @@ impl Plot for ConvergencePlot<'_> {
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
         }
         legend(&mut chart)
+    }
+}
+
+/// f_r in polar form at one incidence: the radius is f_r, the angle the signed
+/// viewing angle from the normal (retro side left), every orientation.
+pub struct Polar<'a> {
+    /// The session.
+    pub data: &'a SessionData,
+    /// Incidence, degrees.
+    pub incidence: f64,
+    /// The model drawn (the joint silk-ward, when fitted).
+    pub model: Option<&'a FitRecord>,
+}
+
+impl Plot for Polar<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        root.fill(&WHITE).map_err(err)?;
+        let mine: Vec<_> = self
+            .data
+            .points
+            .iter()
+            .filter(|p| p.inc.round() == self.incidence && p.fr > 0.0)
+            .collect();
+        let r = mine.iter().map(|p| p.fr).fold(1e-3, f64::max) * 1.1;
+        let at = |v: f64, f: f64| (f * v.to_radians().sin(), f * v.to_radians().cos());
+        let mut chart = ChartBuilder::on(root)
+            .caption(
+                format!(
+                    "θi {:.0}°: f_r (radius, 1/sr) against the viewing angle",
+                    self.incidence + 0.0
+                ),
+                ("sans-serif", 22),
+            )
+            .margin(12)
+            .x_label_area_size(30)
+            .y_label_area_size(60)
+            .build_cartesian_2d(-r * 1.6..r * 1.6, 0.0..r)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("retro side (−)    f_r sin θv    specular side (+)")
+            .y_desc("f_r cos θv")
+            .x_label_formatter(&|v| tick(&v.abs()))
+            .y_label_formatter(&tick)
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(err)?;
+        for ring in 1..=4 {
+            let f = r * f64::from(ring) / 4.0;
+            let arc: Vec<(f64, f64)> = (-90..=90).map(|v| at(f64::from(v), f)).collect();
+            chart
+                .draw_series(LineSeries::new(arc, RGBColor(220, 220, 220)))
+                .map_err(err)?;
+        }
+        let source = at(-self.incidence, r);
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(0.0, 0.0), source],
+                RGBColor(230, 159, 0).stroke_width(2),
+            )))
+            .map_err(err)?
+            .label("to the source")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(230, 159, 0).stroke_width(2)));
+        for (k, o) in self.data.orientations().iter().enumerate() {
+            let color = PALETTE[k % PALETTE.len()];
+            chart
+                .draw_series(
+                    mine.iter()
+                        .filter(|p| p.orientation == *o)
+                        .map(|p| Circle::new(at(p.rcv, p.fr), 3, color.filled())),
+                )
+                .map_err(err)?
+                .label(format!("measured ψ {o:.0}°"))
+                .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
+            if let Some(f) = self.model {
+                let curve: Vec<(f64, f64)> = (-178..=178)
+                    .map(|i| f64::from(i) * 0.5)
+                    .filter(|v| (self.incidence + v).abs() >= 5.0)
+                    .map(|v| {
+                        let (l, d) = sample_directions(self.incidence, v, 0.0, *o);
+                        at(v, f.model.eval(&f.params, l, d))
+                    })
+                    .collect();
+                chart
+                    .draw_series(LineSeries::new(curve, color.stroke_width(2)))
+                    .map_err(err)?;
+            }
+        }
+        legend(&mut chart)
+    }
+}
+
+/// How a metric is read off a fit.
+type Metric = fn(&FitRecord) -> f64;
+
+/// Every metric of one group's fits, a bar chart each (log axes), best first.
+pub struct Metrics<'a> {
+    /// The fits, best first.
+    pub fits: Vec<&'a FitRecord>,
+    /// Which group they are.
+    pub group: String,
+}
+
+impl Plot for Metrics<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        root.fill(&WHITE).map_err(err)?;
+        let root = root
+            .titled(
+                &format!("metrics of the {} fits (lower is better)", self.group),
+                ("sans-serif", 22),
+            )
+            .map_err(err)?;
+        let metrics: [(&str, Metric); 4] = [
+            ("log metric (objective)", |f| f.log),
+            ("RMS, cosine-weighted (1/sr)", |f| f.rms_cos),
+            ("RMS of cube roots", |f| f.rms_cbrt),
+            ("largest error (1/sr)", |f| f.max_err),
+        ];
+        let n = self.fits.len();
+        let names: Vec<&str> = self.fits.iter().map(|f| f.model.name()).collect();
+        for (area, (title, value)) in root.split_evenly((2, 2)).iter().zip(metrics) {
+            let vals: Vec<f64> = self.fits.iter().map(|f| value(f).max(1e-300)).collect();
+            let lo = vals.iter().copied().fold(f64::INFINITY, f64::min) / 3.0;
+            let hi = vals.iter().copied().fold(0.0, f64::max) * 3.0;
+            let mut chart = ChartBuilder::on(area)
+                .caption(title, ("sans-serif", 15))
+                .margin(8)
+                .x_label_area_size(25)
+                .y_label_area_size(95)
+                .build_cartesian_2d((lo..hi).log_scale(), 0f64..n.max(1) as f64)
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .disable_y_mesh()
+                .y_labels(2 * n.max(1) + 1)
+                .y_label_formatter(&|y| slot_label(*y, &names))
+                .x_labels(4)
+                .x_label_formatter(&tick)
+                .label_style(("sans-serif", 11))
+                .draw()
+                .map_err(err)?;
+            chart
+                .draw_series(vals.iter().enumerate().map(|(i, v)| {
+                    let top = n as f64 - i as f64;
+                    Rectangle::new(
+                        [(lo, top - 0.8), (v.max(lo), top - 0.2)],
+                        PALETTE[i % PALETTE.len()].filled(),
+                    )
+                }))
+                .map_err(err)?;
+        }
+        Ok(())
+    }
+}
+
+/// Relative residual (model − measured)/measured of one joint fit at every measured
+/// geometry: a row per orientation and incidence, a column per viewing angle.
+pub struct Residuals<'a> {
+    /// The session.
+    pub data: &'a SessionData,
+    /// The fit.
+    pub fit: &'a FitRecord,
+}
+
+impl Plot for Residuals<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        root.fill(&WHITE).map_err(err)?;
+        let rows: Vec<(f64, f64)> = self
+            .data
+            .orientations()
+            .into_iter()
+            .flat_map(|o| self.data.incidences().into_iter().map(move |i| (o, i)))
+            .collect();
+        let labels: Vec<String> = rows
+            .iter()
+            .map(|(o, i)| format!("ψ {o:.0}° θi {:.0}°", i + 0.0))
+            .collect();
+        let n = rows.len().max(1);
+        let mut chart = ChartBuilder::on(root)
+            .caption(
+                format!(
+                    "{}: (model − measured) / measured; blue under, red over, ±20 % full scale",
+                    self.fit.model.name()
+                ),
+                ("sans-serif", 20),
+            )
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(110)
+            .build_cartesian_2d(-90f64..90f64, 0f64..n as f64)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .y_labels(2 * n + 1)
+            .y_label_formatter(&|y| slot_label(*y, &labels))
+            .x_desc("viewing angle θv (°)")
+            .x_label_formatter(&tick)
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(err)?;
+        let f = self.fit;
+        let cells = self.data.points.iter().filter(|p| p.fr > 0.0).filter_map(|p| {
+            let row = rows
+                .iter()
+                .position(|(o, i)| *o == p.orientation && *i == p.inc.round())?;
+            let [ti, pi, to, po] = p.geometry;
+            let model = crate::brdf::models::eval_deg(f.model, &f.params, [ti, pi, to, po]);
+            let rel = ((model - p.fr) / p.fr / 0.2).clamp(-1.0, 1.0);
+            // Diverging: white at 0, blue below, red above.
+            let t = rel.abs();
+            let shade = |full: u8| (255.0 - t * (255.0 - f64::from(full))) as u8;
+            let color = if rel < 0.0 {
+                RGBColor(shade(33), shade(102), shade(172))
+            } else {
+                RGBColor(shade(178), shade(24), shade(43))
+            };
+            let top = n as f64 - row as f64;
+            Some(Rectangle::new(
+                [(p.rcv - 1.0, top - 0.95), (p.rcv + 1.0, top - 0.05)],
+                color.filled(),
+            ))
+        });
+        chart.draw_series(cells).map_err(err)?;
+        Ok(())
     }
 }

@@ -18,7 +18,7 @@ use anyhow::{Result, anyhow};
 
 use crate::color::{Colorimetry, Weights};
 use data::{FitRecord, SessionData};
-use figures::{ConvergencePlot, Curves, Figure, Ranking, render as draw};
+use figures::{ConvergencePlot, Curves, Figure, Metrics, Polar, Ranking, Residuals, render as draw};
 
 /// What was written.
 pub struct Written {
@@ -51,6 +51,11 @@ fn shown(data: &SessionData) -> Vec<&FitRecord> {
     silk.into_iter().chain(other).collect()
 }
 
+/// A file-name form of a fit group: `joint`, `psi0`, `psi90`.
+fn slug(group: &str) -> String {
+    group.replace("ψ ", "psi").replace(['°', ' '], "")
+}
+
 /// Writes the report of the session in `session` into `out` (default `session/report`).
 pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
     let data = SessionData::load(session)?;
@@ -71,6 +76,16 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
             figs.push(draw(&plot, &dir, &format!("curves-psi{o:.0}-{scale}"), &title)?);
         }
     }
+    let silk = models.iter().copied().find(|f| f.model.name() == "silk-ward");
+    for inc in data.incidences() {
+        let plot = Polar {
+            data: &data,
+            incidence: inc,
+            model: silk,
+        };
+        let title = format!("θi {:.0}°: polar plot of f_r, every orientation", inc + 0.0);
+        figs.push(draw(&plot, &dir, &format!("polar-inc{:.0}", inc + 0.0), &title)?);
+    }
     let joint = data.joint();
     if !joint.is_empty() {
         let plot = Ranking {
@@ -79,18 +94,36 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
         };
         figs.push(draw(&plot, &dir, "ranking-joint", "Model ranking, joint fits")?);
     }
-    let curves: Vec<(&str, &[f64])> = data
-        .convergence
-        .iter()
-        .filter(|c| c.group == "joint")
-        .map(|c| (c.model.as_str(), c.best.as_slice()))
-        .collect();
-    if !curves.is_empty() {
-        let plot = ConvergencePlot {
-            curves,
-            group: "joint".into(),
+    let mut groups: Vec<&str> = data.fits.iter().map(|f| f.group.as_str()).collect();
+    groups.dedup();
+    for g in &groups {
+        let mut fits: Vec<&FitRecord> = data.fits.iter().filter(|f| f.group == *g).collect();
+        fits.sort_by(|a, b| crate::fit::ga::order(a.log, b.log));
+        let plot = Metrics {
+            fits,
+            group: g.to_string(),
         };
-        figs.push(draw(&plot, &dir, "convergence-joint", "GA convergence, joint fits")?);
+        let title = format!("Every metric of the {g} fits");
+        figs.push(draw(&plot, &dir, &format!("metrics-{}", slug(g)), &title)?);
+        let curves: Vec<(&str, &[f64])> = data
+            .convergence
+            .iter()
+            .filter(|c| c.group == *g)
+            .map(|c| (c.model.as_str(), c.best.as_slice()))
+            .collect();
+        if !curves.is_empty() {
+            let plot = ConvergencePlot {
+                curves,
+                group: g.to_string(),
+            };
+            let title = format!("GA convergence, {g} fits");
+            figs.push(draw(&plot, &dir, &format!("convergence-{}", slug(g)), &title)?);
+        }
+    }
+    for f in &joint {
+        let plot = Residuals { data: &data, fit: f };
+        let title = format!("Residuals of the joint {} fit", f.model.name());
+        figs.push(draw(&plot, &dir, &format!("residuals-{}", f.model.name()), &title)?);
     }
     let white = white(&data);
     let mut panels: Vec<render::Panel<'_>> = models

@@ -84,12 +84,27 @@ pub fn html(data: &SessionData, figs: &[Figure], panels: &[String], preview_png:
     } else {
         h.push_str(&ranking_table(data));
     }
-    for f in figs.iter().filter(|f| f.name.starts_with("ranking")) {
+    for f in figs
+        .iter()
+        .filter(|f| f.name.starts_with("ranking") || f.name.starts_with("metrics"))
+    {
         h.push_str(&figure(f));
     }
 
     let _ = writeln!(h, "<h2>BRDF in the plane of incidence</h2>");
     for f in figs.iter().filter(|f| f.name.starts_with("curves")) {
+        h.push_str(&figure(f));
+    }
+    let _ = writeln!(h, "<h2>Polar plots</h2>");
+    for f in figs.iter().filter(|f| f.name.starts_with("polar")) {
+        h.push_str(&figure(f));
+    }
+    let _ = writeln!(h, "<h2>Residuals</h2>");
+    let residuals: Vec<&Figure> = figs.iter().filter(|f| f.name.starts_with("residuals")).collect();
+    if residuals.is_empty() {
+        let _ = writeln!(h, "<p>No joint fits, so no residual maps.</p>");
+    }
+    for f in residuals {
         h.push_str(&figure(f));
     }
 
