@@ -67,6 +67,8 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
         "curves-psi0-log",
         "curves-psi90-linear",
         "curves-psi90-log",
+        "curves-psi0-inc30-linear",
+        "curves-psi90-inc60-log",
         "ranking-joint",
         "metrics-joint",
         "metrics-psi0",
@@ -93,6 +95,15 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
         roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{name}.svg: {e}"));
         let png = image::open(dir.join(format!("{name}.png"))).unwrap();
         assert_eq!((png.width(), png.height()), (900, 560), "{name}.png");
+    }
+    // One incidence's curves show every joint fit.
+    let one = std::fs::read_to_string(dir.join("curves-psi0-inc30-linear.svg")).unwrap();
+    let one = roxmltree::Document::parse(&one).unwrap();
+    for m in ["silk-ward", "lambert", "phong"] {
+        let labelled = one
+            .descendants()
+            .any(|n| n.is_text() && n.text().is_some_and(|t| t.trim() == m));
+        assert!(labelled, "curves-psi0-inc30-linear lacks {m}");
     }
     assert!(doc.descendants().any(|n| n.attribute("id") == Some("swatches")));
     let preview = image::open(dir.join("preview.png")).unwrap();

@@ -102,8 +102,9 @@ pub fn render(plot: &impl Plot, dir: &Path, name: &str, title: &str) -> Result<F
     })
 }
 
-/// Eight distinguishable colours (Okabe–Ito, safe for colour-blind readers).
-pub const PALETTE: [RGBColor; 8] = [
+/// Ten distinguishable colours: Okabe–Ito (safe for colour-blind readers), then two
+/// more so that every model has its own.
+pub const PALETTE: [RGBColor; 10] = [
     RGBColor(0, 114, 178),
     RGBColor(213, 94, 0),
     RGBColor(0, 158, 115),
@@ -112,15 +113,20 @@ pub const PALETTE: [RGBColor; 8] = [
     RGBColor(86, 180, 233),
     RGBColor(120, 120, 120),
     RGBColor(0, 0, 0),
+    RGBColor(140, 86, 75),
+    RGBColor(188, 189, 34),
 ];
 
 /// f_r in the plane of incidence at one orientation: measured points with their
-/// uncertainty, the fitted silk-ward and the best other model, every incidence.
+/// uncertainty and model curves; every incidence (coloured by incidence) or one
+/// (coloured by model).
 pub struct Curves<'a> {
     /// The session.
     pub data: &'a SessionData,
     /// Orientation ψ, degrees.
     pub orientation: f64,
+    /// One incidence, or every one.
+    pub incidence: Option<f64>,
     /// Logarithmic f_r axis.
     pub log: bool,
     /// The models drawn (joint fits).
@@ -135,9 +141,15 @@ impl Curves<'_> {
     {
         root.fill(&WHITE).map_err(err)?;
         let scale = if self.log { "log" } else { "linear" };
+        let at = self
+            .incidence
+            .map_or(String::new(), |i| format!(", θi {:.0}°", i + 0.0));
         let mut chart = ChartBuilder::on(root)
             .caption(
-                format!("ψ {:.0}°: f_r in the plane of incidence ({scale})", self.orientation),
+                format!(
+                    "ψ {:.0}°{at}: f_r in the plane of incidence ({scale})",
+                    self.orientation
+                ),
                 ("sans-serif", 22),
             )
             .margin(12)
@@ -160,8 +172,10 @@ impl Curves<'_> {
             .iter()
             .filter(|p| p.orientation == self.orientation && p.fr > 0.0)
             .collect();
-        for (k, inc) in self.data.incidences().iter().enumerate() {
-            let color = PALETTE[k % PALETTE.len()];
+        let single = self.incidence.is_some();
+        let incidences = self.incidence.map_or_else(|| self.data.incidences(), |i| vec![i]);
+        for (k, inc) in incidences.iter().enumerate() {
+            let color = if single { BLACK } else { PALETTE[k % PALETTE.len()] };
             let mine: Vec<_> = points.iter().filter(|p| p.inc.round() == *inc).collect();
             chart
                 .draw_series(mine.iter().map(|p| {
@@ -184,12 +198,22 @@ impl Curves<'_> {
                     })
                     .filter(|(_, y)| *y > 0.0)
                     .collect();
-                let style = color.stroke_width(if j == 0 { 2 } else { 1 });
-                let series = chart.draw_series(LineSeries::new(curve, style)).map_err(err)?;
+                // One incidence: a colour per model; every incidence: the incidence's colour,
+                // the first model bold.
+                let (line, key) = if single {
+                    let c = PALETTE[j % PALETTE.len()];
+                    (c.stroke_width(2), c.stroke_width(2))
+                } else {
+                    (
+                        color.stroke_width(2 - j.min(1) as u32),
+                        BLACK.stroke_width(2 - j.min(1) as u32),
+                    )
+                };
+                let series = chart.draw_series(LineSeries::new(curve, line)).map_err(err)?;
                 if k == 0 {
-                    series.label(f.model.name()).legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2 - j.min(1) as u32))
-                    });
+                    series
+                        .label(f.model.name())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], key));
                 }
             }
         }
@@ -204,6 +228,7 @@ impl Plot for Curves<'_> {
             .points
             .iter()
             .filter(|p| p.orientation == self.orientation && p.fr > 0.0)
+            .filter(|p| self.incidence.is_none_or(|i| p.inc.round() == i))
             .map(|p| p.fr)
             .collect();
         let hi = values.iter().copied().fold(0.0, f64::max).max(1e-3);

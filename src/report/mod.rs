@@ -69,11 +69,28 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
             let plot = Curves {
                 data: &data,
                 orientation: o,
+                incidence: None,
                 log,
                 models: models.clone(),
             };
-            let title = format!("ψ {o:.0}°: measured f_r and the fitted models, {scale} scale");
+            let title =
+                format!("ψ {o:.0}°: measured f_r, the fitted silk-ward and the best other model, {scale} scale");
             figs.push(draw(&plot, &dir, &format!("curves-psi{o:.0}-{scale}"), &title)?);
+            for inc in data.incidences() {
+                let plot = Curves {
+                    data: &data,
+                    orientation: o,
+                    incidence: Some(inc),
+                    log,
+                    models: data.joint(),
+                };
+                let title = format!(
+                    "ψ {o:.0}°, θi {:.0}°: measured f_r and every joint fit, {scale} scale",
+                    inc + 0.0
+                );
+                let name = format!("curves-psi{o:.0}-inc{:.0}-{scale}", inc + 0.0);
+                figs.push(draw(&plot, &dir, &name, &title)?);
+            }
         }
     }
     let silk = models.iter().copied().find(|f| f.model.name() == "silk-ward");

@@ -232,11 +232,15 @@ fn metadata(data: &SessionData) -> String {
             "points".into(),
             format!("{} measured of {} planned", m.points_measured, m.points_planned),
         ),
-        (
-            "orientations".into(),
-            format!("{:?}", m.config.geometry.orientation_deg),
-        ),
     ];
+    let plan = &m.config.geometry;
+    for (name, set) in [
+        ("plan: incidences (°)", &plan.incidence_deg),
+        ("plan: views (°)", &plan.view_deg),
+        ("plan: orientations (°)", &plan.orientation_deg),
+    ] {
+        rows.push((name.into(), set.to_string()));
+    }
     for (k, v) in &data.meta {
         if [
             "white_standard",

@@ -32,6 +32,19 @@ pub enum AngleSet {
     },
 }
 
+impl std::fmt::Display for AngleSet {
+    /// `0, 45, 90` for a list, `-80 to 80 step 2` for a range.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            AngleSet::List(v) => {
+                let parts: Vec<String> = v.iter().map(|a| format!("{a}")).collect();
+                write!(f, "{}", parts.join(", "))
+            }
+            AngleSet::Range { start, stop, step } => write!(f, "{start} to {stop} step {step}"),
+        }
+    }
+}
+
 impl AngleSet {
     /// The angles, in the order given (ranges ascending or descending).
     pub fn values(&self, key: &'static str) -> Result<Vec<f64>, PlanError> {
