@@ -79,6 +79,7 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
         "polar-inc60",
         "residuals-silk-ward",
         "residuals-phong",
+        "swatches",
     ];
     for name in names {
         let fig = doc
@@ -105,7 +106,6 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
             .any(|n| n.is_text() && n.text().is_some_and(|t| t.trim() == m));
         assert!(labelled, "curves-psi0-inc30-linear lacks {m}");
     }
-    assert!(doc.descendants().any(|n| n.attribute("id") == Some("swatches")));
     let preview = image::open(dir.join("preview.png")).unwrap();
     assert_eq!((preview.width(), preview.height()), (3 * 256, 256));
     assert!(html.contains("src=\"data:image/png;base64,"));

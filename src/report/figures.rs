@@ -505,64 +505,103 @@ pub struct Residuals<'a> {
 
 impl Plot for Residuals<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        root.fill(&WHITE).map_err(err)?;
-        let rows: Vec<(f64, f64)> = self
-            .data
-            .orientations()
-            .into_iter()
-            .flat_map(|o| self.data.incidences().into_iter().map(move |i| (o, i)))
-            .collect();
-        let labels: Vec<String> = rows
-            .iter()
-            .map(|(o, i)| format!("ψ {o:.0}° θi {:.0}°", i + 0.0))
-            .collect();
-        let n = rows.len().max(1);
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                format!(
-                    "{}: (model − measured) / measured; blue under, red over, ±20 % full scale",
-                    self.fit.model.name()
-                ),
-                ("sans-serif", 20),
-            )
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(110)
-            .build_cartesian_2d(-90f64..90f64, 0f64..n as f64)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .y_labels(2 * n + 1)
-            .y_label_formatter(&|y| slot_label(*y, &labels))
-            .x_desc("viewing angle θv (°)")
-            .x_label_formatter(&tick)
-            .label_style(("sans-serif", 12))
-            .draw()
-            .map_err(err)?;
         let f = self.fit;
-        let cells = self.data.points.iter().filter(|p| p.fr > 0.0).filter_map(|p| {
-            let row = rows
-                .iter()
-                .position(|(o, i)| *o == p.orientation && *i == p.inc.round())?;
-            let [ti, pi, to, po] = p.geometry;
-            let model = crate::brdf::models::eval_deg(f.model, &f.params, [ti, pi, to, po]);
+        let caption = format!(
+            "{}: (model − measured) / measured; blue under, red over, ±20 % full scale",
+            f.model.name()
+        );
+        geometry_map(root, self.data, &caption, |p| {
+            if p.fr <= 0.0 {
+                return None;
+            }
+            let model = crate::brdf::models::eval_deg(f.model, &f.params, p.geometry);
             let rel = ((model - p.fr) / p.fr / 0.2).clamp(-1.0, 1.0);
             // Diverging: white at 0, blue below, red above.
             let t = rel.abs();
             let shade = |full: u8| (255.0 - t * (255.0 - f64::from(full))) as u8;
-            let color = if rel < 0.0 {
+            Some(if rel < 0.0 {
                 RGBColor(shade(33), shade(102), shade(172))
             } else {
                 RGBColor(shade(178), shade(24), shade(43))
-            };
-            let top = n as f64 - row as f64;
-            Some(Rectangle::new(
-                [(p.rcv - 1.0, top - 0.95), (p.rcv + 1.0, top - 0.05)],
-                color.filled(),
-            ))
-        });
-        chart.draw_series(cells).map_err(err)?;
-        Ok(())
+            })
+        })
+    }
+}
+
+/// A map with a row per orientation and incidence and a cell per measured viewing
+/// angle, each cell coloured by `cell` (None leaves it blank).
+fn geometry_map<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    data: &SessionData,
+    caption: &str,
+    cell: impl Fn(&super::data::Point) -> Option<RGBColor>,
+) -> Result<(), String> {
+    root.fill(&WHITE).map_err(err)?;
+    let rows: Vec<(f64, f64)> = data
+        .orientations()
+        .into_iter()
+        .flat_map(|o| data.incidences().into_iter().map(move |i| (o, i)))
+        .collect();
+    let labels: Vec<String> = rows
+        .iter()
+        .map(|(o, i)| format!("ψ {o:.0}° θi {:.0}°", i + 0.0))
+        .collect();
+    let n = rows.len().max(1);
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(110)
+        .build_cartesian_2d(-90f64..90f64, 0f64..n as f64)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .y_labels(2 * n + 1)
+        .y_label_formatter(&|y| slot_label(*y, &labels))
+        .x_desc("viewing angle θv (°)")
+        .x_label_formatter(&tick)
+        .label_style(("sans-serif", 12))
+        .draw()
+        .map_err(err)?;
+    let cells = data.points.iter().filter_map(|p| {
+        let row = rows
+            .iter()
+            .position(|(o, i)| *o == p.orientation && *i == p.inc.round())?;
+        let top = n as f64 - row as f64;
+        Some(Rectangle::new(
+            [(p.rcv - 1.0, top - 0.9), (p.rcv + 1.0, top - 0.1)],
+            cell(p)?.filled(),
+        ))
+    });
+    chart.draw_series(cells).map_err(err)?;
+    Ok(())
+}
+
+/// The sample's colour (sRGB under D65) at every measured geometry: a row per
+/// orientation and incidence, a cell per viewing angle.
+pub struct Swatches<'a> {
+    /// The session.
+    pub data: &'a SessionData,
+    /// The white of the session's colorimetry (Y = 100).
+    pub white: [f64; 3],
+}
+
+impl Plot for Swatches<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        // Exposed so the brightest point is white: radiance factors above 1 would clip.
+        let brightest = self
+            .data
+            .points
+            .iter()
+            .map(|p| p.xyz[1])
+            .filter(|y| y.is_finite())
+            .fold(1e-9, f64::max);
+        let caption = "colour at each geometry (sRGB, D65; the brightest point is white)";
+        geometry_map(root, self.data, caption, |p| {
+            let (xr, zr) = super::render::chromaticity(std::slice::from_ref(p), self.white);
+            let [r, g, b] = super::render::srgb(p.xyz[1] / brightest, xr, zr);
+            Some(RGBColor(r, g, b))
+        })
     }
 }

@@ -18,7 +18,7 @@ use anyhow::{Result, anyhow};
 
 use crate::color::{Colorimetry, Weights};
 use data::{FitRecord, SessionData};
-use figures::{ConvergencePlot, Curves, Figure, Metrics, Polar, Ranking, Residuals, render as draw};
+use figures::{ConvergencePlot, Curves, Figure, Metrics, Polar, Ranking, Residuals, Swatches, render as draw};
 
 /// What was written.
 pub struct Written {
@@ -143,6 +143,8 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
         figs.push(draw(&plot, &dir, &format!("residuals-{}", f.model.name()), &title)?);
     }
     let white = white(&data);
+    let plot = Swatches { data: &data, white };
+    figs.push(draw(&plot, &dir, "swatches", "The sample's colour at each geometry")?);
     let mut panels: Vec<render::Panel<'_>> = models
         .iter()
         .map(|f| {
@@ -163,7 +165,7 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
     render::write_preview(&data, white, &panels, &preview)?;
     let png = std::fs::read(&preview).map_err(|e| anyhow!("{}: {e}", preview.display()))?;
     let names: Vec<String> = panels.iter().map(|p| p.0.clone()).collect();
-    let html = page::html(&data, &figs, &names, &png, white);
+    let html = page::html(&data, &figs, &names, &png);
     let index = dir.join("index.html");
     std::fs::write(&index, html).map_err(|e| anyhow!("{}: {e}", index.display()))?;
     Ok(Written {

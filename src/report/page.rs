@@ -7,7 +7,6 @@ use base64::Engine as _;
 
 use super::data::SessionData;
 use super::figures::Figure;
-use super::render;
 
 /// Escapes text for XML.
 pub fn esc(s: &str) -> String {
@@ -29,7 +28,7 @@ td.l,th.l{text-align:left}.note{background:#fff6e0;padding:0.6em 1em;border-left
 figure{margin:1em 0}figcaption{color:#555;font-size:0.9em}svg{max-width:100%;height:auto}";
 
 /// The whole page.
-pub fn html(data: &SessionData, figs: &[Figure], panels: &[String], preview_png: &[u8], white: [f64; 3]) -> String {
+pub fn html(data: &SessionData, figs: &[Figure], panels: &[String], preview_png: &[u8]) -> String {
     let m = &data.manifest;
     let mut h = String::new();
     let _ = write!(
@@ -109,7 +108,9 @@ pub fn html(data: &SessionData, figs: &[Figure], panels: &[String], preview_png:
     }
 
     let _ = writeln!(h, "<h2>Colour at each geometry</h2>");
-    h.push_str(&swatches(data, white));
+    for f in figs.iter().filter(|f| f.name == "swatches") {
+        h.push_str(&figure(f));
+    }
 
     let _ = writeln!(h, "<h2>Convergence</h2>");
     let conv: Vec<&Figure> = figs.iter().filter(|f| f.name.starts_with("convergence")).collect();
@@ -169,55 +170,6 @@ fn ranking_table(data: &SessionData) -> String {
     }
     h.push_str("</table>\n");
     h
-}
-
-/// One SVG of swatches: a row per orientation and incidence, a cell per view.
-fn swatches(data: &SessionData, white: [f64; 3]) -> String {
-    let rows: Vec<(f64, f64)> = data
-        .orientations()
-        .into_iter()
-        .flat_map(|o| data.incidences().into_iter().map(move |i| (o, i)))
-        .collect();
-    let mut views: Vec<f64> = data.points.iter().map(|p| p.rcv.round()).collect();
-    views.sort_by(f64::total_cmp);
-    views.dedup();
-    let (cell, left, top) = (12.0, 110.0, 20.0);
-    let width = left + cell * views.len() as f64 + 10.0;
-    let height = top + cell * 1.6 * rows.len() as f64 + 10.0;
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width:.0}\" height=\"{height:.0}\" viewBox=\"0 0 {width:.0} {height:.0}\" id=\"swatches\">\n<text x=\"{left}\" y=\"12\" font-size=\"11\">viewing angle θv {:.0}° … {:.0}° (sRGB, D65)</text>\n",
-        views.first().copied().unwrap_or(0.0),
-        views.last().copied().unwrap_or(0.0)
-    );
-    for (r, (o, inc)) in rows.iter().enumerate() {
-        let y = top + cell * 1.6 * r as f64;
-        let _ = writeln!(
-            s,
-            "<text x=\"4\" y=\"{:.1}\" font-size=\"11\">ψ {o:.0}° θi {inc:.0}°</text>",
-            y + cell * 0.8
-        );
-        for p in data
-            .points
-            .iter()
-            .filter(|p| p.orientation == *o && p.inc.round() == *inc)
-        {
-            let Some(k) = views.iter().position(|v| *v == p.rcv.round()) else {
-                continue;
-            };
-            let y_rel = p.xyz[1] / white[1];
-            let (xr, zr) = render::chromaticity(std::slice::from_ref(p), white);
-            let [red, green, blue] = render::srgb(y_rel, xr, zr);
-            let _ = writeln!(
-                s,
-                "<rect x=\"{:.1}\" y=\"{y:.1}\" width=\"{cell}\" height=\"{cell}\" fill=\"rgb({red},{green},{blue})\"><title>θv {:.0}°: Y {:.1}</title></rect>",
-                left + cell * k as f64,
-                p.rcv,
-                p.xyz[1]
-            );
-        }
-    }
-    s.push_str("</svg>\n");
-    s
 }
 
 fn metadata(data: &SessionData) -> String {
