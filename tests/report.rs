@@ -313,3 +313,17 @@ fn exports_round_trip_and_name_what_they_hold() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("the formats are: toml, json, merl, explorer, astm"));
 }
+
+#[test]
+fn a_damaged_row_is_named_by_its_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = clean(tmp.path());
+    let text = std::fs::read_to_string(s.join("measurements.csv")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    lines[19].push_str(",extra,fields");
+    std::fs::write(s.join("measurements.csv"), lines.join("\n") + "\n").unwrap();
+    let out = gonio().arg("report").arg(&s).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("measurements.csv:20:"), "{err}");
+}

@@ -154,8 +154,12 @@ fn read_points(path: &Path) -> Result<(Vec<Point>, FlagCounts)> {
     let flag_col = col("flags")?;
     let mut points = Vec::new();
     let mut flags = FlagCounts::new();
-    for (i, rec) in r.records().enumerate() {
-        let rec = rec.with_context(|| format!("{}: row {}", path.display(), i + 1))?;
+    for rec in r.records() {
+        // A damaged row is named by its line in the file.
+        let rec = rec.map_err(|e| {
+            let line = e.position().map_or(0, |p| p.line());
+            anyhow::anyhow!("{}:{line}: {e}", path.display())
+        })?;
         let v: Vec<f64> = cols
             .iter()
             .map(|c| rec.get(*c).and_then(|s| s.parse().ok()).unwrap_or(f64::NAN))
