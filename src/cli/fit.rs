@@ -618,6 +618,9 @@ pub fn run(args: FitArgs) -> Result<()> {
         ..d.clone()
     };
     let fits = fit_all_with(&data, &args.models, args.mode, args.seed, &cfg)?;
+    // The files first: a reader that stops early (`| head`) must not cost the results.
+    let out = args.out.unwrap_or(default_out);
+    write_results(&out, &data, &fits, args.seed)?;
     println!(
         "fitted {} samples ({} left out as invalid, {} beyond {}°), seed {}",
         data.samples.len(),
@@ -627,8 +630,6 @@ pub fn run(args: FitArgs) -> Result<()> {
         args.seed
     );
     print!("{}", ranking_table(&fits));
-    let out = args.out.unwrap_or(default_out);
-    write_results(&out, &data, &fits, args.seed)?;
     println!("results in {}", out.display());
     Ok(())
 }

@@ -344,8 +344,8 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
         let white = crate::color::Weights::new(manifest.config.colorimetry).white;
         data.white = Some([white.x, white.y, white.z]);
         let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1)?;
-        print!("{}", super::fit::ranking_table(&fits));
         super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;
+        print!("{}", super::fit::ranking_table(&fits));
         println!("fit results in {}", dir.join("fit").display());
     }
     Ok(())

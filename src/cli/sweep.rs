@@ -428,6 +428,8 @@ fn fit_session(dir: &Path, models: &str) -> Result<()> {
     let data = super::fit::read_dataset(&dir.join(crate::session::MEASUREMENTS), 80.0)?;
     let start = std::time::Instant::now();
     let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1)?;
+    // The files first: a reader that stops early (`| head`) must not cost the results.
+    super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;
     println!();
     println!(
         "joint fit of {} samples (θ ≤ 80°) over every orientation, {:.1} s:",
@@ -435,7 +437,6 @@ fn fit_session(dir: &Path, models: &str) -> Result<()> {
         start.elapsed().as_secs_f64()
     );
     print!("{}", super::fit::ranking_table(&fits));
-    super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;
     println!("fit results in {}", dir.join("fit").display());
     Ok(())
 }
