@@ -2,8 +2,8 @@
 //!
 //! [`LiveFit`] is a sink: it hands each measured point to a worker thread,
 //! which fits every orientation the thesis's way (isotropic variants, that
-//! orientation alone) as soon as its last point has arrived, so the sweep is
-//! never held up and the first results are on screen long before the last
+//! orientation alone) as soon as the next orientation begins (or the stream
+//! ends), so the sweep is never held up and the first results are on screen long before the last
 //! orientation is measured. [`Paced`] delivers a replay's events at the pace
 //! they were recorded, sped up by a factor.
 
@@ -44,7 +44,7 @@ impl Interim {
     }
 }
 
-/// A sink that fits each orientation on a worker thread as soon as it is complete.
+/// A sink that fits each orientation on a worker thread as soon as the next one begins.
 pub struct LiveFit {
     tx: Option<mpsc::Sender<Row>>,
     worker: Option<JoinHandle<Vec<Interim>>>,
