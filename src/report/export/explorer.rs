@@ -6,8 +6,19 @@ use std::fmt::Write as _;
 
 use crate::brdf::models::Model;
 
-/// Models with a shader here.
-pub const MODELS: &[&str] = &["lambert", "ward-iso", "ward-aniso", "silk-ward"];
+/// Models with a shader here: all of them.
+pub const MODELS: &[&str] = &[
+    "lambert",
+    "phong",
+    "blinn-phong",
+    "ward-iso",
+    "ward-aniso",
+    "ward-duer",
+    "cook-torrance",
+    "oren-nayar",
+    "silk-ward",
+    "ward-gmd",
+];
 
 const WARD_LOBE: &str =
     "float wardLobe(vec3 L, vec3 V, vec3 N, vec3 X, vec3 Y, float rs, float ax, float ay, float phi0)
@@ -26,6 +37,55 @@ const WARD_LOBE: &str =
 fn body(model: &str) -> Option<&'static str> {
     Some(match model {
         "lambert" => "    return vec3(rho_d / PI);\n",
+        "phong" => {
+            "    vec3 R = 2.0 * dot(N, L) * N - L;
+    return vec3(rho_d / PI + ks * (n + 2.0) / (2.0 * PI) * pow(max(dot(R, V), 0.0), n));
+"
+        }
+        "blinn-phong" => {
+            "    vec3 H = normalize(L + V);
+    return vec3(rho_d / PI + ks * (n + 8.0) / (8.0 * PI) * pow(max(dot(N, H), 0.0), n));
+"
+        }
+        "ward-duer" => {
+            "    // Ward's lobe with cos θi cos θo in place of its square root.
+    float lobe = wardLobe(L, V, N, X, Y, rho_s, alpha_x, alpha_y, phi0_deg);
+    return vec3(rho_d / PI + lobe / sqrt(dot(N, L) * dot(N, V)));
+"
+        }
+        "ward-gmd" => {
+            "    float c = cos(radians(phi0_deg));
+    float s = sin(radians(phi0_deg));
+    vec3 h = L + V;
+    float hn = dot(h, N);
+    float e = (pow(dot(h, c * X + s * Y) / alpha_x, 2.0) + pow(dot(h, -s * X + c * Y) / alpha_y, 2.0)) / (hn * hn);
+    return vec3(rho_d / PI + rho_s / (PI * alpha_x * alpha_y) * dot(h, h) / pow(hn, 4.0) * exp(-e));
+"
+        }
+        "cook-torrance" => {
+            "    float ci = dot(N, L);
+    float co = dot(N, V);
+    vec3 H = normalize(L + V);
+    float nh = dot(N, H);
+    float vh = dot(V, H);
+    float tan2 = max(1.0 - nh * nh, 0.0) / (nh * nh);
+    float D = exp(-tan2 / (m * m)) / (m * m * pow(nh, 4.0));
+    float G = min(1.0, min(2.0 * nh * co / vh, 2.0 * nh * ci / vh));
+    float F = f0 + (1.0 - f0) * pow(1.0 - vh, 5.0);
+    return vec3(rho_d / PI + ks * F * D * G / (PI * ci * co));
+"
+        }
+        "oren-nayar" => {
+            "    float ci = dot(N, L);
+    float co = dot(N, V);
+    float s2 = sigma * sigma;
+    float A = 1.0 - 0.5 * s2 / (s2 + 0.33);
+    float B = 0.45 * s2 / (s2 + 0.09);
+    // max(0, cos Δφ) sin α tan β: the tangent-plane parts of L and V.
+    float t = max(dot(L, V) - ci * co, 0.0) / max(ci, co);
+    return vec3(rho / PI * (A + B * t));
+"
+        }
         "ward-iso" => "    return vec3(rho_d / PI + wardLobe(L, V, N, X, Y, rho_s, alpha, alpha, 0.0));\n",
         "ward-aniso" => "    return vec3(rho_d / PI + wardLobe(L, V, N, X, Y, rho_s, alpha_x, alpha_y, phi0_deg));\n",
         "silk-ward" => {
@@ -59,4 +119,28 @@ pub fn brdf_file(model: &dyn Model, p: &[f64]) -> Option<String> {
     s.push_str(body);
     s.push_str("}\n\n::end shader\n");
     Some(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::brdf::models;
+
+    #[test]
+    fn every_model_has_a_shader_that_uses_each_of_its_parameters() {
+        for m in models::MODELS {
+            let p: Vec<f64> = m.params().iter().map(|q| q.lo).collect();
+            let text = brdf_file(m, &p).unwrap_or_else(|| panic!("{} has no shader", m.name()));
+            let shader = &text[text.find("::begin shader").unwrap()..];
+            let body = &shader[shader.find("vec3 BRDF(").unwrap()..];
+            for q in m.params() {
+                assert!(
+                    body.contains(q.name),
+                    "{}: the shader does not use {}",
+                    m.name(),
+                    q.name
+                );
+            }
+        }
+    }
 }
