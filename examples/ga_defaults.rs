@@ -6,7 +6,7 @@
 //! recovers every parameter to 1e-3 relative, the median objective and the
 //! evaluations used. Then the chosen default, with its restarts, on 10 seeds.
 //!
-//! Run: `cargo run --release --example ga_defaults` (about 12 minutes on 2 cores;
+//! Run: `cargo run --release --example ga_defaults` (a few minutes on 2 cores;
 //! `-- --defaults-only` runs just the 10-seed check of the defaults).
 //!
 //! `-- --budget` is the second experiment: with the chosen operators, it varies
@@ -163,9 +163,12 @@ fn main() {
             let mut costs = Vec::new();
             let mut evals = Vec::new();
             for seed in seeds.clone() {
+                // The budget of the first experiment, before the second chose a smaller one.
                 let ga = GaConfig {
                     selection: s,
                     crossover: c,
+                    population: 60,
+                    generations: 120,
                     ..GaConfig::default()
                 };
                 let cfg = FitConfig {
