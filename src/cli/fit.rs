@@ -126,6 +126,11 @@ pub fn crossover(text: &str) -> Result<Crossover> {
 /// errors name the file and line.
 pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
     let text = std::fs::read_to_string(path).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
+    parse_rows(path, &text)
+}
+
+/// [`read_rows`] on text already read from `path`.
+fn parse_rows(path: &Path, text: &str) -> Result<Vec<Row>> {
     let mut lines = text
         .lines()
         .enumerate()
@@ -194,13 +199,9 @@ pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
 /// The dataset of a gsp-csv (or foreign) file: its rows, and the white point of the
 /// colorimetry its header names (`# colorimetry: D65/10°, …`), if it names one.
 pub fn read_dataset(path: &Path, max_theta: f64) -> Result<Dataset> {
-    let mut data = Dataset::from_rows(read_rows(path)?, max_theta);
     let text = std::fs::read_to_string(path).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
-    let header = text.lines().take_while(|l| l.starts_with('#'));
-    if let Some(c) = header
-        .filter_map(|l| l.strip_prefix("# colorimetry:"))
-        .find_map(|v| v.split(',').next()?.parse::<Colorimetry>().ok())
-    {
+    let mut data = Dataset::from_rows(parse_rows(path, &text)?, max_theta);
+    if let Some(c) = crate::session::measurements::colorimetry(&crate::session::measurements::header_meta(&text)) {
         let w = Weights::new(c).white;
         data.white = Some([w.x, w.y, w.z]);
     }

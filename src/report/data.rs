@@ -82,8 +82,14 @@ impl SessionData {
     /// Reads the session in `dir`; missing fits are not an error.
     pub fn load(dir: &Path) -> Result<SessionData> {
         let manifest = Manifest::load(&dir.join(MANIFEST))?;
-        let (meta, _) = crate::session::measurements::read_keys(&dir.join(MEASUREMENTS))?;
-        let (points, flags) = read_points(&dir.join(MEASUREMENTS))?;
+        let path = dir.join(MEASUREMENTS);
+        if !path.exists() {
+            return Err(crate::session::SessionError::Missing { path }.into());
+        }
+        let text = std::fs::read_to_string(&path).with_context(|| format!("{}", path.display()))?;
+        // The session reader checks the format and version; the report reads the rest.
+        let (meta, _) = crate::session::measurements::parse_keys(&path, &text)?;
+        let (points, flags) = read_points(&path, &text)?;
         let fits = read_fits(&dir.join("fit/summary.toml"))?;
         let convergence = read_convergence(&dir.join("fit/convergence.csv"))?;
         Ok(SessionData {
@@ -125,11 +131,10 @@ fn distinct(values: impl Iterator<Item = f64>) -> Vec<f64> {
 /// Each flag seen, with how many rows carry it.
 pub type FlagCounts = Vec<(String, usize)>;
 
-fn read_points(path: &Path) -> Result<(Vec<Point>, FlagCounts)> {
+fn read_points(path: &Path, text: &str) -> Result<(Vec<Point>, FlagCounts)> {
     let mut r = csv::ReaderBuilder::new()
         .comment(Some(b'#'))
-        .from_path(path)
-        .with_context(|| format!("{}", path.display()))?;
+        .from_reader(text.as_bytes());
     let headers = r.headers()?.clone();
     let col = |name: &str| {
         headers

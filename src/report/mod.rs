@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Result, anyhow};
 
-use crate::color::{Colorimetry, Weights};
+use crate::color::Weights;
 use data::{FitRecord, SessionData};
 use figures::{ConvergencePlot, Curves, Figure, Metrics, Polar, Ranking, Residuals, Swatches, render as draw};
 
@@ -32,12 +32,7 @@ pub struct Written {
 
 /// The session's colorimetry white (Y = 100), from its header (D65/10° when it names none).
 pub fn white(data: &SessionData) -> [f64; 3] {
-    let c = data
-        .meta
-        .iter()
-        .find(|(k, _)| k == "colorimetry")
-        .and_then(|(_, v)| v.split(',').next()?.parse::<Colorimetry>().ok())
-        .unwrap_or_default();
+    let c = crate::session::measurements::colorimetry(&data.meta).unwrap_or_default();
     let w = Weights::new(c).white;
     [w.x, w.y, w.z]
 }

@@ -8,6 +8,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::{SessionError, check_version, io_err};
+use crate::color::Colorimetry;
 use crate::sweep::event::Measurement;
 
 /// Format name in the header.
@@ -152,14 +153,24 @@ fn read_text(path: &Path) -> Result<String, SessionError> {
     std::fs::read_to_string(path).map_err(io_err(path))
 }
 
+/// The `# key: value` lines at the head of a file's text.
+pub fn header_meta(text: &str) -> Meta {
+    text.lines()
+        .take_while(|l| l.starts_with('#'))
+        .filter_map(|l| l.trim_start_matches('#').trim().split_once(": "))
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect()
+}
+
+/// The colorimetry a header names (`colorimetry: D65/10°, CIE 15 summation at 10 nm`).
+pub fn colorimetry(meta: &Meta) -> Option<Colorimetry> {
+    let (_, v) = meta.iter().find(|(k, _)| k == "colorimetry")?;
+    v.split(',').next()?.parse().ok()
+}
+
 /// [`read_keys`] on text already read from `path`.
-fn parse_keys(path: &Path, text: &str) -> Result<(Meta, Vec<RowKey>), SessionError> {
-    let mut meta = Vec::new();
-    for line in text.lines().take_while(|l| l.starts_with('#')) {
-        if let Some((k, v)) = line.trim_start_matches('#').trim().split_once(": ") {
-            meta.push((k.to_string(), v.to_string()));
-        }
-    }
+pub fn parse_keys(path: &Path, text: &str) -> Result<(Meta, Vec<RowKey>), SessionError> {
+    let meta = header_meta(text);
     let get = |k: &str| meta.iter().find(|(mk, _)| mk == k).map(|(_, v)| v.clone());
     if get("format").as_deref() != Some(FORMAT) {
         return Err(SessionError::Corrupt {
