@@ -92,6 +92,15 @@ impl LiveFit {
         })
     }
 
+    /// A live fit of `models` (none without), each result printed through `printer`.
+    pub fn printing(models: Option<&str>, printer: &super::sweep::Printer) -> Result<Option<LiveFit>> {
+        let Some(models) = models else {
+            return Ok(None);
+        };
+        let p = printer.clone();
+        Ok(Some(LiveFit::start(models, move |i: &Interim| p.line(&i.line()))?))
+    }
+
     /// Ends the stream, fits the last orientation, and returns every interim result.
     pub fn finish(mut self) -> Vec<Interim> {
         self.tx = None;

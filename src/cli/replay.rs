@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Result, bail};
 use clap::Args;
 
-use super::live_fit::{Interim, LiveFit, Paced, Wall};
+use super::live_fit::{LiveFit, Paced, Wall};
 use super::sweep::{Source, sweep};
 use super::{UsageError, runtime};
 use crate::protocol::transcript::Transcript;
@@ -231,13 +231,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
     }
     let printer = super::sweep::Printer::default();
     // The fitter takes each orientation while the replay goes on, as it would a live sweep's.
-    let mut live = match &args.fit {
-        Some(models) => {
-            let p = printer.clone();
-            Some(LiveFit::start(models, move |i: &Interim| p.line(&i.line()))?)
-        }
-        None => None,
-    };
+    let mut live = LiveFit::printing(args.fit.as_deref(), &printer)?;
     let mut collect = Collect::default();
     let last = runs.len() - 1;
     // A run that was killed is replayed as far as the rows it finished, which resuming
@@ -259,18 +253,13 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             link: format!("replay of {}", session.display()),
             seed: manifest.seed,
         };
-        let mut none = Collect::default();
-        let live_sink: &mut dyn Sink = match live.as_mut() {
-            Some(l) => l,
-            None => &mut none,
-        };
         let mut paced;
         let fit_sink: &mut dyn Sink = match args.speed {
             Some(x) => {
-                paced = Paced::new(live_sink, x, Wall::new());
+                paced = Paced::new(&mut live, x, Wall::new());
                 &mut paced
             }
-            None => live_sink,
+            None => &mut live,
         };
         let mut limit = RowLimit {
             rows: limits[k],

@@ -10,7 +10,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::live_fit::{Interim, LiveFit};
+use super::live_fit::LiveFit;
 use super::{LinkArgs, UsageError, runtime, sim_config, sweep_config};
 use crate::driver::Driver;
 use crate::protocol::command::GONIO;
@@ -395,25 +395,13 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
     let start = crate::session::whole_micros(SystemTime::now());
     let printer = Printer::default();
     // With --fit, each orientation is fitted while the next is measured.
-    let live = match &args.fit {
-        Some(models) => {
-            let p = printer.clone();
-            Some(LiveFit::start(models, move |i: &Interim| p.line(&i.line()))?)
-        }
-        None => None,
-    };
-    let mut live_sink = live;
-    let mut none = Collect::default();
-    let extra: &mut dyn Sink = match &mut live_sink {
-        Some(l) => l,
-        None => &mut none,
-    };
+    let mut live = LiveFit::printing(args.fit.as_deref(), &printer)?;
     let result = runtime(simulated)?.block_on(async {
         let source = open(&args.link, sim).await?;
-        sweep(cfg, source, dir, resume, extra, printer, start).await
+        sweep(cfg, source, dir, resume, &mut live, printer, start).await
     });
     // The worker finishes the orientation in hand even if the sweep stopped.
-    let interim = live_sink.map(LiveFit::finish).unwrap_or_default();
+    let interim = live.map(LiveFit::finish).unwrap_or_default();
     let (dir, n) = result?;
     println!("measured {n} points; session in {}", dir.display());
     if let Some(models) = &args.fit {

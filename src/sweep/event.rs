@@ -206,6 +206,13 @@ impl Sink for Collect {
     }
 }
 
+/// A sink that may be absent: events go to it when there is one.
+impl<S: Sink> Sink for Option<S> {
+    fn emit(&mut self, event: &SweepEvent) -> Result<(), SinkError> {
+        self.as_mut().map_or(Ok(()), |s| s.emit(event))
+    }
+}
+
 /// Sends every event to two sinks in turn.
 pub struct Tee<'a, A: ?Sized, B: ?Sized>(pub &'a mut A, pub &'a mut B);
 
