@@ -84,12 +84,7 @@ fn pick<'a>(data: &'a SessionData, model: Option<&str>, group: &str) -> Result<&
 /// channels are these times the luminance f_r.
 pub fn rgb_factors(data: &SessionData, white: [f64; 3]) -> [f64; 3] {
     let (xr, zr) = super::render::chromaticity(&data.points, white);
-    [
-        3.2406 * xr - 1.5372 - 0.4986 * zr,
-        -0.9689 * xr + 1.8758 + 0.0415 * zr,
-        0.0557 * xr - 0.2040 + 1.0570 * zr,
-    ]
-    .map(|c| c.max(0.0))
+    super::render::linear_srgb([xr, 1.0, zr]).map(|c| c.max(0.0))
 }
 
 /// MERL value of a fit at half/difference angles: the mean over eight half-vector azimuths.
