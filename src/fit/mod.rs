@@ -200,10 +200,15 @@ impl Prepared {
         const CHUNK: usize = 128;
         let mut f = [0.0; CHUNK];
         let mut s = 0.0;
-        for (start, g) in (0..self.geoms.len()).step_by(CHUNK).zip(self.geoms.chunks(CHUNK)) {
+        let chunks = self
+            .geoms
+            .chunks(CHUNK)
+            .zip(self.cos.chunks(CHUNK))
+            .zip(self.target.chunks(CHUNK));
+        for ((g, cos), target) in chunks {
             let f = &mut f[..g.len()];
             m.eval_batch(p, g, f);
-            for ((f, c), t) in f.iter().zip(&self.cos[start..]).zip(&self.target[start..]) {
+            for ((f, c), t) in f.iter().zip(cos).zip(target) {
                 s += ((1.0 + f * c).ln() - t).powi(2);
             }
         }
