@@ -4,6 +4,25 @@
 //! −x side, signed viewing angle θv positive on the specular side. The sample
 //! frame is the lab frame rotated by the sample orientation ψ about z.
 
+/// The instrument's nominal timing: what the simulator does by default and what a
+/// sweep plan's time estimate assumes, so the two agree unless told otherwise.
+pub mod nominal {
+    /// Arm (inc, rcv, tilt) top speed, °/s.
+    pub const ARM_SPEED_DPS: f64 = 20.0;
+    /// Arm acceleration, °/s².
+    pub const ARM_ACCEL_DPS2: f64 = 40.0;
+    /// Rotation stage top speed, °/s.
+    pub const ROT_SPEED_DPS: f64 = 30.0;
+    /// Rotation stage acceleration, °/s².
+    pub const ROT_ACCEL_DPS2: f64 = 60.0;
+    /// Arm settle time, ms.
+    pub const ARM_SETTLE_MS: f64 = 150.0;
+    /// Rotation settle time, ms.
+    pub const ROT_SETTLE_MS: f64 = 300.0;
+    /// Spectrometer readout per exposure, ms.
+    pub const READOUT_MS: f64 = 10.0;
+}
+
 /// A 3-vector.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Vec3 {

@@ -84,13 +84,14 @@ pub struct MotionConfig {
 
 impl Default for MotionConfig {
     fn default() -> Self {
+        use crate::units::nominal as n;
         MotionConfig {
-            arm_speed_dps: 20.0,
-            arm_accel_dps2: 40.0,
-            rot_speed_dps: 30.0,
-            rot_accel_dps2: 60.0,
-            arm_settle_ms: 150.0,
-            rot_settle_ms: 300.0,
+            arm_speed_dps: n::ARM_SPEED_DPS,
+            arm_accel_dps2: n::ARM_ACCEL_DPS2,
+            rot_speed_dps: n::ROT_SPEED_DPS,
+            rot_accel_dps2: n::ROT_ACCEL_DPS2,
+            arm_settle_ms: n::ARM_SETTLE_MS,
+            rot_settle_ms: n::ROT_SETTLE_MS,
             readback_sigma_deg: 0.007,
             occlusion_min_deg: 5.0,
             power_on: [12.0, 40.0, 0.0, 123.0],
@@ -170,7 +171,7 @@ impl Default for DetectorConfig {
             nonlinearity: 0.01,
             stray: 0.0005,
             white_peak_counts_per_s: 400_000.0,
-            readout_ms: 10.0,
+            readout_ms: crate::units::nominal::READOUT_MS,
             temp_start_c: 25.0,
             temp_rise_c: 1.2,
             dark_max_age_s: 1800.0,

@@ -217,14 +217,15 @@ pub struct TimingModel {
 
 impl Default for TimingModel {
     fn default() -> Self {
+        use crate::units::nominal as n;
         TimingModel {
-            arm_speed_dps: 20.0,
-            arm_accel_dps2: 40.0,
-            rot_speed_dps: 30.0,
-            rot_accel_dps2: 60.0,
-            arm_settle_ms: 150.0,
-            rot_settle_ms: 300.0,
-            readout_ms: 10.0,
+            arm_speed_dps: n::ARM_SPEED_DPS,
+            arm_accel_dps2: n::ARM_ACCEL_DPS2,
+            rot_speed_dps: n::ROT_SPEED_DPS,
+            rot_accel_dps2: n::ROT_ACCEL_DPS2,
+            arm_settle_ms: n::ARM_SETTLE_MS,
+            rot_settle_ms: n::ROT_SETTLE_MS,
+            readout_ms: n::READOUT_MS,
         }
     }
 }
