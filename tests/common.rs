@@ -99,3 +99,17 @@ pub fn scheduled(at: u64, fault: FaultKind) -> SimConfig {
         ..SimConfig::default()
     }
 }
+
+/// `gonio sim --tcp` on a free loopback port with `args` added; the child and its address.
+pub fn sim_on_tcp(args: &[&std::ffi::OsStr]) -> (std::process::Child, String) {
+    let mut sim = std::process::Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args(["sim", "--tcp", "127.0.0.1:0"])
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut addr = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(sim.stdout.take().unwrap()), &mut addr).unwrap();
+    (sim, addr.trim().to_string())
+}

@@ -36,7 +36,8 @@ fn copy_of(name: &str, tmp: &Path) -> PathBuf {
 #[test]
 fn the_golden_sessions_replay_byte_for_byte() {
     let tmp = tempfile::tempdir().unwrap();
-    for name in ["clean", "faulty-wire", "faulty-resumed"] {
+    // `tcp` and `pty` were measured in real time over a real link (TCP, a pseudo-terminal).
+    for name in ["clean", "faulty-wire", "faulty-resumed", "tcp", "pty"] {
         let out = replay(&data(name), &tmp.path().join(format!("{name}.replay")));
         let text = String::from_utf8_lossy(&out.stdout);
         assert!(
@@ -49,26 +50,52 @@ fn the_golden_sessions_replay_byte_for_byte() {
     }
 }
 
+/// `gonio sweep` of the small golden plan into `out`, with `args` added.
+fn sweep_small(args: &[&str], out: &Path) -> std::process::ExitStatus {
+    gonio()
+        .arg("sweep")
+        .args(args)
+        .arg("--config")
+        .arg(data("small-plan.toml"))
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap()
+}
+
 #[test]
 fn a_freshly_recorded_session_reproduces_timestamps_included() {
     let tmp = tempfile::tempdir().unwrap();
     let s = tmp.path().join("s");
-    let plan = data("small-plan.toml");
-    let st = gonio()
-        .args(["sweep", "--seed", "21", "--config"])
-        .arg(&plan)
-        .arg("--out")
-        .arg(&s)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(st.success());
+    assert!(sweep_small(&["--seed", "21"], &s).success());
     let r = tmp.path().join("r");
     assert!(replay(&s, &r).status.success());
     assert_eq!(
         std::fs::read(s.join("measurements.csv")).unwrap(),
         std::fs::read(r.join("measurements.csv")).unwrap()
+    );
+}
+
+/// A session measured in real time over TCP (the replay's clock is virtual) reproduces:
+/// rows are dated from the wire, not from the program's own clock. (The golden `tcp`
+/// session adds wire faults, whose real-time time-outs would make this test slow.)
+#[test]
+fn a_session_measured_over_tcp_reproduces_timestamps_included() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut sim, addr) = crate::common::sim_on_tcp(&[]);
+    let s = tmp.path().join("s");
+    let st = sweep_small(&["--tcp", &addr], &s);
+    let _ = sim.kill();
+    let _ = sim.wait();
+    assert!(st.success());
+    let out = replay(&s, &tmp.path().join("r"));
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
     );
 }
 

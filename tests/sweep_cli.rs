@@ -285,18 +285,7 @@ fn a_vanished_instrument_stops_the_sweep_with_every_finished_row_on_disk() {
     let base = tempfile::tempdir().unwrap();
     let fast = base.path().join("sim.toml");
     std::fs::write(&fast, "[lamp]\nwarmup_s = 0.0\n").unwrap();
-    let serve = || {
-        let mut sim = gonio()
-            .args(["sim", "--tcp", "127.0.0.1:0", "--config"])
-            .arg(&fast)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let mut addr = String::new();
-        std::io::BufRead::read_line(&mut std::io::BufReader::new(sim.stdout.take().unwrap()), &mut addr).unwrap();
-        (sim, addr.trim().to_string())
-    };
+    let serve = || crate::common::sim_on_tcp(&["--config".as_ref(), fast.as_os_str()]);
     let (mut sim, addr) = serve();
     let dir = base.path().join("s");
     let meas = dir.join("measurements.csv");

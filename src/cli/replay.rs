@@ -252,6 +252,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             transport: Box::new(transport),
             link: format!("replay of {}", session.display()),
             seed: manifest.seed,
+            recording: Some(handle.clone()),
         };
         let mut paced;
         let fit_sink: &mut dyn Sink = match args.speed {

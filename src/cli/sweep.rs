@@ -21,6 +21,7 @@ use crate::sim::SimConfig;
 use crate::sweep::event::{Collect, Measurement, Sink, SinkError, SweepEvent, Tee};
 use crate::sweep::plan::SweepConfig;
 use crate::sweep::runner::{Progress, RunError, Runner};
+use crate::transport::replay::ReplayHandle;
 use crate::transport::tap::Tap;
 use crate::transport::{BoxedTransport, serial, tcp};
 
@@ -185,6 +186,8 @@ pub(super) struct Source {
     pub transport: BoxedTransport,
     pub link: String,
     pub seed: Option<u64>,
+    /// When the transport replays a recording: its handle, whose recorded times stamp the transcript.
+    pub recording: Option<ReplayHandle>,
 }
 
 async fn open(link: &LinkArgs, sim: SimConfig) -> Result<Source> {
@@ -195,6 +198,7 @@ async fn open(link: &LinkArgs, sim: SimConfig) -> Result<Source> {
             transport,
             link,
             seed: None,
+            recording: None,
         });
     }
     if let Some(addr) = &link.tcp {
@@ -203,6 +207,7 @@ async fn open(link: &LinkArgs, sim: SimConfig) -> Result<Source> {
             transport,
             link: format!("tcp {addr}"),
             seed: None,
+            recording: None,
         });
     }
     eprintln!(
@@ -216,6 +221,7 @@ async fn open(link: &LinkArgs, sim: SimConfig) -> Result<Source> {
         transport: Box::new(host),
         link,
         seed: Some(seed),
+        recording: None,
     })
 }
 
@@ -280,6 +286,7 @@ pub(super) async fn sweep(
         transport,
         link: link_text,
         seed,
+        recording,
     } = source;
     let (mut writer, progress) = if resume {
         SessionWriter::resume(&dir, &plan)?
@@ -317,7 +324,12 @@ pub(super) async fn sweep(
         &format!("run started {} on {link_text}", crate::session::utc(wall_start)),
         wall_start,
     )?;
-    let mut d = Driver::new(Tap::new(transport, recorder));
+    let tap = match recording {
+        Some(handle) => Tap::replaying(transport, recorder, handle),
+        None => Tap::new(transport, recorder),
+    };
+    let clock = tap.clock();
+    let mut d = Driver::new(tap);
     let id = d.identify(GONIO).await?;
     let instrument = format!("{} {} {}", id.model, id.version, id.serial);
     if resume && !writer.manifest().instrument.is_empty() && writer.manifest().instrument != instrument {
@@ -344,7 +356,10 @@ pub(super) async fn sweep(
     // `extra` sees each event first, so a replay can end a run before a row the
     // recorded run never wrote (see `cli::replay`).
     let mut sinks = Tee(extra, &mut both);
-    let result = Runner::new(&mut d, &cfg, &plan, &mut sinks, stop).run(&progress).await;
+    let result = Runner::new(&mut d, &cfg, &plan, &mut sinks, stop)
+        .with_clock(clock)
+        .run(&progress)
+        .await;
     match result {
         Ok(n) => Ok((dir, n)),
         Err(RunError::Stopped) => Err(Interrupted {

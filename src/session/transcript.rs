@@ -5,8 +5,6 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 use std::time::SystemTime;
 
-use tokio::time::Instant;
-
 use super::{SessionError, io_err};
 use crate::protocol::transcript::{Direction, Entry};
 use crate::transport::tap::Recorder;
@@ -15,13 +13,12 @@ use crate::transport::tap::Recorder;
 pub struct FileRecorder {
     out: BufWriter<File>,
     wall_start: SystemTime,
-    start: Instant,
     failed: bool,
 }
 
 impl FileRecorder {
     /// Appends to `path` (created if missing), with a header comment on
-    /// creation; wall times are `wall_start` plus the instrument clock.
+    /// creation; wall times are `wall_start` plus the tap's time.
     pub fn append(path: &Path, about: &str, wall_start: SystemTime) -> Result<FileRecorder, SessionError> {
         let new = !path.exists();
         let f = std::fs::OpenOptions::new()
@@ -41,15 +38,13 @@ impl FileRecorder {
         Ok(FileRecorder {
             out,
             wall_start,
-            start: Instant::now(),
             failed: false,
         })
     }
 }
 
 impl Recorder for FileRecorder {
-    fn record(&mut self, dir: Direction, bytes: &[u8]) {
-        let t = self.start.elapsed().as_secs_f64();
+    fn record(&mut self, t: f64, dir: Direction, bytes: &[u8]) {
         let e = Entry {
             wall: Some(super::utc_after(self.wall_start, t)),
             t,

@@ -22,6 +22,7 @@ use crate::driver::{Driver, DriverError};
 use crate::protocol::Warning;
 use crate::protocol::command::{HolderSlot, Pose, Scan};
 use crate::transport::Transport;
+use crate::transport::tap::WireClock;
 use crate::units::phase_angle;
 
 /// Why a sweep ended early.
@@ -53,6 +54,7 @@ pub struct Runner<'a, T, S> {
     weights: Weights,
     cal: PtfeWhite,
     start: Instant,
+    clock: Option<WireClock>,
     at: [f64; 4],
     exposure: (u32, u8),
     darks: HashMap<u32, RawScan>,
@@ -81,6 +83,7 @@ impl<'a, T: Transport, S: Sink> Runner<'a, T, S> {
             weights: Weights::new(cfg.colorimetry),
             cal: cfg.white,
             start: Instant::now(),
+            clock: None,
             at: HOME,
             exposure: (0, u8::MAX),
             darks: HashMap::new(),
@@ -92,12 +95,24 @@ impl<'a, T: Transport, S: Sink> Runner<'a, T, S> {
         }
     }
 
+    /// Times the sweep by `clock`, the time of the latest byte on the wire,
+    /// instead of its own clock: a row is then dated by the reply it reduces,
+    /// as the transcript records it, and a replay of a session measured in
+    /// real time dates it the same.
+    pub fn with_clock(mut self, clock: WireClock) -> Self {
+        self.clock = Some(clock);
+        self
+    }
+
     fn clear(&self) -> f64 {
         self.cfg.geometry.occlusion_min_deg + self.cfg.geometry.occlusion_margin_deg.max(0.0)
     }
 
     fn t(&self) -> f64 {
-        self.start.elapsed().as_secs_f64()
+        match &self.clock {
+            Some(c) => c.now(),
+            None => self.start.elapsed().as_secs_f64(),
+        }
     }
 
     fn emit(&mut self, e: SweepEvent) -> Result<(), RunError> {

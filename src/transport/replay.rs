@@ -36,6 +36,13 @@ struct State {
     offset: usize,
     divergence: Option<Divergence>,
     reader: Option<Waker>,
+    /// Recorded time, µs, of the entry served or matched last.
+    last_us: u64,
+}
+
+/// An entry's recorded time in whole microseconds, as its transcript line gives it.
+fn micros(e: &Entry) -> u64 {
+    (e.t * 1e6).round() as u64
 }
 
 /// The replaying end, handed to the driver.
@@ -80,6 +87,12 @@ impl ReplayHandle {
         lock(&self.state).divergence.clone()
     }
 
+    /// The recorded time, in µs, of the entry the replay served or matched last:
+    /// the time a tap on the replay stamps its entries with.
+    pub fn last_micros(&self) -> u64 {
+        lock(&self.state).last_us
+    }
+
     /// Entries of the recording not yet played.
     pub fn remaining(&self) -> usize {
         self.entries.len() - lock(&self.state).index
@@ -98,10 +111,7 @@ impl ReplayHandle {
 impl AsyncRead for ReplayTransport {
     fn poll_read(mut self: Pin<&mut Self>, cx: &mut Context<'_>, buf: &mut ReadBuf<'_>) -> Poll<io::Result<()>> {
         let this = &mut *self;
-        let (index, offset) = {
-            let s = lock(&this.state);
-            (s.index, s.offset)
-        };
+        let index = lock(&this.state).index;
         let Some(e) = this.entries.get(index) else {
             // The recording is over: the instrument says nothing more.
             lock(&this.state).reader = Some(cx.waker().clone());
@@ -111,7 +121,8 @@ impl AsyncRead for ReplayTransport {
             lock(&this.state).reader = Some(cx.waker().clone());
             return Poll::Pending;
         }
-        let due = this.origin + Duration::from_micros((e.t * 1e6).round() as u64);
+        let first_us = micros(e);
+        let due = this.origin + Duration::from_micros(first_us);
         if Instant::now() < due {
             let sleep = this
                 .sleep
@@ -123,12 +134,14 @@ impl AsyncRead for ReplayTransport {
                 return Poll::Pending;
             }
         }
-        // Everything already due goes out together, as the recording's reads saw it together.
+        // The entries recorded at this one instant go out together, as the recording's
+        // read saw them together; a later one waits for the next read, so that a tap
+        // on the replay stamps every entry with its own recorded time.
         let mut s = lock(&this.state);
+        s.last_us = first_us;
         while buf.remaining() > 0 {
             let Some(e) = this.entries.get(s.index) else { break };
-            let due = this.origin + Duration::from_micros((e.t * 1e6).round() as u64);
-            if e.dir != Direction::ToHost || Instant::now() < due {
+            if e.dir != Direction::ToHost || micros(e) != first_us {
                 break;
             }
             let off = s.offset;
@@ -141,7 +154,6 @@ impl AsyncRead for ReplayTransport {
                 s.offset += n;
             }
         }
-        let _ = offset;
         Poll::Ready(Ok(()))
     }
 }
@@ -160,6 +172,7 @@ impl AsyncWrite for ReplayTransport {
                 let rest = &e.bytes[offset..];
                 let n = rest.len().min(buf.len());
                 if buf[..n] == rest[..n] && n == buf.len() {
+                    s.last_us = micros(e);
                     if offset + n == e.bytes.len() {
                         s.index += 1;
                         s.offset = 0;

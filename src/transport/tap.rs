@@ -2,38 +2,109 @@
 //!
 //! Wrapping the transport (rather than hooking the driver) guarantees nothing
 //! escapes the record: flushed stale input, retries and noise all pass here.
+//!
+//! The tap also keeps the [`WireClock`]: the time of the latest entry it
+//! recorded. A sweep dates its rows from that clock, so a replay, whose tap
+//! stamps each entry with its recorded time, dates them the same even when
+//! the recorded run spent real time between a reply and its row.
 
 use std::io;
 use std::pin::Pin;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::task::{Context, Poll};
 
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 use tokio::time::Instant;
 
+use super::replay::ReplayHandle;
 use crate::protocol::transcript::{Direction, Entry};
 
 /// Receives every chunk of bytes crossing a tapped transport.
 pub trait Recorder: Send {
-    /// `bytes` crossed in direction `dir` just now.
-    fn record(&mut self, dir: Direction, bytes: &[u8]);
+    /// `bytes` crossed in direction `dir` at `t` seconds on the wire clock.
+    fn record(&mut self, t: f64, dir: Direction, bytes: &[u8]);
+}
+
+/// The time on the wire: seconds, to the microsecond, from the tap's start to
+/// the latest entry it recorded. Clones share the clock.
+#[derive(Debug, Clone, Default)]
+pub struct WireClock(Arc<AtomicU64>);
+
+impl WireClock {
+    /// Seconds of the latest recorded entry (0 before the first).
+    pub fn now(&self) -> f64 {
+        self.0.load(Ordering::SeqCst) as f64 / 1e6
+    }
+
+    fn set(&self, micros: u64) {
+        self.0.store(micros, Ordering::SeqCst);
+    }
+}
+
+/// Where a tap's time stamps come from.
+enum Stamps {
+    /// The tokio clock since this instant (virtual under a paused runtime).
+    Clock(Instant),
+    /// The recorded time of the entry a replay served or matched last.
+    Recording(ReplayHandle),
+}
+
+impl Stamps {
+    fn micros(&self) -> u64 {
+        match self {
+            Stamps::Clock(start) => start.elapsed().as_micros() as u64,
+            Stamps::Recording(h) => h.last_micros(),
+        }
+    }
 }
 
 /// A transport whose traffic is copied to a recorder.
 pub struct Tap<T, R> {
     inner: T,
     recorder: R,
+    stamps: Stamps,
+    clock: WireClock,
 }
 
 impl<T, R: Recorder> Tap<T, R> {
-    /// Wraps `inner`, recording into `recorder`.
+    /// Wraps `inner`, recording into `recorder` with times from now on the tokio clock.
     pub fn new(inner: T, recorder: R) -> Self {
-        Tap { inner, recorder }
+        Tap {
+            inner,
+            recorder,
+            stamps: Stamps::Clock(Instant::now()),
+            clock: WireClock::default(),
+        }
+    }
+
+    /// Wraps the replay `inner`, recording each entry with its recorded time
+    /// (`handle` is the replay's), so the record matches the recording's.
+    pub fn replaying(inner: T, recorder: R, handle: ReplayHandle) -> Self {
+        Tap {
+            inner,
+            recorder,
+            stamps: Stamps::Recording(handle),
+            clock: WireClock::default(),
+        }
+    }
+
+    /// The wire clock this tap keeps.
+    pub fn clock(&self) -> WireClock {
+        self.clock.clone()
     }
 
     /// Unwraps.
     pub fn into_parts(self) -> (T, R) {
         (self.inner, self.recorder)
+    }
+
+    fn record(&mut self, dir: Direction, bytes: &[u8]) {
+        let us = self.stamps.micros();
+        self.clock.set(us);
+        for chunk in lines_of(bytes) {
+            self.recorder.record(us as f64 / 1e6, dir, chunk);
+        }
     }
 }
 
@@ -47,10 +118,10 @@ impl<T: AsyncRead + Unpin, R: Recorder + Unpin> AsyncRead for Tap<T, R> {
         let this = self.get_mut();
         let before = buf.filled().len();
         let r = Pin::new(&mut this.inner).poll_read(cx, buf);
-        if let Poll::Ready(Ok(())) = r {
-            for chunk in lines_of(&buf.filled()[before..]) {
-                this.recorder.record(Direction::ToHost, chunk);
-            }
+        if let Poll::Ready(Ok(())) = r
+            && buf.filled().len() > before
+        {
+            this.record(Direction::ToHost, &buf.filled()[before..]);
         }
         r
     }
@@ -60,10 +131,10 @@ impl<T: AsyncWrite + Unpin, R: Recorder + Unpin> AsyncWrite for Tap<T, R> {
     fn poll_write(self: Pin<&mut Self>, cx: &mut Context<'_>, buf: &[u8]) -> Poll<io::Result<usize>> {
         let this = self.get_mut();
         let r = Pin::new(&mut this.inner).poll_write(cx, buf);
-        if let Poll::Ready(Ok(n)) = r {
-            for chunk in lines_of(&buf[..n]) {
-                this.recorder.record(Direction::ToDevice, chunk);
-            }
+        if let Poll::Ready(Ok(n)) = r
+            && n > 0
+        {
+            this.record(Direction::ToDevice, &buf[..n]);
         }
         r
     }
@@ -78,19 +149,15 @@ impl<T: AsyncWrite + Unpin, R: Recorder + Unpin> AsyncWrite for Tap<T, R> {
 }
 
 /// A recorder that keeps timestamped entries in memory; clones share the record.
-#[derive(Clone)]
+#[derive(Clone, Default)]
 pub struct MemoryRecorder {
-    start: Instant,
     entries: Arc<Mutex<Vec<Entry>>>,
 }
 
 impl MemoryRecorder {
-    /// Starts the clock at now (the tokio clock, so virtual under a paused runtime).
+    /// An empty record.
     pub fn new() -> Self {
-        MemoryRecorder {
-            start: Instant::now(),
-            entries: Arc::default(),
-        }
+        MemoryRecorder::default()
     }
 
     /// Everything recorded so far.
@@ -99,15 +166,8 @@ impl MemoryRecorder {
     }
 }
 
-impl Default for MemoryRecorder {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
 impl Recorder for MemoryRecorder {
-    fn record(&mut self, dir: Direction, bytes: &[u8]) {
-        let t = self.start.elapsed().as_secs_f64();
+    fn record(&mut self, t: f64, dir: Direction, bytes: &[u8]) {
         if let Ok(mut e) = self.entries.lock() {
             e.push(Entry {
                 wall: None,
