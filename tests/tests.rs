@@ -4,6 +4,7 @@ mod cli;
 mod common;
 mod driver_sim;
 mod fit;
+mod interrupt;
 mod proptests;
 mod pty;
 mod replay;

@@ -12,6 +12,7 @@ use clap::{Args, Parser, Subcommand};
 
 mod eval;
 pub mod fit;
+mod interrupt;
 pub mod live_fit;
 pub mod log;
 mod replay;

@@ -9,10 +9,11 @@ use super::live_fit::{LiveFit, Paced, Wall};
 use super::sweep::{Source, sweep};
 use super::{UsageError, runtime};
 use crate::protocol::transcript::Transcript;
-use crate::session::CRASHED;
 use crate::session::manifest::Manifest;
+use crate::session::{CRASHED, STOP_MARK};
 use crate::session::{MANIFEST, MEASUREMENTS, RAW, SessionError, TRANSCRIPT, io_err};
 use crate::sweep::event::{Collect, Sink, SinkError, SweepEvent, Tee};
+use crate::sweep::runner::StopSignal;
 use crate::transport::replay::ReplayTransport;
 
 /// Options of `gonio replay`.
@@ -83,8 +84,18 @@ impl Sink for RowLimit {
     }
 }
 
-/// The runs of a session transcript: each one's recorded start time and exchange.
-fn load_runs(path: &Path) -> Result<Vec<(std::time::SystemTime, Transcript)>, SessionError> {
+/// One run of a session transcript.
+struct RecordedRun {
+    /// When it started.
+    start: std::time::SystemTime,
+    /// Its exchange.
+    transcript: Transcript,
+    /// Entries before the run saw a stop request (Ctrl-C), if it saw one.
+    stop_after: Option<usize>,
+}
+
+/// The runs of a session transcript.
+fn load_runs(path: &Path) -> Result<Vec<RecordedRun>, SessionError> {
     if !path.exists() {
         return Err(SessionError::Missing {
             path: path.to_path_buf(),
@@ -114,14 +125,24 @@ fn load_runs(path: &Path) -> Result<Vec<(std::time::SystemTime, Transcript)>, Se
         });
     }
     runs.into_iter()
-        .map(|(t, first, body)| {
+        .map(|(start, first, body)| {
             // Line numbers in errors count from the top of the file.
-            let parsed = Transcript::parse(&body).map_err(|e| SessionError::Corrupt {
-                path: path.to_path_buf(),
-                line: first + 1 + e.line,
-                reason: e.reason,
-            })?;
-            Ok((t, parsed))
+            let parse = |text: &str| {
+                Transcript::parse(text).map_err(|e| SessionError::Corrupt {
+                    path: path.to_path_buf(),
+                    line: first + 1 + e.line,
+                    reason: e.reason,
+                })
+            };
+            let stop_after = match body.find(&format!("{STOP_MARK}\n")) {
+                Some(at) => Some(parse(&body[..at])?.entries.len()),
+                None => None,
+            };
+            Ok(RecordedRun {
+                start,
+                transcript: parse(&body)?,
+                stop_after,
+            })
         })
         .collect()
 }
@@ -245,9 +266,17 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             run.map(|r| r.measured)
         })
         .collect();
-    for (k, (wall_start, transcript)) in runs.into_iter().enumerate() {
-        let entries = transcript.entries.len();
-        let (transport, handle) = ReplayTransport::new(transcript.entries);
+    for (k, run) in runs.into_iter().enumerate() {
+        let entries = run.transcript.entries.len();
+        let (transport, handle) = ReplayTransport::new(run.transcript.entries);
+        // The stop is asked for where the recorded run saw it: once the entries before it are played.
+        let stop = match run.stop_after {
+            Some(n) => {
+                let h = handle.clone();
+                StopSignal::when(move || entries - h.remaining() >= n)
+            }
+            None => StopSignal::never(),
+        };
         let source = Source {
             transport: Box::new(transport),
             link: format!("replay of {}", session.display()),
@@ -276,7 +305,8 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             k > 0,
             &mut sinks,
             printer.clone(),
-            wall_start,
+            run.start,
+            stop,
         ));
         if limit.reached {
             // What the replay sends after that point (parking, say) was never recorded.

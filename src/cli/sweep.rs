@@ -2,7 +2,6 @@
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::SystemTime;
 
@@ -10,6 +9,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use super::interrupt::CtrlC;
 use super::live_fit::LiveFit;
 use super::{LinkArgs, UsageError, runtime, sim_config, sweep_config};
 use crate::driver::Driver;
@@ -20,7 +20,7 @@ use crate::session::{MANIFEST, SessionWriter, TRANSCRIPT};
 use crate::sim::SimConfig;
 use crate::sweep::event::{Collect, Measurement, Sink, SinkError, SweepEvent, Tee};
 use crate::sweep::plan::SweepConfig;
-use crate::sweep::runner::{Progress, RunError, Runner};
+use crate::sweep::runner::{Progress, RunError, Runner, StopSignal};
 use crate::transport::replay::ReplayHandle;
 use crate::transport::tap::Tap;
 use crate::transport::{BoxedTransport, serial, tcp};
@@ -106,6 +106,8 @@ struct Display {
     printer: Printer,
     done: usize,
     total: usize,
+    /// Warm-up seconds left when last shown.
+    warmup_shown: Option<f64>,
 }
 
 impl Display {
@@ -115,9 +117,13 @@ impl Display {
             printer,
             done: 0,
             total: 0,
+            warmup_shown: None,
         }
     }
 }
+
+/// How often, in seconds of warm-up left, a line says the sweep is still waiting for the lamp.
+const WARMUP_EVERY_S: f64 = 30.0;
 
 impl Sink for Display {
     fn emit(&mut self, e: &SweepEvent) -> Result<(), SinkError> {
@@ -175,7 +181,18 @@ impl Sink for Display {
                 }
                 tracing::info!("sweep finished: {measured} points measured in this run");
             }
-            SweepEvent::Reference(_) => {}
+            SweepEvent::Warmup { left_s } => {
+                let msg = format!("lamp warming up: {left_s:.0} s left (Ctrl-C stops)");
+                match &self.bar {
+                    Some(b) => b.set_message(msg),
+                    None if self.warmup_shown.is_none_or(|shown| shown - left_s >= WARMUP_EVERY_S) => {
+                        eprintln!("{msg}");
+                        self.warmup_shown = Some(*left_s);
+                    }
+                    None => {}
+                }
+            }
+            SweepEvent::Reference(_) | SweepEvent::StopRequested => {}
         }
         Ok(())
     }
@@ -271,7 +288,8 @@ fn default_dir(base: &Path, prefix: &str) -> PathBuf {
 }
 
 /// Runs a sweep through `source` into a (new or resumed) session dated from
-/// `wall_start`; returns the directory and the points measured now.
+/// `wall_start`, stopping when `stop` asks; returns the directory and the points measured now.
+#[allow(clippy::too_many_arguments)]
 pub(super) async fn sweep(
     cfg: SweepConfig,
     source: Source,
@@ -280,6 +298,7 @@ pub(super) async fn sweep(
     extra: &mut dyn Sink,
     printer: Printer,
     wall_start: SystemTime,
+    stop: StopSignal,
 ) -> Result<(PathBuf, usize)> {
     let plan = cfg.plan().map_err(|e| UsageError(format!("sweep plan: {e}")))?;
     let Source {
@@ -343,14 +362,6 @@ pub(super) async fn sweep(
         // The header names the instrument, so it is written once the instrument has answered.
         crate::session::measurements::write_header(&dir, &meta(&cfg, &instrument, seed, wall_start))?;
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    tokio::spawn(async move {
-        if tokio::signal::ctrl_c().await.is_ok() {
-            eprintln!("\nstopping after the current point (Ctrl-C again to kill)");
-            flag.store(true, Ordering::SeqCst);
-        }
-    });
     let mut display = Display::new(printer);
     let mut both = Tee(&mut writer, &mut display);
     // `extra` sees each event first, so a replay can end a run before a row the
@@ -411,10 +422,22 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
     let printer = Printer::default();
     // With --fit, each orientation is fitted while the next is measured.
     let mut live = LiveFit::printing(args.fit.as_deref(), &printer)?;
+    let ctrl_c = CtrlC::install()?;
     let result = runtime(simulated)?.block_on(async {
         let source = open(&args.link, sim).await?;
-        sweep(cfg, source, dir, resume, &mut live, printer, start).await
+        sweep(
+            cfg,
+            source,
+            dir,
+            resume,
+            &mut live,
+            printer,
+            start,
+            ctrl_c.stop_signal(),
+        )
+        .await
     });
+    ctrl_c.kill_from_now();
     // The worker finishes the orientation in hand even if the sweep stopped.
     let interim = live.map(LiveFit::finish).unwrap_or_default();
     let (dir, n) = result?;
@@ -458,12 +481,25 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     let mut collect = Collect::default();
     let start = std::time::Instant::now();
     let wall_start = crate::session::whole_micros(SystemTime::now());
+    let ctrl_c = CtrlC::install()?;
     let (dir, n) = runtime(true)?
         .block_on(async {
             let source = open(&link, sim).await?;
-            sweep(cfg, source, dir, false, &mut collect, Printer::default(), wall_start).await
+            let stop = ctrl_c.stop_signal();
+            sweep(
+                cfg,
+                source,
+                dir,
+                false,
+                &mut collect,
+                Printer::default(),
+                wall_start,
+                stop,
+            )
+            .await
         })
         .context("demo sweep")?;
+    ctrl_c.kill_from_now();
     let wall = start.elapsed();
     let points: Vec<&Measurement> = collect
         .0

@@ -28,6 +28,9 @@ use crate::protocol::{
 };
 use crate::transport::Transport;
 
+/// How often a wait that can be stopped (the lamp's warm-up) asks whether it should stop.
+pub const STOP_CHECK: Duration = Duration::from_millis(250);
+
 /// Timing and retry policy.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DriverConfig {
@@ -566,10 +569,22 @@ impl<T: Transport> Driver<T> {
 
     /// Waits until the lamp is warm, asking every `lamp_poll`; fails on a lamp fault.
     pub async fn wait_lamp_ready(&mut self, limit: Duration) -> Result<(), DriverError> {
+        self.wait_lamp_ready_or(limit, |_| {}, || false).await.map(|_| ())
+    }
+
+    /// [`Driver::wait_lamp_ready`], telling `each` the seconds of warm-up left at
+    /// every answer, and ending the wait early, with `Ok(false)`, as soon as `stop`
+    /// says so (it is asked every [`STOP_CHECK`] between polls). `Ok(true)`: warm.
+    pub async fn wait_lamp_ready_or(
+        &mut self,
+        limit: Duration,
+        mut each: impl FnMut(f64),
+        stop: impl Fn() -> bool,
+    ) -> Result<bool, DriverError> {
         let give_up = Instant::now() + limit;
         loop {
             match self.lamp_state().await? {
-                LampState::Ready => return Ok(()),
+                LampState::Ready => return Ok(true),
                 LampState::Fault => {
                     return Err(DriverError::LampFault {
                         command: "get lamp".into(),
@@ -583,6 +598,10 @@ impl<T: Transport> Driver<T> {
                     });
                 }
                 LampState::Warmup(left) => {
+                    each(left);
+                    if stop() {
+                        return Ok(false);
+                    }
                     if Instant::now() >= give_up {
                         return Err(DriverError::WaitTimeout {
                             what: "lamp warm-up".into(),
@@ -590,7 +609,13 @@ impl<T: Transport> Driver<T> {
                         });
                     }
                     let step = self.cfg.lamp_poll.min(Duration::from_secs_f64(left.max(0.001)));
-                    tokio::time::sleep(step.min(give_up.saturating_duration_since(Instant::now()))).await;
+                    let next = Instant::now() + step.min(give_up.saturating_duration_since(Instant::now()));
+                    while Instant::now() < next {
+                        tokio::time::sleep_until(next.min(Instant::now() + STOP_CHECK)).await;
+                        if stop() {
+                            return Ok(false);
+                        }
+                    }
                 }
             }
         }

@@ -18,7 +18,7 @@ use std::io;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-pub use writer::{CRASHED, SessionWriter};
+pub use writer::{CRASHED, STOP_MARK, SessionWriter};
 
 /// Longest a written row may stay only in the operating system's cache.
 pub const SYNC_EVERY: Duration = Duration::from_secs(2);

@@ -13,6 +13,9 @@ use crate::sweep::plan::{Plan, Progress};
 /// Why a run that never closed the session ended.
 pub const CRASHED: &str = "the process ended without closing the session (killed, crashed or lost power)";
 
+/// The transcript line marking where a run saw a stop request (Ctrl-C).
+pub const STOP_MARK: &str = "# stop requested";
+
 /// Writes one session directory.
 pub struct SessionWriter {
     dir: PathBuf,
@@ -213,7 +216,18 @@ impl Sink for SessionWriter {
                 }
                 Ok(())
             }
-            SweepEvent::Note(_) => Ok(()),
+            SweepEvent::Note(_) | SweepEvent::Warmup { .. } => Ok(()),
+            SweepEvent::StopRequested => {
+                // Where the stop was seen, among the wire's entries: a replay asks for it there.
+                let path = self.dir.join(super::TRANSCRIPT);
+                let mut f = open_append(&path).map_err(|e| SinkError {
+                    what: format!("writing {}", path.display()),
+                    source: std::io::Error::other(e.to_string()),
+                })?;
+                f.write_all(format!("{STOP_MARK}\n").as_bytes())
+                    .and_then(|()| f.flush())
+                    .map_err(fail)
+            }
             SweepEvent::Stopped { reason } => self.end_run(Status::Interrupted, Some(reason.clone())),
             SweepEvent::Finished { .. } => self.end_run(Status::Complete, Some("every planned point measured".into())),
         }

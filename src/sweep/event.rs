@@ -167,6 +167,13 @@ pub enum SweepEvent {
     },
     /// Something the user should know (warm-up, reset recovered, drift).
     Note(String),
+    /// The runner is waiting for the lamp to warm up; this many seconds are left.
+    Warmup {
+        /// Seconds of warm-up the instrument says are left.
+        left_s: f64,
+    },
+    /// The runner has seen a stop request (Ctrl-C): it parks the instrument and ends the run.
+    StopRequested,
     /// The sweep ended before the end of the plan; the session can be resumed.
     Stopped {
         /// Why.

@@ -41,6 +41,35 @@ pub enum RunError {
 
 pub use super::plan::Progress;
 
+/// A request to stop the sweep, asked from outside (Ctrl-C) and seen by the
+/// runner between points and during the lamp's warm-up; clones share it.
+#[derive(Clone)]
+pub struct StopSignal(Arc<dyn Fn() -> bool + Send + Sync>);
+
+impl StopSignal {
+    /// A stop asked for when `requested` says so (a replay asks where the recording did).
+    pub fn when(requested: impl Fn() -> bool + Send + Sync + 'static) -> StopSignal {
+        StopSignal(Arc::new(requested))
+    }
+
+    /// A stop that is never asked for.
+    pub fn never() -> StopSignal {
+        StopSignal::when(|| false)
+    }
+
+    /// Whether a stop has been asked for.
+    pub fn requested(&self) -> bool {
+        (self.0)()
+    }
+}
+
+/// A stop asked for by setting the flag.
+impl From<Arc<AtomicBool>> for StopSignal {
+    fn from(flag: Arc<AtomicBool>) -> StopSignal {
+        StopSignal::when(move || flag.load(Ordering::SeqCst))
+    }
+}
+
 /// Resets survived before a step is given up.
 const RESET_RETRIES: u32 = 3;
 
@@ -50,7 +79,7 @@ pub struct Runner<'a, T, S> {
     cfg: &'a SweepConfig,
     plan: &'a Plan,
     sink: &'a mut S,
-    stop: Arc<AtomicBool>,
+    stop: StopSignal,
     weights: Weights,
     cal: PtfeWhite,
     start: Instant,
@@ -72,14 +101,14 @@ impl<'a, T: Transport, S: Sink> Runner<'a, T, S> {
         cfg: &'a SweepConfig,
         plan: &'a Plan,
         sink: &'a mut S,
-        stop: Arc<AtomicBool>,
+        stop: impl Into<StopSignal>,
     ) -> Self {
         Runner {
             d,
             cfg,
             plan,
             sink,
-            stop,
+            stop: stop.into(),
             weights: Weights::new(cfg.colorimetry),
             cal: cfg.white,
             start: Instant::now(),
@@ -361,9 +390,30 @@ impl<'a, T: Transport, S: Sink> Runner<'a, T, S> {
         self.d.lamp(true).await?;
         match self.cfg.references.warmup {
             WarmupPolicy::Wait => {
-                self.d
-                    .wait_lamp_ready(Duration::from_secs_f64(self.cfg.references.warmup_max_s))
-                    .await?
+                let (stop, sink) = (&self.stop, &mut *self.sink);
+                // A sink that fails (a full disk) ends the wait as a stop would.
+                let sink_error = std::cell::Cell::new(None);
+                let failed = std::cell::Cell::new(false);
+                let warm = self
+                    .d
+                    .wait_lamp_ready_or(
+                        Duration::from_secs_f64(self.cfg.references.warmup_max_s),
+                        |left_s| {
+                            if let Err(e) = sink.emit(&SweepEvent::Warmup { left_s }) {
+                                sink_error.set(Some(e));
+                                failed.set(true);
+                            }
+                        },
+                        || failed.get() || stop.requested(),
+                    )
+                    .await?;
+                if let Some(e) = sink_error.take() {
+                    return Err(e.into());
+                }
+                if !warm {
+                    self.emit(SweepEvent::StopRequested)?;
+                    return Err(RunError::Stopped);
+                }
             }
             WarmupPolicy::Warn => {
                 self.emit(SweepEvent::Note(
@@ -372,7 +422,8 @@ impl<'a, T: Transport, S: Sink> Runner<'a, T, S> {
             }
         }
         for p in todo {
-            if self.stop.load(Ordering::SeqCst) {
+            if self.stop.requested() {
+                self.emit(SweepEvent::StopRequested)?;
                 return Err(RunError::Stopped);
             }
             let mut resets = 0;

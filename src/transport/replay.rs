@@ -51,6 +51,7 @@ pub struct ReplayTransport {
     state: Arc<Mutex<State>>,
     origin: Instant,
     sleep: Option<Pin<Box<Sleep>>>,
+    write_sleep: Option<Pin<Box<Sleep>>>,
 }
 
 /// The caller's view of a replay in progress.
@@ -75,6 +76,7 @@ impl ReplayTransport {
                 state: state.clone(),
                 origin: Instant::now(),
                 sleep: None,
+                write_sleep: None,
             },
             ReplayHandle { entries, state },
         )
@@ -123,16 +125,8 @@ impl AsyncRead for ReplayTransport {
         }
         let first_us = micros(e);
         let due = this.origin + Duration::from_micros(first_us);
-        if Instant::now() < due {
-            let sleep = this
-                .sleep
-                .get_or_insert_with(|| Box::pin(tokio::time::sleep_until(due)));
-            if sleep.deadline() != due {
-                sleep.as_mut().reset(due);
-            }
-            if sleep.as_mut().poll(cx).is_pending() {
-                return Poll::Pending;
-            }
+        if wait_until(&mut this.sleep, due, cx).is_pending() {
+            return Poll::Pending;
         }
         // The entries recorded at this one instant go out together, as the recording's
         // read saw them together; a later one waits for the next read, so that a tap
@@ -160,18 +154,40 @@ impl AsyncRead for ReplayTransport {
 
 use std::future::Future as _;
 
+/// Ready once the clock reaches `due`, sleeping on `sleep` until then.
+fn wait_until(sleep: &mut Option<Pin<Box<Sleep>>>, due: Instant, cx: &mut Context<'_>) -> Poll<()> {
+    if Instant::now() >= due {
+        return Poll::Ready(());
+    }
+    let sleep = sleep.get_or_insert_with(|| Box::pin(tokio::time::sleep_until(due)));
+    if sleep.deadline() != due {
+        sleep.as_mut().reset(due);
+    }
+    sleep.as_mut().poll(cx)
+}
+
 impl AsyncWrite for ReplayTransport {
-    fn poll_write(self: Pin<&mut Self>, _cx: &mut Context<'_>, buf: &[u8]) -> Poll<io::Result<usize>> {
-        let mut s = lock(&self.state);
+    fn poll_write(mut self: Pin<&mut Self>, cx: &mut Context<'_>, buf: &[u8]) -> Poll<io::Result<usize>> {
+        let this = &mut *self;
+        let mut s = lock(&this.state);
         if s.divergence.is_some() {
             return Poll::Ready(Err(io::Error::other("the replay has already diverged")));
         }
         let (index, offset) = (s.index, s.offset);
-        let expected = match self.entries.get(index) {
+        let expected = match this.entries.get(index) {
             Some(e) if e.dir == Direction::ToDevice => {
                 let rest = &e.bytes[offset..];
                 let n = rest.len().min(buf.len());
                 if buf[..n] == rest[..n] && n == buf.len() {
+                    // The host's bytes go out no earlier than they were recorded: a host that
+                    // got there sooner (a stop seen at once, not after a real-time wait) waits,
+                    // so its time-outs run from the recorded moment.
+                    let due = this.origin + Duration::from_micros(micros(e));
+                    drop(s);
+                    if wait_until(&mut this.write_sleep, due, cx).is_pending() {
+                        return Poll::Pending;
+                    }
+                    let mut s = lock(&this.state);
                     s.last_us = micros(e);
                     if offset + n == e.bytes.len() {
                         s.index += 1;
@@ -189,7 +205,7 @@ impl AsyncWrite for ReplayTransport {
             Some(e) => format!("(nothing: the instrument was still to send {})", escape(&e.bytes)),
             None => "(nothing: the recording ends here)".to_string(),
         };
-        let t = self.entries.get(index).map_or(f64::NAN, |e| e.t);
+        let t = this.entries.get(index).map_or(f64::NAN, |e| e.t);
         s.divergence = Some(Divergence {
             entry: index,
             t,
