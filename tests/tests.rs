@@ -9,6 +9,7 @@ mod proptests;
 mod pty;
 mod replay;
 mod report;
+mod sessions;
 mod sweep;
 mod sweep_cli;
 mod transcripts;

@@ -250,6 +250,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
     if args.speed.is_some_and(|x| !(x.is_finite() && x > 0.0)) {
         bail!(UsageError("--speed must be a positive number".into()));
     }
+    let claim = super::sweep::claim(&out)?;
     let printer = super::sweep::Printer::default();
     // The fitter takes each orientation while the replay goes on, as it would a live sweep's.
     let mut live = LiveFit::printing(args.fit.as_deref(), &printer)?;
@@ -282,6 +283,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             link: format!("replay of {}", session.display()),
             seed: manifest.seed,
             recording: Some(handle.clone()),
+            sim: manifest.runs.get(k).and_then(|r| r.sim.clone()),
         };
         let mut paced;
         let fit_sink: &mut dyn Sink = match args.speed {
@@ -301,7 +303,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
         let result = runtime(true)?.block_on(sweep(
             manifest.config.clone(),
             source,
-            out.clone(),
+            &claim,
             k > 0,
             &mut sinks,
             printer.clone(),

@@ -14,9 +14,11 @@ use super::live_fit::LiveFit;
 use super::{LinkArgs, UsageError, runtime, sim_config, sweep_config};
 use crate::driver::Driver;
 use crate::protocol::command::GONIO;
+use crate::session::SessionError;
+use crate::session::lock::{LOCK, SessionLock};
 use crate::session::manifest::{self, Manifest, Status};
 use crate::session::transcript::FileRecorder;
-use crate::session::{MANIFEST, SessionWriter, TRANSCRIPT};
+use crate::session::{LOG, MANIFEST, MEASUREMENTS, RAW, SessionWriter, TRANSCRIPT};
 use crate::sim::SimConfig;
 use crate::sweep::event::{Collect, Measurement, Sink, SinkError, SweepEvent, Tee};
 use crate::sweep::plan::SweepConfig;
@@ -205,6 +207,8 @@ pub(super) struct Source {
     pub seed: Option<u64>,
     /// When the transport replays a recording: its handle, whose recorded times stamp the transcript.
     pub recording: Option<ReplayHandle>,
+    /// The built-in simulator's settings (as TOML), recorded in the run, when it is the instrument.
+    pub sim: Option<toml::Table>,
 }
 
 async fn open(link: &LinkArgs, sim: SimConfig) -> Result<Source> {
@@ -216,6 +220,7 @@ async fn open(link: &LinkArgs, sim: SimConfig) -> Result<Source> {
             link,
             seed: None,
             recording: None,
+            sim: None,
         });
     }
     if let Some(addr) = &link.tcp {
@@ -225,13 +230,19 @@ async fn open(link: &LinkArgs, sim: SimConfig) -> Result<Source> {
             link: format!("tcp {addr}"),
             seed: None,
             recording: None,
+            sim: None,
         });
     }
-    eprintln!(
-        "no instrument named (--port or --tcp): measuring the built-in simulator (seed {})",
-        sim.seed
-    );
+    if link.sim {
+        eprintln!("measuring the built-in simulator (seed {})", sim.seed);
+    } else {
+        eprintln!(
+            "no instrument named (--port or --tcp): measuring the built-in simulator (seed {})",
+            sim.seed
+        );
+    }
     let seed = sim.seed;
+    let table = toml::Table::try_from(&sim).ok();
     let (host, _task) = crate::sim::spawn_in_memory(sim);
     let link = format!("built-in simulator, seed {seed}");
     Ok(Source {
@@ -239,6 +250,7 @@ async fn open(link: &LinkArgs, sim: SimConfig) -> Result<Source> {
         link,
         seed: Some(seed),
         recording: None,
+        sim: table,
     })
 }
 
@@ -278,13 +290,154 @@ pub(super) fn meta(
     ]
 }
 
-fn default_dir(base: &Path, prefix: &str) -> PathBuf {
+/// A new, empty directory `<base>/<prefix>-<UTC time to the second>`, with
+/// `-2`, `-3`, … added when another sweep took that name first: the name is
+/// claimed by creating the directory, which only one process can do.
+fn default_dir(base: &Path, prefix: &str) -> Result<PathBuf> {
     let stamp: String = crate::session::now_utc()
         .chars()
         .filter(char::is_ascii_digit)
         .take(14)
         .collect();
-    base.join(format!("{prefix}-{stamp}"))
+    std::fs::create_dir_all(base)
+        .map_err(|e| UsageError(format!("cannot create the output directory {}: {e}", base.display())))?;
+    let mut n = 1;
+    loop {
+        let name = if n == 1 {
+            format!("{prefix}-{stamp}")
+        } else {
+            format!("{prefix}-{stamp}-{n}")
+        };
+        let dir = base.join(name);
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => n += 1,
+            Err(e) => bail!(UsageError(format!(
+                "cannot create the session directory {}: {e}",
+                dir.display()
+            ))),
+        }
+    }
+}
+
+/// The kinds of link a session can be measured over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LinkKind {
+    Simulator,
+    Tcp,
+    Serial,
+}
+
+impl LinkKind {
+    /// The kind a manifest's link text names (`None`: a replay's, or unknown).
+    fn of_text(text: &str) -> Option<LinkKind> {
+        if text.starts_with("built-in simulator") {
+            Some(LinkKind::Simulator)
+        } else if text.starts_with("tcp ") {
+            Some(LinkKind::Tcp)
+        } else if text.starts_with("serial ") {
+            Some(LinkKind::Serial)
+        } else {
+            None
+        }
+    }
+
+    fn of_args(link: &LinkArgs) -> LinkKind {
+        match (&link.port, &link.tcp) {
+            (Some(_), _) => LinkKind::Serial,
+            (_, Some(_)) => LinkKind::Tcp,
+            _ => LinkKind::Simulator,
+        }
+    }
+
+    /// How to ask for this kind on the command line.
+    fn how(self) -> &'static str {
+        match self {
+            LinkKind::Simulator => "without --port or --tcp (the built-in simulator)",
+            LinkKind::Tcp => "with --tcp ADDR",
+            LinkKind::Serial => "with --port PATH",
+        }
+    }
+}
+
+/// A resume goes over the kind of link the session was measured over, or is refused.
+fn same_kind_of_link(dir: &Path, recorded: &str, given: &LinkArgs) -> Result<()> {
+    let Some(want) = LinkKind::of_text(recorded) else {
+        return Ok(());
+    };
+    let got = LinkKind::of_args(given);
+    if got != want {
+        bail!(UsageError(format!(
+            "{} was measured over {recorded}: resume it on the same instrument, {}, not {}",
+            dir.display(),
+            want.how(),
+            got.how()
+        )));
+    }
+    Ok(())
+}
+
+/// Takes back what a run wrote before its instrument answered (or turned out
+/// to be another one): a new session's files, and its directory if it was
+/// empty before, so the name can be used again; a resumed session's
+/// transcript back to its length before this run, so it still replays.
+fn undo_run(
+    e: anyhow::Error,
+    writer: SessionWriter,
+    claim: &Claim,
+    resume: bool,
+    transcript_len: u64,
+) -> anyhow::Error {
+    drop(writer);
+    let dir = &claim.dir;
+    if resume {
+        let cut = std::fs::OpenOptions::new()
+            .write(true)
+            .open(dir.join(TRANSCRIPT))
+            .and_then(|f| f.set_len(transcript_len));
+        if let Err(c) = cut {
+            tracing::warn!("could not take this run out of the transcript: {c}");
+        }
+        return e.context(format!("nothing was measured; {} is as it was", dir.display()));
+    }
+    for name in [MANIFEST, MEASUREMENTS, RAW, TRANSCRIPT, LOG] {
+        let _ = std::fs::remove_file(dir.join(name));
+    }
+    claim.abandon();
+    e.context(format!("no session was created in {}", dir.display()))
+}
+
+/// A session directory this process has claimed: created if it was missing,
+/// and locked for as long as the claim lives.
+pub(super) struct Claim {
+    /// The directory.
+    pub dir: PathBuf,
+    lock: SessionLock,
+    /// Whether the directory was missing or empty before the claim.
+    was_empty: bool,
+}
+
+impl Claim {
+    /// Gives up a directory nothing was written to: if it was missing or
+    /// empty before, it is removed again (its lock file with it).
+    fn abandon(&self) {
+        if self.was_empty {
+            let _ = std::fs::remove_file(self.dir.join(LOCK));
+            let _ = std::fs::remove_dir(&self.dir);
+        }
+    }
+}
+
+/// Claims `dir`, refusing at once if another process holds it.
+pub(super) fn claim(dir: &Path) -> Result<Claim> {
+    let was_empty = std::fs::read_dir(dir).map_or(true, |mut d| d.next().is_none());
+    std::fs::create_dir_all(dir)
+        .map_err(|e| UsageError(format!("cannot create the session directory {}: {e}", dir.display())))?;
+    Ok(Claim {
+        dir: dir.to_path_buf(),
+        lock: SessionLock::acquire(dir)?,
+        was_empty,
+    })
 }
 
 /// Runs a sweep through `source` into a (new or resumed) session dated from
@@ -293,7 +446,7 @@ fn default_dir(base: &Path, prefix: &str) -> PathBuf {
 pub(super) async fn sweep(
     cfg: SweepConfig,
     source: Source,
-    dir: PathBuf,
+    claim: &Claim,
     resume: bool,
     extra: &mut dyn Sink,
     printer: Printer,
@@ -306,9 +459,12 @@ pub(super) async fn sweep(
         link: link_text,
         seed,
         recording,
+        sim,
     } = source;
+    let dir = claim.dir.clone();
+    let transcript_len = std::fs::metadata(dir.join(TRANSCRIPT)).map_or(0, |m| m.len());
     let (mut writer, progress) = if resume {
-        SessionWriter::resume(&dir, &plan)?
+        SessionWriter::resume(&dir, &plan, &claim.lock)?
     } else {
         if dir.join(MANIFEST).exists() {
             bail!(UsageError(format!(
@@ -316,8 +472,6 @@ pub(super) async fn sweep(
                 dir.display()
             )));
         }
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| UsageError(format!("cannot create the session directory {}: {e}", dir.display())))?;
         let m = Manifest {
             format: manifest::FORMAT.into(),
             version: manifest::VERSION.into(),
@@ -332,7 +486,7 @@ pub(super) async fn sweep(
             runs: vec![],
             config: cfg.clone(),
         };
-        (SessionWriter::create(&dir, m, &[])?, Progress::default())
+        (SessionWriter::create(&dir, m, &[], &claim.lock)?, Progress::default())
     };
     super::log::to_file(&dir.join(crate::session::LOG))
         .with_context(|| format!("cannot write the log in {}", dir.display()))?;
@@ -349,15 +503,23 @@ pub(super) async fn sweep(
     };
     let clock = tap.clock();
     let mut d = Driver::new(tap);
-    let id = d.identify(GONIO).await?;
-    let instrument = format!("{} {} {}", id.model, id.version, id.serial);
+    let instrument = match d.identify(GONIO).await {
+        Ok(id) => format!("{} {} {}", id.model, id.version, id.serial),
+        Err(e) => {
+            drop(d);
+            return Err(undo_run(e.into(), writer, claim, resume, transcript_len));
+        }
+    };
     if resume && !writer.manifest().instrument.is_empty() && writer.manifest().instrument != instrument {
-        bail!(UsageError(format!(
+        let e = UsageError(format!(
             "this session was measured on {}, but the instrument now attached is {instrument}",
             writer.manifest().instrument
-        )));
+        ));
+        drop(d);
+        return Err(undo_run(e.into(), writer, claim, resume, transcript_len));
     }
     writer.set_instrument(&instrument)?;
+    writer.set_link(&link_text, sim);
     if !resume {
         // The header names the instrument, so it is written once the instrument has answered.
         crate::session::measurements::write_header(&dir, &meta(&cfg, &instrument, seed, wall_start))?;
@@ -394,13 +556,41 @@ pub(super) async fn sweep(
 /// `gonio sweep`.
 pub fn run_sweep(args: SweepArgs) -> Result<()> {
     let simulated = args.link.port.is_none() && args.link.tcp.is_none();
+    let printer = Printer::default();
+    // With --fit, each orientation is fitted while the next is measured.
+    let mut live = LiveFit::printing(args.fit.as_deref(), &printer)?;
     let (cfg, dir, resume, mut sim) = match &args.resume {
         Some(dir) => {
             let m = Manifest::load(&dir.join(MANIFEST))?;
             if m.status == Status::Complete {
-                bail!(UsageError(format!("{} is complete: nothing to resume", dir.display())));
+                let (_, rows) = crate::session::measurements::read_keys(&dir.join(MEASUREMENTS))?;
+                if rows.len() >= m.points_planned {
+                    bail!(UsageError(format!("{} is complete: nothing to resume", dir.display())));
+                }
+                eprintln!(
+                    "{} was complete, but {} of its {} rows are on disk: measuring the missing ones",
+                    dir.display(),
+                    rows.len(),
+                    m.points_planned
+                );
             }
-            let mut sim = sim_config(args.sim_config.as_deref(), None)?;
+            let recorded = m
+                .runs
+                .last()
+                .map(|r| r.link.as_str())
+                .filter(|l| !l.is_empty())
+                .unwrap_or(&m.link);
+            same_kind_of_link(dir, recorded, &args.link)?;
+            // The simulator as the last run had it, unless told otherwise.
+            let mut sim = match (&args.sim_config, m.runs.last().and_then(|r| r.sim.clone())) {
+                (Some(path), _) => sim_config(Some(path), None)?,
+                (None, Some(table)) => table.try_into().map_err(|e| SessionError::Corrupt {
+                    path: dir.join(MANIFEST),
+                    line: 1,
+                    reason: format!("the last run's simulator settings: {e}"),
+                })?,
+                (None, None) => SimConfig::default(),
+            };
             if let Some(s) = m.seed {
                 sim.seed = s;
             }
@@ -408,27 +598,32 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
         }
         None => {
             let cfg = sweep_config(args.config.as_deref())?;
-            let dir = args
-                .out
-                .clone()
-                .unwrap_or_else(|| default_dir(&cfg.output.dir, "session"));
-            (cfg, dir, false, sim_config(args.sim_config.as_deref(), None)?)
+            let sim = sim_config(args.sim_config.as_deref(), None)?;
+            let dir = match args.out.clone() {
+                Some(d) => d,
+                None => default_dir(&cfg.output.dir, "session")?,
+            };
+            (cfg, dir, false, sim)
         }
     };
     if let Some(s) = args.seed {
         sim.seed = s;
     }
+    let claim = claim(&dir)?;
     let start = crate::session::whole_micros(SystemTime::now());
-    let printer = Printer::default();
-    // With --fit, each orientation is fitted while the next is measured.
-    let mut live = LiveFit::printing(args.fit.as_deref(), &printer)?;
     let ctrl_c = CtrlC::install()?;
     let result = runtime(simulated)?.block_on(async {
-        let source = open(&args.link, sim).await?;
+        let source = match open(&args.link, sim).await {
+            Ok(s) => s,
+            Err(e) => {
+                claim.abandon();
+                return Err(e);
+            }
+        };
         sweep(
             cfg,
             source,
-            dir,
+            &claim,
             resume,
             &mut live,
             printer,
@@ -471,7 +666,11 @@ fn fit_session(dir: &Path, models: &str) -> Result<()> {
 pub fn run_demo(args: DemoArgs) -> Result<()> {
     let cfg = SweepConfig::default();
     let sim = sim_config(args.sim_config.as_deref(), args.seed)?;
-    let dir = args.out.clone().unwrap_or_else(|| default_dir(&cfg.output.dir, "demo"));
+    let dir = match args.out.clone() {
+        Some(d) => d,
+        None => default_dir(&cfg.output.dir, "demo")?,
+    };
+    let claim = claim(&dir)?;
     let link = LinkArgs {
         port: None,
         baud: serial::DEFAULT_BAUD,
@@ -489,7 +688,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
             sweep(
                 cfg,
                 source,
-                dir,
+                &claim,
                 false,
                 &mut collect,
                 Printer::default(),
@@ -546,4 +745,20 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     println!("            manifest.toml, measurements.csv, raw.csv, transcript.log, gonio.log, fit/, report/");
     println!("report      {}", report.index.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_session_names_within_one_second_are_distinct() {
+        let tmp = tempfile::tempdir().unwrap();
+        let names: Vec<PathBuf> = (0..3).map(|_| default_dir(tmp.path(), "session").unwrap()).collect();
+        assert!(names.iter().all(|d| d.is_dir()));
+        assert!(
+            names[0] != names[1] && names[1] != names[2] && names[0] != names[2],
+            "{names:?}"
+        );
+    }
 }

@@ -38,6 +38,14 @@ pub struct Run {
     /// Why it ended.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ended_because: Option<String>,
+    /// How it reached the instrument (`tcp ADDR`, `serial PATH at N baud`,
+    /// `built-in simulator, seed N`); empty in sessions written before runs recorded it.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub link: String,
+    /// The built-in simulator's settings, when the run was simulated (a
+    /// `SimConfig` as TOML: this layer does not know the simulator).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sim: Option<toml::Table>,
 }
 
 /// The manifest.

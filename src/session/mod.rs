@@ -2,12 +2,13 @@
 //!
 //! Layer 2. `manifest.toml` (what, with which settings, how far), the
 //! acquisition log `measurements.csv` (gsp-csv v1), `raw.csv` (every count of
-//! every scan) and `transcript.log` (every byte on the wire). Rows are
-//! `gonio.log` holds the program's log lines. Rows are
-//! flushed as they are written and synced to disk at least every
+//! every scan) and `transcript.log` (every byte on the wire); `gonio.log`
+//! holds the program's log lines, and `session.lock` (see [`lock`]) keeps a
+//! second process out while one writes. Rows are flushed as they are written and synced to disk at least every
 //! [`SYNC_EVERY`], so a crash loses at most the line being written, which
 //! [`repair_torn_tail`] removes on resume.
 
+pub mod lock;
 pub mod manifest;
 pub mod measurements;
 pub mod raw;
@@ -66,6 +67,14 @@ pub enum SessionError {
         found: String,
         /// Major version this build reads.
         supported: String,
+    },
+    /// Another process is writing the session.
+    #[error("{} is in use by {holder}: wait for it to end, or stop it (Ctrl-C) and resume", dir.display())]
+    Busy {
+        /// The session directory.
+        dir: PathBuf,
+        /// Who holds it, as its lock file says.
+        holder: String,
     },
     /// The session directory lacks a file.
     #[error("{}: missing from the session", path.display())]

@@ -5,8 +5,11 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::SystemTime;
 
+use super::lock::SessionLock;
 use super::manifest::{Manifest, Run, Status};
-use super::{MANIFEST, MEASUREMENTS, RAW, SYNC_EVERY, SessionError, io_err, measurements, raw, repair_torn_tail};
+use super::{
+    MANIFEST, MEASUREMENTS, RAW, SYNC_EVERY, SessionError, TRANSCRIPT, io_err, measurements, raw, repair_torn_tail,
+};
 use crate::sweep::event::{Sink, SinkError, SweepEvent};
 use crate::sweep::plan::{Plan, Progress};
 
@@ -24,6 +27,10 @@ pub struct SessionWriter {
     manifest: Manifest,
     wall_start: SystemTime,
     last_sync: std::time::Instant,
+    /// How the next run reaches its instrument, recorded when it starts.
+    next_link: String,
+    /// The built-in simulator's settings for the next run, when it is simulated.
+    next_sim: Option<toml::Table>,
 }
 
 fn open_append(path: &Path) -> Result<BufWriter<File>, SessionError> {
@@ -36,10 +43,16 @@ fn open_append(path: &Path) -> Result<BufWriter<File>, SessionError> {
 }
 
 impl SessionWriter {
-    /// Creates the session in `dir` (which must not hold a session yet). The
+    /// Creates the session in `dir` (which must not hold a session yet), whose
+    /// lock the caller holds (`_held`: no second process writes it). The
     /// measurements header is written with `meta`, or later by the caller
     /// with [`measurements::write_header`] when `meta` is empty.
-    pub fn create(dir: &Path, manifest: Manifest, meta: &[(&str, String)]) -> Result<SessionWriter, SessionError> {
+    pub fn create(
+        dir: &Path,
+        manifest: Manifest,
+        meta: &[(&str, String)],
+        _held: &SessionLock,
+    ) -> Result<SessionWriter, SessionError> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let mpath = dir.join(MANIFEST);
         if mpath.exists() {
@@ -54,9 +67,11 @@ impl SessionWriter {
             dir: dir.to_path_buf(),
             meas: open_append(&dir.join(MEASUREMENTS))?,
             raw: open_append(&dir.join(RAW))?,
+            next_link: manifest.link.clone(),
             manifest,
             wall_start: SystemTime::now(),
             last_sync: std::time::Instant::now(),
+            next_sim: None,
         };
         let h = if meta.is_empty() {
             None
@@ -67,17 +82,21 @@ impl SessionWriter {
         Ok(w)
     }
 
-    /// Opens `dir` to continue it: repairs torn last lines, records how the
-    /// last run ended, and says which points of `plan` are already measured.
-    pub fn resume(dir: &Path, plan: &Plan) -> Result<(SessionWriter, Progress), SessionError> {
+    /// Opens `dir`, whose lock the caller holds, to continue it: repairs torn
+    /// last lines, records how the last run ended, and says which points of
+    /// `plan` are already measured.
+    pub fn resume(dir: &Path, plan: &Plan, _held: &SessionLock) -> Result<(SessionWriter, Progress), SessionError> {
         let mpath = dir.join(MANIFEST);
         let mut manifest = Manifest::load(&mpath)?;
-        let (mp, rp) = (dir.join(MEASUREMENTS), dir.join(RAW));
+        let (mp, rp, tp) = (dir.join(MEASUREMENTS), dir.join(RAW), dir.join(TRANSCRIPT));
         for p in [&mp, &rp] {
             if !p.exists() {
                 return Err(SessionError::Missing { path: p.clone() });
             }
-            let cut = repair_torn_tail(p)?;
+        }
+        // The transcript too: the next run's header must not be glued to a torn entry.
+        for p in [&mp, &rp, &tp] {
+            let cut = if p.exists() { repair_torn_tail(p)? } else { 0 };
             if cut > 0 {
                 tracing::warn!("{}: removed a torn last line ({cut} bytes)", p.display());
             }
@@ -114,9 +133,11 @@ impl SessionWriter {
             dir: dir.to_path_buf(),
             meas: open_append(&mp)?,
             raw: open_append(&rp)?,
+            next_link: manifest.link.clone(),
             manifest,
             wall_start: SystemTime::now(),
             last_sync: std::time::Instant::now(),
+            next_sim: None,
         };
         Ok((w, progress))
     }
@@ -125,6 +146,13 @@ impl SessionWriter {
     pub fn set_instrument(&mut self, instrument: &str) -> Result<(), SessionError> {
         self.manifest.instrument = instrument.to_string();
         self.manifest.save(&self.dir.join(MANIFEST))
+    }
+
+    /// Records how the run about to start reaches its instrument, and the
+    /// built-in simulator's settings when it is simulated (written when it starts).
+    pub fn set_link(&mut self, link: &str, sim: Option<toml::Table>) {
+        self.next_link = link.to_string();
+        self.next_sim = sim;
     }
 
     /// Dates rows from `wall_start` (plus instrument time) instead of the moment of creation.
@@ -202,6 +230,8 @@ impl Sink for SessionWriter {
                     ended: None,
                     measured: 0,
                     ended_because: None,
+                    link: self.next_link.clone(),
+                    sim: self.next_sim.clone(),
                 });
                 self.save_manifest()
             }

@@ -1,9 +1,9 @@
 //! Settings of the simulated instrument (`config/sim.toml`); every field has the brief's default.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// The whole simulator configuration.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimConfig {
     /// Seed of the physics and fault streams.
@@ -37,7 +37,7 @@ impl Default for SimConfig {
 }
 
 /// Identity strings.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct IdentityConfig {
     /// Model.
@@ -59,7 +59,7 @@ impl Default for IdentityConfig {
 }
 
 /// Axis dynamics and geometry limits.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MotionConfig {
     /// Arm (inc, rcv, tilt) top speed, °/s.
@@ -100,7 +100,7 @@ impl Default for MotionConfig {
 }
 
 /// Lamp warm-up and drift.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LampConfig {
     /// Seconds after `lamp on` until the lamp reports READY.
@@ -131,7 +131,7 @@ impl Default for LampConfig {
 }
 
 /// Detector noise and response.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DetectorConfig {
     /// Photo-electrons per count (shot noise).
@@ -180,7 +180,7 @@ impl Default for DetectorConfig {
 }
 
 /// The sample: `silk-ward` parameters and a spectral diffuse albedo.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SampleConfig {
     /// Minnaert exponent k.
@@ -227,7 +227,7 @@ impl Default for SampleConfig {
 }
 
 /// Fault kinds the simulator can inject.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FaultKind {
     /// A message is never sent.
@@ -255,7 +255,7 @@ pub enum FaultKind {
 }
 
 /// One fault at a fixed place, for deterministic tests and golden transcripts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScheduledFault {
     /// The n-th opportunity (1-based) of the fault's kind: outgoing message for
@@ -267,7 +267,7 @@ pub struct ScheduledFault {
 }
 
 /// Fault rates (probability per opportunity) and schedule; all off by default.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FaultConfig {
     /// Reply never sent.
