@@ -1,11 +1,15 @@
 //! Loading TOML configuration files with errors that name the file, line, column and key.
 //!
 //! Layer 5 (edge): only the CLI calls it. Every config type denies unknown
-//! fields, so a misspelt key is an error here rather than a silent default.
+//! fields, so a misspelt key is an error here rather than a silent default,
+//! and is checked against the domain of every value once parsed
+//! ([`Validate`]), so a value out of its domain is an error naming its line too.
 
 use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
+
+use crate::domain::{OutOfDomain, Validate};
 
 /// A configuration file that could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -34,9 +38,9 @@ pub enum ConfigError {
     },
 }
 
-/// Parses `text` (read from `path`) as a `T`.
-pub fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
-    toml::from_str(text).map_err(|e| {
+/// Parses `text` (read from `path`) as a `T` and checks every value against its domain.
+pub fn parse<T: DeserializeOwned + Validate>(path: &Path, text: &str) -> Result<T, ConfigError> {
+    let value: T = toml::from_str(text).map_err(|e| {
         let start = e.span().map_or(0, |s| s.start).min(text.len());
         let before = &text[..start];
         let line = before.matches('\n').count() + 1;
@@ -62,11 +66,63 @@ pub fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigEr
             key,
             message,
         }
-    })
+    })?;
+    value.validate().map_err(|e| out_of_domain(path, text, e))?;
+    Ok(value)
 }
 
-/// Reads and parses the file at `path`.
-pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
+/// The error for a value out of its domain, at the line of its key (or of its
+/// table, when the key is not in the file and a value it depends on is).
+fn out_of_domain(path: &Path, text: &str, e: OutOfDomain) -> ConfigError {
+    let (line, column) = locate(text, &e.key).unwrap_or((1, 1));
+    ConfigError::Invalid {
+        path: path.to_path_buf(),
+        line,
+        column,
+        key: Some(e.key),
+        message: e.reason,
+    }
+}
+
+/// The 1-based line and column where dotted `key` is set in TOML `text`: a
+/// `key = …` line under its table, or the line setting an inline table or
+/// array that holds it; failing those, the header of its nearest table.
+fn locate(text: &str, key: &str) -> Option<(usize, usize)> {
+    let within = |outer: &str| key == outer || key.starts_with(&format!("{outer}."));
+    let mut table = String::new();
+    let mut header = None;
+    for (n, raw) in text.lines().enumerate() {
+        let line = raw.trim_start();
+        let column = raw.len() - line.len() + 1;
+        if line.starts_with('[') {
+            let name = line.trim_start_matches('[');
+            table = name.split(']').next().unwrap_or("").trim().to_string();
+            if within(&table) {
+                header = Some((n + 1, column));
+            }
+            continue;
+        }
+        let Some((k, _)) = line.split_once('=') else {
+            continue;
+        };
+        let k = k.trim().trim_matches('"');
+        if k.is_empty() || k.starts_with('#') {
+            continue;
+        }
+        let full = if table.is_empty() {
+            k.to_string()
+        } else {
+            format!("{table}.{k}")
+        };
+        if within(&full) {
+            return Some((n + 1, column));
+        }
+    }
+    header
+}
+
+/// Reads and parses the file at `path`, and checks every value against its domain.
+pub fn load<T: DeserializeOwned + Validate>(path: &Path) -> Result<T, ConfigError> {
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
         path: path.to_path_buf(),
         source,
@@ -95,6 +151,24 @@ mod tests {
         let s = e.to_string();
         assert!(s.starts_with("sim.toml:2:"), "{s}");
         assert!(s.contains("key `warmup_s`"), "{s}");
+    }
+
+    #[test]
+    fn a_value_out_of_its_domain_is_named_with_its_line_and_dotted_key() {
+        let text = "seed = 3\n\n[faults]\n# per opportunity\ngarble = 1.5\n";
+        let s = parse::<SimConfig>(Path::new("sim.toml"), text).unwrap_err().to_string();
+        assert!(s.starts_with("sim.toml:5:1: key `faults.garble`: "), "{s}");
+        assert!(s.contains("[0, 1]") && s.contains("1.5"), "{s}");
+    }
+
+    #[test]
+    fn keys_are_found_under_their_table_in_inline_tables_and_as_dotted_keys() {
+        let text = "a = 1\n[geometry]\n  view_deg = { start = 0, stop = 1, step = 0 }\n[timing]\nx.y = 2\n";
+        assert_eq!(locate(text, "a"), Some((1, 1)));
+        assert_eq!(locate(text, "geometry.view_deg.step"), Some((3, 3)));
+        assert_eq!(locate(text, "timing.x.y"), Some((5, 1)));
+        assert_eq!(locate(text, "timing.readout_ms"), Some((4, 1)));
+        assert_eq!(locate(text, "lamp.flicker"), None);
     }
 
     #[test]

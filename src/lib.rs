@@ -11,6 +11,7 @@ pub mod brdf;
 pub mod cli;
 pub mod color;
 pub mod config;
+pub mod domain;
 pub mod driver;
 pub mod fit;
 pub mod protocol;

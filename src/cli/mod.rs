@@ -244,7 +244,12 @@ fn print_plan(cfg: &SweepConfig) -> Result<()> {
         "motion       {} (naive order, views always ascending: {}; saves {:.0} %)",
         hms(plan.motion_s),
         hms(plan.naive_motion_s),
-        100.0 * (1.0 - plan.motion_s / plan.naive_motion_s)
+        // A plan that never moves (one point, at the home pose) saves nothing rather than 0/0.
+        if plan.naive_motion_s > 0.0 {
+            100.0 * (1.0 - plan.motion_s / plan.naive_motion_s)
+        } else {
+            0.0
+        }
     );
     println!(
         "estimate     {} of instrument time, with exposures and references, after the warm-up",

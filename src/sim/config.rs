@@ -2,6 +2,10 @@
 
 use serde::Deserialize;
 
+use super::motion::TRAVEL;
+use crate::brdf::models::{Model, SilkWardModel};
+use crate::domain::{AGE_S, DURATION_MS, Interval, OCCLUSION_MIN_DEG, OutOfDomain, Validate, check_axis_dynamics};
+
 /// The whole simulator configuration.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -334,5 +338,154 @@ impl FaultConfig {
             garble_in: rate,
             ..FaultConfig::default()
         }
+    }
+}
+
+impl Validate for SimConfig {
+    /// Every setting against its domain: speeds and times an instrument can have,
+    /// the sample within `silk-ward`'s bounds, fault rates as probabilities.
+    fn validate(&self) -> Result<(), OutOfDomain> {
+        let m = &self.motion;
+        check_axis_dynamics(
+            "motion",
+            [
+                m.arm_speed_dps,
+                m.arm_accel_dps2,
+                m.rot_speed_dps,
+                m.rot_accel_dps2,
+                m.arm_settle_ms,
+                m.rot_settle_ms,
+            ],
+        )?;
+        Interval::closed(0.0, 1.0).check("motion.readback_sigma_deg", m.readback_sigma_deg)?;
+        OCCLUSION_MIN_DEG.check("motion.occlusion_min_deg", m.occlusion_min_deg)?;
+        // The arms within their travel; the rotation is continuous, so one turn either way.
+        for (k, v) in m.power_on.iter().enumerate() {
+            let (lo, hi) = TRAVEL[k];
+            Interval::closed(lo.max(-360.0), hi.min(360.0)).check("motion.power_on", *v)?;
+        }
+        let l = &self.lamp;
+        Interval::closed(0.0, 86_400.0).check("lamp.warmup_s", l.warmup_s)?;
+        AGE_S.check("lamp.warmup_tau_s", l.warmup_tau_s)?;
+        Interval::PROBABILITY.check("lamp.warmup_depth", l.warmup_depth)?;
+        Interval::closed(-1.0, 1.0).check("lamp.drift_per_hour", l.drift_per_hour)?;
+        Interval::PROBABILITY.check("lamp.flicker", l.flicker)?;
+        Interval::closed(1000.0, 10_000.0).check("lamp.color_temp_k", l.color_temp_k)?;
+        let d = &self.detector;
+        Interval::above(0.0, 1e6).check("detector.electrons_per_count", d.electrons_per_count)?;
+        let scale = f64::from(super::optics::FULL_SCALE);
+        Interval::closed(0.0, scale).check("detector.read_noise", d.read_noise)?;
+        Interval::closed(0.0, 1e7).check("detector.dark_rate", d.dark_rate)?;
+        // Below half a degree the dark current would overflow within the first hour's warming.
+        Interval::closed(0.5, 100.0).check("detector.dark_doubling_c", d.dark_doubling_c)?;
+        Interval::closed(0.0, scale).check("detector.offset", d.offset)?;
+        Interval::PROBABILITY.check("detector.nonlinearity", d.nonlinearity)?;
+        Interval::PROBABILITY.check("detector.stray", d.stray)?;
+        Interval::above(0.0, 1e9).check("detector.white_peak_counts_per_s", d.white_peak_counts_per_s)?;
+        DURATION_MS.check("detector.readout_ms", d.readout_ms)?;
+        Interval::closed(-40.0, 80.0).check("detector.temp_start_c", d.temp_start_c)?;
+        Interval::closed(-40.0, 40.0).check("detector.temp_rise_c", d.temp_rise_c)?;
+        AGE_S.check("detector.dark_max_age_s", d.dark_max_age_s)?;
+        self.sample.validate()?;
+        self.faults.validate()
+    }
+}
+
+impl SampleConfig {
+    /// The `silk-ward` parameters within the model's bounds; ρd(λ) a reflectance at
+    /// ascending wavelengths of the visible range.
+    fn validate(&self) -> Result<(), OutOfDomain> {
+        let given = [
+            ("k", self.k),
+            ("c_r", self.c_r),
+            ("w_r", self.w_r),
+            ("rho_s", self.rho_s),
+            ("alpha_x", self.alpha_x),
+            ("alpha_y", self.alpha_y),
+            ("phi0_deg", self.phi0_deg),
+        ];
+        for (name, v) in given {
+            if let Some(p) = SilkWardModel.params().iter().find(|p| p.name == name) {
+                Interval::closed(p.lo, p.hi).check(&format!("sample.{name}"), v)?;
+            }
+        }
+        if self.rho_d.is_empty() {
+            return Err(OutOfDomain::new("sample.rho_d", "no [nm, value] points given"));
+        }
+        for pair in self.rho_d.windows(2) {
+            if pair[1][0] <= pair[0][0] {
+                return Err(OutOfDomain::new(
+                    "sample.rho_d",
+                    format!("wavelengths must ascend: {} nm follows {} nm", pair[1][0], pair[0][0]),
+                ));
+            }
+        }
+        for [nm, v] in &self.rho_d {
+            Interval::closed(300.0, 1000.0).check("sample.rho_d", *nm)?;
+            Interval::PROBABILITY.check("sample.rho_d", *v)?;
+        }
+        Ok(())
+    }
+}
+
+impl FaultConfig {
+    /// Rates as probabilities, delays up to a minute, scheduled places from 1.
+    fn validate(&self) -> Result<(), OutOfDomain> {
+        let rates = [
+            ("faults.timeout", self.timeout),
+            ("faults.garble", self.garble),
+            ("faults.split", self.split),
+            ("faults.truncate", self.truncate),
+            ("faults.duplicate", self.duplicate),
+            ("faults.late", self.late),
+            ("faults.garble_in", self.garble_in),
+            ("faults.reset", self.reset),
+            ("faults.limit", self.limit),
+            ("faults.lamp", self.lamp),
+            ("faults.saturation", self.saturation),
+        ];
+        for (key, rate) in rates {
+            Interval::PROBABILITY.check(key, rate)?;
+        }
+        DURATION_MS.check("faults.late_ms", self.late_ms)?;
+        DURATION_MS.check("faults.split_ms", self.split_ms)?;
+        match self.schedule.iter().find(|f| f.at == 0) {
+            // Opportunities are counted from 1: a fault at 0 would never happen.
+            Some(f) => Err(OutOfDomain::new(
+                "faults.schedule",
+                format!("{:?} at 0: places are counted from 1", f.fault),
+            )),
+            None => Ok(()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_are_in_their_domains() {
+        assert_eq!(SimConfig::default().validate(), Ok(()));
+    }
+
+    #[test]
+    fn fault_rates_outside_0_1_and_a_sample_beyond_the_model_bounds_are_refused() {
+        for (rate, ok) in [(1.5, false), (-0.2, false), (f64::NAN, false), (1.0, true), (0.0, true)] {
+            let c = SimConfig {
+                faults: FaultConfig::wire(rate),
+                ..SimConfig::default()
+            };
+            assert_eq!(c.validate().is_ok(), ok, "{rate}");
+        }
+        let mut c = SimConfig::default();
+        c.sample.alpha_x = 0.0;
+        assert_eq!(c.validate().unwrap_err().key, "sample.alpha_x");
+        let mut c = SimConfig::default();
+        c.sample.rho_d[3][1] = 5.0;
+        assert_eq!(c.validate().unwrap_err().key, "sample.rho_d");
+        let mut c = SimConfig::default();
+        c.motion.arm_speed_dps = 0.0;
+        assert_eq!(c.validate().unwrap_err().key, "motion.arm_speed_dps");
     }
 }

@@ -13,6 +13,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use crate::color::Colorimetry;
+use crate::domain::{AGE_S, DURATION_MS, Interval, OCCLUSION_MIN_DEG, OutOfDomain, Validate, check_axis_dynamics};
 use crate::units::{Trapezoid, closest_approach, phase_angle};
 
 /// A set of angles: an explicit list or an inclusive range.
@@ -46,22 +47,62 @@ impl std::fmt::Display for AngleSet {
 }
 
 impl AngleSet {
-    /// The angles, in the order given (ranges ascending or descending).
-    pub fn values(&self, key: &'static str) -> Result<Vec<f64>, PlanError> {
+    /// How many angles there are, from a range's ends and step alone (nothing is
+    /// listed), after checking each number given against `domain`.
+    fn count(&self, key: &str, domain: Interval) -> Result<f64, OutOfDomain> {
         match self {
-            AngleSet::List(v) => Ok(v.clone()),
+            AngleSet::List(v) if v.is_empty() => Err(OutOfDomain::new(key, "no angles given")),
+            AngleSet::List(v) => domain.check_all(key, v).map(|()| v.len() as f64),
             AngleSet::Range { start, stop, step } => {
-                if !step.is_finite() || *step <= 0.0 || step.is_nan() {
-                    return Err(PlanError::Invalid {
-                        key,
-                        reason: format!("step must be a positive number, not {step}"),
-                    });
-                }
-                let n = ((stop - start).abs() / step + 1e-9).floor() as usize;
-                let dir = if stop >= start { 1.0 } else { -1.0 };
-                Ok((0..=n).map(|i| start + dir * step * i as f64).collect())
+                domain.check(&format!("{key}.start"), *start)?;
+                domain.check(&format!("{key}.stop"), *stop)?;
+                Interval::above(0.0, 360.0).check(&format!("{key}.step"), *step)?;
+                Ok(((stop - start).abs() / step + 1e-9).floor() + 1.0)
             }
         }
+    }
+
+    /// The angles, in the order given (ranges ascending or descending); only
+    /// called once [`AngleSet::count`] has bounded how many there are.
+    fn values(&self) -> Vec<f64> {
+        match self {
+            AngleSet::List(v) => v.clone(),
+            AngleSet::Range { start, stop, step } => {
+                let n = ((stop - start).abs() / step + 1e-9).floor() as usize;
+                let dir = if stop >= start { 1.0 } else { -1.0 };
+                (0..=n).map(|i| start + dir * step * i as f64).collect()
+            }
+        }
+    }
+}
+
+/// Refuses two angles of `values` that name the same point: closer than
+/// [`SAME_ANGLE_DEG`], or, with a `period` (360° for orientations), equal modulo it.
+/// Refused rather than merged, so the file says exactly what is measured.
+fn refuse_repeats(key: &str, values: &[f64], period: Option<f64>) -> Result<(), OutOfDomain> {
+    let wrap = |v: f64| period.map_or(v, |p| v.rem_euclid(p));
+    let gap = |a: f64, b: f64| {
+        let d = (wrap(b) - wrap(a)).abs();
+        period.map_or(d, |p| d.min(p - d))
+    };
+    let mut sorted = values.to_vec();
+    sorted.sort_by(|a, b| wrap(*a).total_cmp(&wrap(*b)));
+    let mut neighbours: Vec<(f64, f64)> = sorted.windows(2).map(|w| (w[0], w[1])).collect();
+    if let (Some(_), Some(first), Some(last)) = (period, sorted.first(), sorted.last()) {
+        neighbours.push((*last, *first));
+    }
+    match neighbours
+        .into_iter()
+        .find(|(a, b)| sorted.len() > 1 && gap(*a, *b) < SAME_ANGLE_DEG)
+    {
+        None => Ok(()),
+        Some((a, b)) => Err(OutOfDomain::new(
+            key,
+            match period {
+                Some(p) => format!("{a}° and {b}° are the same orientation (taken modulo {p}°); give each once"),
+                None => format!("{a}° and {b}° are the same angle (within {SAME_ANGLE_DEG}°); give each once"),
+            },
+        )),
     }
 }
 
@@ -269,14 +310,9 @@ pub struct SweepConfig {
 /// A plan that cannot be carried out.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
-    /// A value is out of range or inconsistent.
-    #[error("`{key}`: {reason}")]
-    Invalid {
-        /// The configuration key.
-        key: &'static str,
-        /// What is wrong.
-        reason: String,
-    },
+    /// A value is out of its domain or inconsistent with another.
+    #[error("{0}")]
+    Invalid(#[from] OutOfDomain),
     /// Every point is occluded.
     #[error("nothing to measure: all {0} points of the grid are too close to the source")]
     AllOccluded(usize),
@@ -284,6 +320,18 @@ pub enum PlanError {
 
 /// Angles this close count as equal (floating-point noise in the trigonometry).
 pub const ANGLE_EPS: f64 = 1e-6;
+
+/// Angles of one set closer than this are the same point: the resolution of [`Point::key`].
+pub const SAME_ANGLE_DEG: f64 = 1e-3;
+
+/// Most grid points a plan may hold, occluded ones included. The default plan has
+/// 1 215; 100 000 are some two days of instrument time at its pace. The count is
+/// worked out from the lists' lengths and the ranges' ends and steps before any
+/// angle is listed, so a mistyped step (1e-7) is refused rather than allocated.
+pub const MAX_PLAN_POINTS: f64 = 100_000.0;
+
+/// Sample orientations ψ, degrees: one turn either way (ψ is taken modulo 360°).
+pub const ORIENTATION_DEG: Interval = Interval::closed(-360.0, 360.0);
 
 /// Travel of the incidence arm, degrees.
 pub const INC_TRAVEL: (f64, f64) = (0.0, 85.0);
@@ -362,22 +410,6 @@ pub struct Plan {
     pub total_s: f64,
 }
 
-fn check_range(key: &'static str, values: &[f64], (lo, hi): (f64, f64)) -> Result<(), PlanError> {
-    if values.is_empty() {
-        return Err(PlanError::Invalid {
-            key,
-            reason: "no angles given".into(),
-        });
-    }
-    match values.iter().find(|v| !v.is_finite() || **v < lo || **v > hi) {
-        Some(v) => Err(PlanError::Invalid {
-            key,
-            reason: format!("{v}° is outside the instrument's travel {lo}…{hi}°"),
-        }),
-        None => Ok(()),
-    }
-}
-
 /// Seconds to move from pose `a` to pose `b` under `t` (arms synchronised; rotation alongside).
 pub fn move_time(t: &TimingModel, a: &[f64; 4], b: &[f64; 4]) -> f64 {
     let arm_d = (0..3).map(|i| (b[i] - a[i]).abs()).fold(0.0, f64::max);
@@ -436,50 +468,22 @@ pub const HOME: [f64; 4] = [0.0, 30.0, 0.0, 0.0];
 impl SweepConfig {
     /// Checks the configuration and plans the sweep.
     pub fn plan(&self) -> Result<Plan, PlanError> {
+        self.validate()?;
         let g = &self.geometry;
-        let incs = g.incidence_deg.values("geometry.incidence_deg")?;
-        let views = g.view_deg.values("geometry.view_deg")?;
+        let incs = g.incidence_deg.values();
+        let views = g.view_deg.values();
         let orients: Vec<f64> = g
             .orientation_deg
-            .values("geometry.orientation_deg")?
+            .values()
             .into_iter()
             .map(|o| o.rem_euclid(360.0))
             .collect();
-        check_range("geometry.incidence_deg", &incs, INC_TRAVEL)?;
-        check_range("geometry.view_deg", &views, RCV_TRAVEL)?;
-        check_range("geometry.orientation_deg", &orients, (0.0, 360.0))?;
-        if !(3.0..=10.0).contains(&g.occlusion_min_deg) {
-            return Err(PlanError::Invalid {
-                key: "geometry.occlusion_min_deg",
-                reason: format!("{} is outside the instrument's 3…10°", g.occlusion_min_deg),
-            });
-        }
-        let clear = g.occlusion_min_deg + g.occlusion_margin_deg.max(0.0);
-        if g.detour_tilt_deg < clear + 0.5 || g.detour_tilt_deg > 60.0 {
-            return Err(PlanError::Invalid {
-                key: "geometry.detour_tilt_deg",
-                reason: format!("must clear the source ({clear}°) and stay within 60°"),
-            });
-        }
+        let clear = g.occlusion_min_deg + g.occlusion_margin_deg;
         let e = &self.exposure;
-        if !(3..=30_000).contains(&e.int_ms) || !(1..=100).contains(&e.avg) || e.range > 2 {
-            return Err(PlanError::Invalid {
-                key: "exposure",
-                reason: "int_ms must be 3–30000, avg 1–100 and range 0–2".into(),
-            });
-        }
-        if e.min_int_ms < 3 || e.min_int_ms > e.int_ms {
-            return Err(PlanError::Invalid {
-                key: "exposure.min_int_ms",
-                reason: "must be at least 3 ms and at most int_ms".into(),
-            });
-        }
         let mut incs_sorted = incs.clone();
         incs_sorted.sort_by(f64::total_cmp);
-        incs_sorted.dedup();
         let mut views_sorted = views.clone();
         views_sorted.sort_by(f64::total_cmp);
-        views_sorted.dedup();
         let mut skipped = Vec::new();
         let mut planned = Vec::new();
         let mut naive = Vec::new();
@@ -536,6 +540,87 @@ impl SweepConfig {
             naive_motion_s,
             total_s,
         })
+    }
+}
+
+impl Validate for SweepConfig {
+    /// Every value against its domain: angles within the instrument's travel and
+    /// given once, at most [`MAX_PLAN_POINTS`] grid points, clearances the
+    /// instrument can keep, exposures it can make, positive times and speeds.
+    fn validate(&self) -> Result<(), OutOfDomain> {
+        let g = &self.geometry;
+        let travel = |(lo, hi): (f64, f64)| Interval::closed(lo, hi);
+        let sets = [
+            (
+                "geometry.incidence_deg",
+                &g.incidence_deg,
+                travel(INC_TRAVEL),
+                None,
+                "incidences",
+            ),
+            ("geometry.view_deg", &g.view_deg, travel(RCV_TRAVEL), None, "views"),
+            (
+                "geometry.orientation_deg",
+                &g.orientation_deg,
+                ORIENTATION_DEG,
+                Some(360.0),
+                "orientations",
+            ),
+        ];
+        let mut counts = Vec::new();
+        for (key, set, domain, _, _) in &sets {
+            counts.push(set.count(key, *domain)?);
+        }
+        let points: f64 = counts.iter().product();
+        if points > MAX_PLAN_POINTS {
+            let largest = (0..sets.len()).fold(0, |m, k| if counts[k] > counts[m] { k } else { m });
+            let sizes: Vec<String> = sets.iter().zip(&counts).map(|(s, n)| format!("{n} {}", s.4)).collect();
+            return Err(OutOfDomain::new(
+                sets[largest].0,
+                format!(
+                    "the grid would hold {points} points ({}); a plan holds at most {MAX_PLAN_POINTS}",
+                    sizes.join(" × ")
+                ),
+            ));
+        }
+        for (key, set, _, period, _) in &sets {
+            refuse_repeats(key, &set.values(), *period)?;
+        }
+        OCCLUSION_MIN_DEG.check("geometry.occlusion_min_deg", g.occlusion_min_deg)?;
+        Interval::closed(0.0, 20.0).check("geometry.occlusion_margin_deg", g.occlusion_margin_deg)?;
+        let clear = g.occlusion_min_deg + g.occlusion_margin_deg;
+        Interval::closed(clear + 0.5, 60.0)
+            .check("geometry.detour_tilt_deg", g.detour_tilt_deg)
+            .map_err(|e| OutOfDomain::new(e.key, format!("{}: it must clear the source ({clear}°)", e.reason)))?;
+        let e = &self.exposure;
+        Interval::closed(3.0, 30_000.0).check("exposure.int_ms", f64::from(e.int_ms))?;
+        Interval::closed(1.0, 100.0).check("exposure.avg", f64::from(e.avg))?;
+        Interval::closed(0.0, 2.0).check("exposure.range", f64::from(e.range))?;
+        Interval::closed(3.0, f64::from(e.int_ms)).check("exposure.min_int_ms", f64::from(e.min_int_ms))?;
+        let r = &self.references;
+        AGE_S.check("references.warmup_max_s", r.warmup_max_s)?;
+        AGE_S.check("references.dark_max_age_s", r.dark_max_age_s)?;
+        AGE_S.check("references.white_recheck_s", r.white_recheck_s)?;
+        travel(RCV_TRAVEL).check("references.white_view_deg", r.white_view_deg)?;
+        // A radiance factor: a little above 1 is possible for PTFE, a percentage (99) is not.
+        let beta = Interval::above(0.0, 1.2);
+        beta.check("white.beta_380", self.white.beta_380)?;
+        beta.check("white.beta_780", self.white.beta_780)?;
+        Interval::PROBABILITY.check("white.angular", self.white.angular)?;
+        let t = &self.timing;
+        check_axis_dynamics(
+            "timing",
+            [
+                t.arm_speed_dps,
+                t.arm_accel_dps2,
+                t.rot_speed_dps,
+                t.rot_accel_dps2,
+                t.arm_settle_ms,
+                t.rot_settle_ms,
+            ],
+        )?;
+        DURATION_MS.check("timing.readout_ms", t.readout_ms)?;
+        Ok(())
     }
 }
 
@@ -607,12 +692,77 @@ mod tests {
             stop: 4.0,
             step: 2.0,
         };
-        assert_eq!(r.values("k").unwrap(), [-4.0, -2.0, 0.0, 2.0, 4.0]);
-        let bad = AngleSet::Range {
-            start: 0.0,
-            stop: 4.0,
-            step: 0.0,
+        let travel = Interval::closed(-85.0, 85.0);
+        assert_eq!(r.count("k", travel), Ok(5.0));
+        assert_eq!(r.values(), [-4.0, -2.0, 0.0, 2.0, 4.0]);
+        for step in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let bad = AngleSet::Range {
+                start: 0.0,
+                stop: 4.0,
+                step,
+            };
+            assert_eq!(bad.count("k", travel).unwrap_err().key, "k.step", "{step}");
+        }
+    }
+
+    #[test]
+    fn a_grid_beyond_the_point_limit_is_refused_naming_its_largest_set() {
+        let mut c = SweepConfig::default();
+        c.geometry.view_deg = AngleSet::Range {
+            start: -80.0,
+            stop: 80.0,
+            step: 1e-7,
         };
-        assert!(bad.values("k").is_err());
+        let e = c.plan().unwrap_err().to_string();
+        assert!(e.starts_with("`geometry.view_deg`: the grid would hold"), "{e}");
+        assert!(e.contains("5 incidences × 1600000001 views × 3 orientations"), "{e}");
+        // The limit itself is allowed.
+        c.geometry.view_deg = AngleSet::List((0..20).map(|v| f64::from(v) * 4.0 - 40.0).collect());
+        c.geometry.incidence_deg = AngleSet::List((0..50).map(f64::from).collect());
+        c.geometry.orientation_deg = AngleSet::List((0..100).map(f64::from).collect());
+        assert!(c.validate().is_ok());
+    }
+
+    #[test]
+    fn orientations_equal_modulo_360_and_repeated_angles_are_refused() {
+        let mut c = SweepConfig::default();
+        c.geometry.orientation_deg = AngleSet::List(vec![0.0, 45.0, 360.0]);
+        let e = c.plan().unwrap_err().to_string();
+        assert!(
+            e.contains("`geometry.orientation_deg`") && e.contains("0° and 360°"),
+            "{e}"
+        );
+        // Beyond one turn either way is outside the domain before it can alias.
+        c.geometry.orientation_deg = AngleSet::List(vec![0.0, 720.0]);
+        assert!(c.plan().unwrap_err().to_string().contains("[-360, 360], not 720"));
+        c.geometry.orientation_deg = AngleSet::List(vec![-90.0, 0.0, 270.0]);
+        assert!(c.plan().is_err());
+        c.geometry.orientation_deg = AngleSet::List(vec![0.0, 359.9999]);
+        assert!(c.plan().is_err());
+        c = SweepConfig::default();
+        c.geometry.view_deg = AngleSet::List(vec![10.0, 20.0, 10.0]);
+        let e = c.plan().unwrap_err().to_string();
+        assert!(e.contains("`geometry.view_deg`: 10° and 10°"), "{e}");
+    }
+
+    #[test]
+    fn nan_zero_and_negative_settings_are_refused_naming_their_key() {
+        type Set = fn(&mut SweepConfig);
+        let cases: [(&str, Set); 6] = [
+            ("geometry.detour_tilt_deg", |c| c.geometry.detour_tilt_deg = f64::NAN),
+            ("geometry.occlusion_margin_deg", |c| {
+                c.geometry.occlusion_margin_deg = -1.0
+            }),
+            ("timing.arm_speed_dps", |c| c.timing.arm_speed_dps = 0.0),
+            ("timing.rot_accel_dps2", |c| c.timing.rot_accel_dps2 = f64::NAN),
+            ("references.warmup_max_s", |c| c.references.warmup_max_s = -5.0),
+            ("white.beta_380", |c| c.white.beta_380 = 97.5),
+        ];
+        for (key, set) in cases {
+            let mut c = SweepConfig::default();
+            set(&mut c);
+            let e = c.plan().unwrap_err().to_string();
+            assert!(e.starts_with(&format!("`{key}`: must be a number in")), "{e}");
+        }
     }
 }
