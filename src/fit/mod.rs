@@ -64,7 +64,8 @@ pub struct Dataset {
 }
 
 impl Dataset {
-    /// Builds a dataset from rows, leaving out invalid values and angles beyond `max_theta_deg`.
+    /// Builds a dataset from rows, leaving out invalid values and angles beyond
+    /// `max_theta_deg` by more than [`MAX_THETA_TOLERANCE_DEG`].
     pub fn from_rows(rows: impl IntoIterator<Item = Row>, max_theta_deg: f64) -> Dataset {
         let mut d = Dataset::default();
         let valid = |y: f64| y.is_finite() && y >= 0.0;
@@ -72,7 +73,7 @@ impl Dataset {
             let [ti, pi, to, po] = r.geometry;
             if !valid(r.fr) {
                 d.excluded_invalid += 1;
-            } else if ti > max_theta_deg || to > max_theta_deg {
+            } else if ti > max_theta_deg + MAX_THETA_TOLERANCE_DEG || to > max_theta_deg + MAX_THETA_TOLERANCE_DEG {
                 d.excluded_grazing += 1;
             } else {
                 let xyz = r.xyz.filter(|v| v.iter().all(|y| valid(*y)));
@@ -89,6 +90,11 @@ impl Dataset {
         d
     }
 }
+
+/// How far beyond the `max_theta` of [`Dataset::from_rows`] a sample may lie and be kept: the
+/// read-back angles carry the encoder's error of a few millidegrees, so a point
+/// planned at exactly the limit (80°) must not be dropped for reading 80.004°.
+pub const MAX_THETA_TOLERANCE_DEG: f64 = 0.05;
 
 /// How a model parameter is set in a fit.
 #[derive(Debug, Clone, Copy, PartialEq)]
