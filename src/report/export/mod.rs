@@ -111,6 +111,14 @@ pub fn write(session: &Path, format: &str, model: Option<&str>, group: &str, out
         )));
     }
     let data = SessionData::load(session)?;
+    // An empty table would look like a session whose every fit failed.
+    if matches!(format, "toml" | "json") && data.fits.is_empty() {
+        bail!(UsageError(format!(
+            "{} has no fits to export; run `gonio fit {}` first",
+            session.display(),
+            session.display()
+        )));
+    }
     let dir = out.map_or_else(|| session.join("export"), Path::to_path_buf);
     std::fs::create_dir_all(&dir).map_err(|e| anyhow!("cannot create {}: {e}", dir.display()))?;
     let save = |name: &str, bytes: &[u8]| -> Result<PathBuf> {
