@@ -431,6 +431,10 @@ fn fit_session(dir: &Path, models: &str) -> Result<()> {
 
 /// `gonio demo`: the default plan on the simulator, then a short summary.
 pub fn run_demo(args: DemoArgs) -> Result<()> {
+    // The models before the sweep, so a mistyped name costs nothing.
+    if args.models != "none" {
+        super::fit::chosen(&args.models)?;
+    }
     let cfg = SweepConfig::default();
     let sim = sim_config(args.sim_config.as_deref(), args.seed)?;
     let dir = args.out.clone().unwrap_or_else(|| default_dir(&cfg.output.dir, "demo"));
