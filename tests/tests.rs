@@ -11,3 +11,4 @@ mod report;
 mod sweep;
 mod sweep_cli;
 mod transcripts;
+mod validation;

@@ -7,6 +7,7 @@ use clap::Args;
 
 use super::UsageError;
 use crate::brdf::models::{self, Model};
+use crate::domain::Interval;
 
 /// Options of `gonio eval`.
 #[derive(Debug, Args)]
@@ -14,7 +15,7 @@ pub struct EvalArgs {
     /// Model name (`gonio eval --model list` lists them).
     #[arg(long)]
     pub model: String,
-    /// Every parameter, as `name=value,name=value,...`.
+    /// Every parameter once, as `name=value,name=value,...`, each within the model's bounds.
     #[arg(long, default_value = "")]
     pub params: String,
     /// CSV with columns theta_i_deg, phi_i_deg, theta_o_deg, phi_o_deg (others are kept).
@@ -40,7 +41,19 @@ fn parameters(m: &dyn Model, text: &str) -> Result<Vec<f64>> {
             .trim()
             .parse()
             .map_err(|_| UsageError(format!("--params: {k} = {v:?} is not a number")))?;
-        values[i] = Some(x);
+        // The model's bounds: outside them a formula gives NaN (α = 0) or nonsense (ρd = −1).
+        let p = &m.params()[i];
+        if !Interval::closed(p.lo, p.hi).contains(x) {
+            bail!(UsageError(format!(
+                "--params: {k} = {x} is outside {}'s bounds [{}, {}]",
+                m.name(),
+                p.lo,
+                p.hi
+            )));
+        }
+        if values[i].replace(x).is_some() {
+            bail!(UsageError(format!("--params: {k} is given twice")));
+        }
     }
     let missing: Vec<&str> = names
         .iter()
@@ -80,29 +93,12 @@ pub fn run(args: EvalArgs) -> Result<()> {
         ));
     };
     let text = std::fs::read_to_string(&path).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
-    let Some((_, header)) = lines.next() else {
-        bail!(UsageError(format!("{}: empty file", path.display())));
-    };
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-    let idx = ["theta_i_deg", "phi_i_deg", "theta_o_deg", "phi_o_deg"].map(|c| cols.iter().position(|h| *h == c));
-    let [Some(a), Some(b), Some(c), Some(d)] = idx else {
-        bail!(UsageError(format!(
-            "{}:1: the header needs theta_i_deg, phi_i_deg, theta_o_deg and phi_o_deg",
-            path.display()
-        )));
-    };
-    println!("{header},f_r");
-    for (n, line) in lines {
+    let csv = super::table::Csv::parse(&path, &text)?;
+    let [a, b, c, d] = csv.geometry()?;
+    println!("{},f_r", csv.header);
+    for &(n, line) in &csv.rows {
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let num = |i: usize| -> Result<f64> {
-            f.get(i)
-                .and_then(|v| v.parse().ok())
-                .ok_or_else(|| UsageError(format!("{}:{}: {} is not a number", path.display(), n + 1, cols[i])).into())
-        };
+        let num = |i: usize| csv.number(n, &f, i);
         let g = [num(a)?, num(b)?, num(c)?, num(d)?];
         println!("{line},{}", models::eval_deg(m, &p, g));
     }

@@ -10,6 +10,7 @@ use serde::Serialize;
 use super::UsageError;
 use crate::brdf::models::{self, AlbedoGrid, Model};
 use crate::color::{Colorimetry, Lab, Weights, Xyz, delta_e00, lab};
+use crate::domain::{AGE_S, Interval};
 use crate::fit::{Channel, Crossover, Dataset, Fit, FitConfig, Row, Sample, Selection, Spec, Tie, fit, isotropic_ties};
 
 /// Which fits to make.
@@ -38,36 +39,53 @@ pub struct FitArgs {
     /// Seed of the fitter.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Independent GA + polish runs per fit [default: 4].
-    #[arg(long)]
+    /// Independent GA + polish runs per fit, 1–1000 [default: 4].
+    #[arg(long, value_parser = whole(1, 1000))]
     pub restarts: Option<usize>,
-    /// Leave out samples with θi or θo above this, degrees.
-    #[arg(long, default_value_t = 80.0)]
+    /// Leave out samples with θi or θo above this, degrees, in (0, 90]; read-back
+    /// angles up to 0.05° beyond it are kept (encoder error).
+    #[arg(long, default_value_t = 80.0, value_parser = number(Interval::above(0.0, 90.0)))]
     pub max_theta: f64,
     /// Where to write the results (default: `fit/` in the session, or beside the CSV).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Parent selection: roulette, sus, rank[:s], tournament[:k].
-    #[arg(long, default_value = "tournament:3")]
-    pub selection: String,
+    /// Parent selection: roulette, sus, rank[:s] (s in [1, 2]), tournament[:k] (k 1–100).
+    #[arg(long, default_value = "tournament:3", value_parser = selection)]
+    pub selection: Selection,
     /// Crossover: single-point, two-point, uniform, blend, extrapolate, heuristic.
-    #[arg(long, default_value = "uniform")]
-    pub crossover: String,
-    /// GA population size [default: the fitter's, see docs/ga-defaults.md].
-    #[arg(long)]
+    #[arg(long, default_value = "uniform", value_parser = crossover)]
+    pub crossover: Crossover,
+    /// GA population size, 4–100000 [default: the fitter's, see docs/ga-defaults.md].
+    #[arg(long, value_parser = whole(4, 100_000))]
     pub population: Option<usize>,
-    /// GA generation limit [default: the fitter's].
-    #[arg(long)]
+    /// GA generation limit, 1–1000000 [default: the fitter's].
+    #[arg(long, value_parser = whole(1, 1_000_000))]
     pub generations: Option<usize>,
-    /// Stop each GA after this many seconds (the fit is then not reproducible from its seed).
-    #[arg(long, value_name = "SECONDS")]
+    /// Stop each GA after this many seconds, in (0, 86400] (the fit is then not reproducible from its seed).
+    #[arg(long, value_name = "SECONDS", value_parser = number(AGE_S))]
     pub time_limit: Option<f64>,
     /// Channels: Y, or XYZ (one lobe shape, an albedo per channel).
     #[arg(long, default_value = "Y", value_parser = channel)]
     pub channel: Channel,
-    /// Bootstrap resamples for the parameters' uncertainty (0: the spread of the restarts only).
-    #[arg(long, default_value_t = 0)]
+    /// Bootstrap resamples for the parameters' uncertainty, 0–10000 (0: the spread of the restarts only).
+    #[arg(long, default_value_t = 0, value_parser = whole(0, 10_000))]
     pub bootstrap: usize,
+}
+
+/// A value parser for a whole number in `lo..=hi`: clap's error then names the option.
+fn whole(lo: usize, hi: usize) -> impl Fn(&str) -> Result<usize, String> + Clone + Send + Sync + 'static {
+    move |text| match text.parse::<usize>() {
+        Ok(n) if (lo..=hi).contains(&n) => Ok(n),
+        _ => Err(format!("must be a whole number from {lo} to {hi}")),
+    }
+}
+
+/// A value parser for a number in `domain` (never NaN or infinite).
+fn number(domain: Interval) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+    move |text| match text.parse::<f64>() {
+        Ok(x) if domain.contains(x) => Ok(x),
+        _ => Err(format!("must be a number in {domain}")),
+    }
 }
 
 /// Reads a channel choice, `Y` or `XYZ`.
@@ -79,31 +97,49 @@ pub fn channel(text: &str) -> Result<Channel, String> {
     }
 }
 
-/// Reads an operator name (`tournament:3`, `rank:1.7`, ...); the error lists the valid names.
-pub fn selection(text: &str) -> Result<Selection> {
+/// Reads an operator name (`tournament:3`, `rank:1.7`, ...); the error lists the
+/// valid names, or the domain of the argument: a rank pressure in [1, 2], a
+/// tournament of 1 to 100 (refused outside them, not clamped).
+pub fn selection(text: &str) -> Result<Selection, String> {
     let (name, arg) = text.split_once(':').map_or((text, None), |(n, a)| (n, Some(a)));
-    let bad = || {
-        UsageError(format!(
-            "unknown selection {text:?}; the selections are: {}",
-            crate::fit::ga::SELECTIONS.join(", ")
-        ))
+    let arg_in = |default: &str, lo: f64, hi: f64, what: &str| {
+        let a = arg.unwrap_or(default);
+        a.parse::<f64>()
+            .ok()
+            .filter(|x| Interval::closed(lo, hi).contains(*x))
+            .ok_or_else(|| format!("{name}:{a}: {what}"))
     };
-    let num = |d: f64| arg.map_or(Ok(d), |a| a.parse::<f64>().map_err(|_| bad()));
     Ok(match name {
         "roulette" => Selection::Roulette,
         "sus" => Selection::Sus,
         "rank" => Selection::Rank {
-            s: num(1.7)?.clamp(1.0, 2.0),
+            s: arg_in("1.7", 1.0, 2.0, "the pressure must be a number in [1, 2]")?,
         },
-        "tournament" => Selection::Tournament {
-            k: num(3.0)?.max(1.0) as usize,
-        },
-        _ => return Err(bad().into()),
+        "tournament" => {
+            let k = arg_in(
+                "3",
+                1.0,
+                100.0,
+                "the tournament size must be a whole number from 1 to 100",
+            )?;
+            if k.fract() != 0.0 {
+                return Err(format!(
+                    "{name}:{k}: the tournament size must be a whole number from 1 to 100"
+                ));
+            }
+            Selection::Tournament { k: k as usize }
+        }
+        _ => {
+            return Err(format!(
+                "unknown selection {text:?}; the selections are: {}",
+                crate::fit::ga::SELECTIONS.join(", ")
+            ));
+        }
     })
 }
 
 /// Reads a crossover name; the error lists the valid names.
-pub fn crossover(text: &str) -> Result<Crossover> {
+pub fn crossover(text: &str) -> Result<Crossover, String> {
     Ok(match text {
         "single-point" => Crossover::SinglePoint,
         "two-point" => Crossover::TwoPoint,
@@ -112,11 +148,10 @@ pub fn crossover(text: &str) -> Result<Crossover> {
         "extrapolate" => Crossover::Extrapolate,
         "heuristic" => Crossover::Heuristic,
         _ => {
-            return Err(UsageError(format!(
+            return Err(format!(
                 "unknown crossover {text:?}; the crossovers are: {}",
                 crate::fit::ga::CROSSOVERS.join(", ")
-            ))
-            .into());
+            ));
         }
     })
 }
@@ -129,56 +164,29 @@ pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
     parse_rows(path, &text)
 }
 
-/// [`read_rows`] on text already read from `path`.
+/// [`read_rows`] on text already read from `path`; every cell used is checked
+/// against its column's domain ([`super::table`]).
 fn parse_rows(path: &Path, text: &str) -> Result<Vec<Row>> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.starts_with('#') && !l.trim().is_empty());
-    let Some((hl, header)) = lines.next() else {
-        bail!(UsageError(format!("{}: no header row", path.display())));
-    };
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-    let col = |n: &str| cols.iter().position(|c| *c == n);
-    let geo = ["theta_i_deg", "phi_i_deg", "theta_o_deg", "phi_o_deg"].map(col);
-    let [Some(a), Some(b), Some(c), Some(d)] = geo else {
-        bail!(UsageError(format!(
-            "{}:{}: the header needs theta_i_deg, phi_i_deg, theta_o_deg and phi_o_deg",
-            path.display(),
-            hl + 1
-        )));
-    };
-    let (value, from_y) = match (col("brdf_Y_sr"), col("Y")) {
+    let csv = super::table::Csv::parse(path, text)?;
+    let [a, b, c, d] = csv.geometry()?;
+    let (value, from_y) = match (csv.col("brdf_Y_sr"), csv.col("Y")) {
         (Some(i), _) => (i, false),
         (None, Some(i)) => (i, true),
         _ => bail!(UsageError(format!(
             "{}:{}: the header needs brdf_Y_sr or Y",
             path.display(),
-            hl + 1
+            csv.header_line
         ))),
     };
-    let orient = col("orientation_deg");
-    let tristimulus = match (col("X"), col("Y"), col("Z")) {
+    let orient = csv.col("orientation_deg");
+    let tristimulus = match (csv.col("X"), csv.col("Y"), csv.col("Z")) {
         (Some(x), Some(y), Some(z)) => Some([x, y, z]),
         _ => None,
     };
     let mut rows = Vec::new();
-    for (n, line) in lines {
+    for &(n, line) in &csv.rows {
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let num = |i: usize| -> Result<f64> {
-            match f.get(i).map(|v| v.parse::<f64>()) {
-                Some(Ok(x)) => Ok(x),
-                Some(Err(_)) if f[i].eq_ignore_ascii_case("nan") => Ok(f64::NAN),
-                _ => Err(UsageError(format!(
-                    "{}:{}: {} is {:?}, not a number",
-                    path.display(),
-                    n + 1,
-                    cols[i],
-                    f.get(i).copied().unwrap_or("")
-                ))
-                .into()),
-            }
-        };
+        let num = |i: usize| csv.number(n, &f, i);
         let y = num(value)?;
         let to_fr = |y: f64| y / 100.0 / std::f64::consts::PI;
         let fr = if from_y { to_fr(y) } else { y };
@@ -602,14 +610,18 @@ pub fn run(args: FitArgs) -> Result<()> {
     } else {
         (args.input.clone(), args.input.with_extension("fit"))
     };
+    // The output directory and the models before any work, so a mistyped one costs nothing.
+    let out = args.out.clone().unwrap_or(default_out);
+    std::fs::create_dir_all(&out).map_err(|e| UsageError(format!("--out {}: {e}", out.display())))?;
+    chosen(&args.models)?;
     let data = read_dataset(&csv, args.max_theta)?;
     let d = FitConfig::default();
     let cfg = FitConfig {
         restarts: args.restarts.unwrap_or(d.restarts),
         bootstrap: args.bootstrap,
         ga: crate::fit::GaConfig {
-            selection: selection(&args.selection)?,
-            crossover: crossover(&args.crossover)?,
+            selection: args.selection,
+            crossover: args.crossover,
             population: args.population.unwrap_or(d.ga.population),
             generations: args.generations.unwrap_or(d.ga.generations),
             time_limit_s: args.time_limit,
@@ -620,7 +632,6 @@ pub fn run(args: FitArgs) -> Result<()> {
     };
     let fits = fit_all_with(&data, &args.models, args.mode, args.seed, &cfg)?;
     // The files first: a reader that stops early (`| head`) must not cost the results.
-    let out = args.out.unwrap_or(default_out);
     write_results(&out, &data, &fits, args.seed)?;
     println!(
         "fitted {} samples ({} left out as invalid, {} beyond {}°), seed {}",

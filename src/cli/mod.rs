@@ -17,6 +17,7 @@ pub mod log;
 mod replay;
 mod reprocess;
 mod sweep;
+mod table;
 
 use crate::config::{self, ConfigError};
 use crate::driver::{Driver, DriverError};
