@@ -1,6 +1,7 @@
 //! `gonio fit`: fit the models to a session or a CSV file, rank them, and write `fit/`.
 
 use std::fmt::Write as _;
+use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail};
@@ -11,6 +12,7 @@ use super::UsageError;
 use crate::brdf::models::{self, AlbedoGrid, Model};
 use crate::color::{Colorimetry, Lab, Weights, Xyz, delta_e00, lab};
 use crate::domain::{AGE_S, Interval};
+use crate::fit::ga;
 use crate::fit::{Channel, Crossover, Dataset, Fit, FitConfig, Row, Sample, Selection, Spec, Tie, fit, isotropic_ties};
 
 /// Which fits to make.
@@ -40,7 +42,7 @@ pub struct FitArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Independent GA + polish runs per fit, 1–1000 [default: 4].
-    #[arg(long, value_parser = whole(1, 1000))]
+    #[arg(long, value_parser = whole(crate::fit::RESTARTS))]
     pub restarts: Option<usize>,
     /// Leave out samples with θi or θo above this, degrees, in (0, 90]; read-back
     /// angles up to 0.05° beyond it are kept (encoder error).
@@ -56,10 +58,10 @@ pub struct FitArgs {
     #[arg(long, default_value = "uniform", value_parser = crossover)]
     pub crossover: Crossover,
     /// GA population size, 4–100000 [default: the fitter's, see docs/ga-defaults.md].
-    #[arg(long, value_parser = whole(4, 100_000))]
+    #[arg(long, value_parser = whole(ga::POPULATION))]
     pub population: Option<usize>,
     /// GA generation limit, 1–1000000 [default: the fitter's].
-    #[arg(long, value_parser = whole(1, 1_000_000))]
+    #[arg(long, value_parser = whole(ga::GENERATIONS))]
     pub generations: Option<usize>,
     /// Stop each GA after this many seconds, in (0, 86400] (the fit is then not reproducible from its seed).
     #[arg(long, value_name = "SECONDS", value_parser = number(AGE_S))]
@@ -68,15 +70,19 @@ pub struct FitArgs {
     #[arg(long, default_value = "Y", value_parser = channel)]
     pub channel: Channel,
     /// Bootstrap resamples for the parameters' uncertainty, 0–10000 (0: the spread of the restarts only).
-    #[arg(long, default_value_t = 0, value_parser = whole(0, 10_000))]
+    #[arg(long, default_value_t = 0, value_parser = whole(crate::fit::BOOTSTRAP))]
     pub bootstrap: usize,
 }
 
-/// A value parser for a whole number in `lo..=hi`: clap's error then names the option.
-fn whole(lo: usize, hi: usize) -> impl Fn(&str) -> Result<usize, String> + Clone + Send + Sync + 'static {
+/// A value parser for a whole number in `range`: clap's error then names the option.
+fn whole(range: RangeInclusive<usize>) -> impl Fn(&str) -> Result<usize, String> + Clone + Send + Sync + 'static {
     move |text| match text.parse::<usize>() {
-        Ok(n) if (lo..=hi).contains(&n) => Ok(n),
-        _ => Err(format!("must be a whole number from {lo} to {hi}")),
+        Ok(n) if range.contains(&n) => Ok(n),
+        _ => Err(format!(
+            "must be a whole number from {} to {}",
+            range.start(),
+            range.end()
+        )),
     }
 }
 
@@ -102,32 +108,28 @@ pub fn channel(text: &str) -> Result<Channel, String> {
 /// tournament of 1 to 100 (refused outside them, not clamped).
 pub fn selection(text: &str) -> Result<Selection, String> {
     let (name, arg) = text.split_once(':').map_or((text, None), |(n, a)| (n, Some(a)));
-    let arg_in = |default: &str, lo: f64, hi: f64, what: &str| {
-        let a = arg.unwrap_or(default);
-        a.parse::<f64>()
-            .ok()
-            .filter(|x| Interval::closed(lo, hi).contains(*x))
-            .ok_or_else(|| format!("{name}:{a}: {what}"))
-    };
     Ok(match name {
         "roulette" => Selection::Roulette,
         "sus" => Selection::Sus,
-        "rank" => Selection::Rank {
-            s: arg_in("1.7", 1.0, 2.0, "the pressure must be a number in [1, 2]")?,
-        },
-        "tournament" => {
-            let k = arg_in(
-                "3",
-                1.0,
-                100.0,
-                "the tournament size must be a whole number from 1 to 100",
-            )?;
-            if k.fract() != 0.0 {
-                return Err(format!(
-                    "{name}:{k}: the tournament size must be a whole number from 1 to 100"
-                ));
+        "rank" => {
+            let a = arg.unwrap_or("1.7");
+            let d = ga::RANK_PRESSURE;
+            let s = a.parse::<f64>().ok().filter(|s| d.contains(*s));
+            Selection::Rank {
+                s: s.ok_or_else(|| format!("{text}: the pressure must be a number in {d}"))?,
             }
-            Selection::Tournament { k: k as usize }
+        }
+        "tournament" => {
+            let a = arg.unwrap_or("3");
+            let r = ga::TOURNAMENT;
+            let k = a.parse::<usize>().ok().filter(|k| r.contains(k)).ok_or_else(|| {
+                format!(
+                    "{text}: the tournament size must be a whole number from {} to {}",
+                    r.start(),
+                    r.end()
+                )
+            })?;
+            Selection::Tournament { k }
         }
         _ => {
             return Err(format!(

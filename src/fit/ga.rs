@@ -4,10 +4,14 @@
 //! caller passes in; only the costs are computed in parallel. The same seed
 //! therefore gives the same result at any thread count.
 
+use std::ops::RangeInclusive;
+
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+use crate::domain::Interval;
 
 /// How parents are chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -58,6 +62,16 @@ pub const CROSSOVERS: &[&str] = &[
     "extrapolate",
     "heuristic",
 ];
+
+/// Population sizes the GA takes (the command line refuses others): below 4
+/// there is no room for the elite and a pair of parents.
+pub const POPULATION: RangeInclusive<usize> = 4..=100_000;
+/// Generation limits.
+pub const GENERATIONS: RangeInclusive<usize> = 1..=1_000_000;
+/// Tournament sizes.
+pub const TOURNAMENT: RangeInclusive<usize> = 1..=100;
+/// Selection pressures of linear ranking.
+pub const RANK_PRESSURE: Interval = Interval::closed(1.0, 2.0);
 
 /// GA settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -258,6 +258,11 @@ pub fn metrics(m: &dyn Model, p: &[f64], data: &[Sample]) -> Metrics {
     }
 }
 
+/// Restarts a fit takes (the command line refuses others).
+pub const RESTARTS: std::ops::RangeInclusive<usize> = 1..=1000;
+/// Bootstrap resamples a fit takes.
+pub const BOOTSTRAP: std::ops::RangeInclusive<usize> = 0..=10_000;
+
 /// Settings of a fit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
