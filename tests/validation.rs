@@ -217,6 +217,9 @@ fn eval_refuses_parameters_outside_the_model_bounds_and_repeated_keys() {
 fn ga_options_outside_their_domain_are_refused_naming_the_flag() {
     let session = golden();
     let session = session.to_str().unwrap();
+    // Never into the golden session, should an option be taken.
+    let tmp = tempfile::tempdir().unwrap();
+    let out_dir = tmp.path().to_str().unwrap();
     for (flag, value) in [
         ("--population", "0"),
         ("--generations", "0"),
@@ -230,7 +233,7 @@ fn ga_options_outside_their_domain_are_refused_naming_the_flag() {
         ("--max-theta", "1e300"),
     ] {
         // `--flag=value`, so that clap takes a value starting with `-` as the value.
-        let out = run(&["fit", session, &format!("{flag}={value}")]);
+        let out = run(&["fit", session, "--out", out_dir, &format!("{flag}={value}")]);
         refused(&out, &[flag, value]);
     }
 }

@@ -210,8 +210,9 @@ fn parse_rows(path: &Path, text: &str) -> Result<Vec<Row>> {
 /// colorimetry its header names (`# colorimetry: D65/10°, …`), if it names one.
 pub fn read_dataset(path: &Path, max_theta: f64) -> Result<Dataset> {
     let text = std::fs::read_to_string(path).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
-    let mut data = Dataset::from_rows(parse_rows(path, &text)?, max_theta);
-    if let Some(c) = crate::session::measurements::colorimetry(&crate::session::measurements::header_meta(&text)) {
+    let text = super::table::without_bom(&text);
+    let mut data = Dataset::from_rows(parse_rows(path, text)?, max_theta);
+    if let Some(c) = crate::session::measurements::colorimetry(&crate::session::measurements::header_meta(text)) {
         let w = Weights::new(c).white;
         data.white = Some([w.x, w.y, w.z]);
     }
@@ -646,4 +647,21 @@ pub fn run(args: FitArgs) -> Result<()> {
     print!("{}", ranking_table(&fits));
     println!("results in {}", out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_byte_order_mark_hides_neither_the_header_lines_nor_the_columns() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bom.csv");
+        let text = "\u{feff}# colorimetry: A/2°, CIE 15\ntheta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,brdf_Y_sr\n30,0,10,180,0.2\n";
+        std::fs::write(&path, text).unwrap();
+        let data = read_dataset(&path, 80.0).unwrap();
+        assert_eq!(data.samples.len(), 1);
+        let a = Weights::new("A/2°".parse().unwrap()).white;
+        assert_eq!(data.white, Some([a.x, a.y, a.z]));
+    }
 }

@@ -27,6 +27,11 @@ fn domain(column: &str) -> Option<(Interval, bool)> {
     })
 }
 
+/// `text` without the UTF-8 byte-order mark spreadsheets put at its start.
+pub fn without_bom(text: &str) -> &str {
+    text.strip_prefix('\u{feff}').unwrap_or(text)
+}
+
 /// A CSV file's text split into its header and rows.
 pub struct Csv<'a> {
     path: &'a Path,
@@ -44,7 +49,7 @@ impl<'a> Csv<'a> {
     /// Splits `text` (read from `path`); a leading UTF-8 byte-order mark, as
     /// spreadsheets write, is not part of the first column's name.
     pub fn parse(path: &'a Path, text: &'a str) -> Result<Csv<'a>> {
-        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let text = without_bom(text);
         let mut lines = text
             .lines()
             .enumerate()
