@@ -414,7 +414,19 @@ mod fuzz {
         #[test]
         fn every_simulator_value_is_refused_naming_its_line(leaf in 0usize..1000, x in value()) {
             check_config::<SimConfig, _>("sim.toml", leaf, x, |cfg| {
-                // The simulator is built from what was accepted without a panic.
+                // What was accepted gives finite physics: lamp, detector and both surfaces.
+                use gonio::protocol::command::HolderSlot;
+                let o = gonio::sim::optics::Optics::new(&cfg.lamp, &cfg.detector, &cfg.sample);
+                for t in [0.0, 600.0, 7200.0] {
+                    prop_assert!(o.lamp_level(t).is_finite() && o.temperature(t).is_finite());
+                }
+                for pose in [[0.0, 30.0, 0.0, 0.0], [60.0, -80.0, 0.0, 45.0], [45.0, 45.0, 0.0, 90.0]] {
+                    for i in [0, 20, 40] {
+                        for h in [HolderSlot::Sample, HolderSlot::White] {
+                            prop_assert!(o.beta(h, i, pose).is_finite(), "{:?} at {:?}", h, pose);
+                        }
+                    }
+                }
                 let _ = gonio::sim::Simulator::new(cfg);
                 Ok(())
             })?;

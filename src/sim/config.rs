@@ -368,7 +368,8 @@ impl Validate for SimConfig {
         Interval::closed(0.0, 86_400.0).check("lamp.warmup_s", l.warmup_s)?;
         AGE_S.check("lamp.warmup_tau_s", l.warmup_tau_s)?;
         Interval::PROBABILITY.check("lamp.warmup_depth", l.warmup_depth)?;
-        Interval::closed(-1.0, 1.0).check("lamp.drift_per_hour", l.drift_per_hour)?;
+        // ±10 %/h: beyond that the lamp would go dark, or double, within a long sweep.
+        Interval::closed(-0.1, 0.1).check("lamp.drift_per_hour", l.drift_per_hour)?;
         Interval::PROBABILITY.check("lamp.flicker", l.flicker)?;
         Interval::closed(1000.0, 10_000.0).check("lamp.color_temp_k", l.color_temp_k)?;
         let d = &self.detector;
