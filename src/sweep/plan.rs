@@ -583,8 +583,11 @@ impl Validate for SweepConfig {
                 ),
             ));
         }
-        for (key, set, _, period, _) in &sets {
-            refuse_repeats(key, &set.values(), *period)?;
+        for (key, set, domain, period, _) in &sets {
+            let values = set.values();
+            // A range's ends are in the domain; its last step may still overshoot by rounding.
+            domain.check_all(key, &values)?;
+            refuse_repeats(key, &values, *period)?;
         }
         OCCLUSION_MIN_DEG.check("geometry.occlusion_min_deg", g.occlusion_min_deg)?;
         Interval::closed(0.0, 20.0).check("geometry.occlusion_margin_deg", g.occlusion_margin_deg)?;
