@@ -48,7 +48,8 @@ pub struct FitArgs {
     /// angles up to 0.05° beyond it are kept (encoder error).
     #[arg(long, default_value_t = 80.0, value_parser = number(Interval::above(0.0, 90.0)))]
     pub max_theta: f64,
-    /// Where to write the results (default: `fit/` in the session, or beside the CSV).
+    /// Where to write the results (default: `fit/` in the session, or beside the CSV); created
+    /// before the input is read, so a path that cannot be a directory is refused at once.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Parent selection: roulette, sus, rank[:s] (s in [1, 2]), tournament[:k] (k 1–100).
