@@ -13,3 +13,4 @@ mod sessions;
 mod sweep;
 mod sweep_cli;
 mod transcripts;
+mod validation;
