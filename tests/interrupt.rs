@@ -61,7 +61,7 @@ fn sigint(child: &Child) {
 }
 
 const FAST_AXES: &str =
-    "[motion]\narm_speed_dps = 5000.0\narm_accel_dps2 = 100000.0\nrot_speed_dps = 5000.0\nrot_accel_dps2 = 100000.0\n";
+    "[motion]\narm_speed_dps = 1000.0\narm_accel_dps2 = 10000.0\nrot_speed_dps = 1000.0\nrot_accel_dps2 = 10000.0\n";
 
 #[test]
 fn ctrl_c_during_the_lamp_warm_up_stops_at_once_and_the_session_replays() {

@@ -55,7 +55,7 @@ fn a_second_process_on_a_session_in_use_is_refused_at_once_and_the_session_stays
     // A real-time simulator whose lamp takes 30 s to warm: the first sweep holds the session meanwhile.
     std::fs::write(
         &cfg,
-        "[motion]\narm_speed_dps = 5000.0\narm_accel_dps2 = 100000.0\nrot_speed_dps = 5000.0\nrot_accel_dps2 = 100000.0\n[lamp]\nwarmup_s = 30.0\n",
+        "[motion]\narm_speed_dps = 1000.0\narm_accel_dps2 = 10000.0\nrot_speed_dps = 1000.0\nrot_accel_dps2 = 10000.0\n[lamp]\nwarmup_s = 30.0\n",
     )
     .unwrap();
     let (mut sim, addr) = crate::common::sim_on_tcp(&["--realtime".as_ref(), "--config".as_ref(), cfg.as_os_str()]);
