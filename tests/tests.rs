@@ -3,6 +3,7 @@
 mod cli;
 mod common;
 mod driver_sim;
+mod exit_codes;
 mod fit;
 mod interrupt;
 mod proptests;

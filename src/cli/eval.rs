@@ -81,7 +81,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
                 .iter()
                 .map(|p| format!("{} [{}, {}]{}", p.name, p.lo, p.hi, if p.log { " log" } else { "" }))
                 .collect();
-            println!("{:<14} {}", m.name(), ps.join(", "));
+            outln!("{:<14} {}", m.name(), ps.join(", "));
         }
         return Ok(());
     }
@@ -95,12 +95,12 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let text = std::fs::read_to_string(&path).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
     let csv = super::table::Csv::parse(&path, &text)?;
     let [a, b, c, d] = csv.geometry()?;
-    println!("{},f_r", csv.header);
+    outln!("{},f_r", csv.header);
     for &(n, line) in &csv.rows {
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
         let num = |i: usize| csv.number(n, &f, i);
         let g = [num(a)?, num(b)?, num(c)?, num(d)?];
-        println!("{line},{}", models::eval_deg(m, &p, g));
+        outln!("{line},{}", models::eval_deg(m, &p, g));
     }
     Ok(())
 }

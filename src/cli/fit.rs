@@ -598,7 +598,7 @@ pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64) -> 
     }
     let write = |name: &str, text: &str| -> Result<()> {
         let p = dir.join(name);
-        std::fs::write(&p, text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))
+        Ok(std::fs::write(&p, text).map_err(crate::session::io_err(&p))?)
     };
     write("summary.toml", &toml::to_string(&summary)?)?;
     write("ranking.csv", &ranking)?;
@@ -637,7 +637,7 @@ pub fn run(args: FitArgs) -> Result<()> {
     let fits = fit_all_with(&data, &args.models, args.mode, args.seed, &cfg)?;
     // The files first: a reader that stops early (`| head`) must not cost the results.
     write_results(&out, &data, &fits, args.seed)?;
-    println!(
+    outln!(
         "fitted {} samples ({} left out as invalid, {} beyond {}°), seed {}",
         data.samples.len(),
         data.excluded_invalid,
@@ -645,8 +645,8 @@ pub fn run(args: FitArgs) -> Result<()> {
         args.max_theta,
         args.seed
     );
-    print!("{}", ranking_table(&fits));
-    println!("results in {}", out.display());
+    out!("{}", ranking_table(&fits));
+    outln!("results in {}", out.display());
     Ok(())
 }
 

@@ -10,6 +10,23 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
+/// `println!` that returns the error (a full disk, say) instead of panicking:
+/// an unwritable standard output ends the command with exit 3.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout(), $($arg)*).map_err($crate::cli::StdoutError)?
+    }};
+}
+
+/// `print!` that returns the error instead of panicking (see `outln!`).
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        write!(std::io::stdout(), $($arg)*).map_err($crate::cli::StdoutError)?
+    }};
+}
+
 mod eval;
 pub mod fit;
 mod interrupt;
@@ -21,11 +38,11 @@ mod sweep;
 mod table;
 
 use crate::config::{self, ConfigError};
-use crate::driver::{Driver, DriverError};
+use crate::driver::Driver;
 use crate::protocol::command::{GONIO, SPECTRO};
 use crate::sim::{SimConfig, Simulator};
 use crate::sweep::plan::SweepConfig;
-use crate::transport::{BoxedTransport, TransportError, serial, tcp};
+use crate::transport::{BoxedTransport, serial, tcp};
 
 /// gonio: drive a goniospectrophotometer (or its simulator), sweep, replay and fit.
 #[derive(Debug, Parser)]
@@ -136,14 +153,29 @@ pub struct LinkArgs {
     #[arg(long, default_value_t = serial::DEFAULT_BAUD, requires = "port")]
     pub baud: u32,
     /// A serial-to-network bridge (or `gonio sim --tcp`), host:port.
-    #[arg(long, conflicts_with = "sim")]
+    #[arg(long, conflicts_with = "sim", value_parser = host_port)]
     pub tcp: Option<String>,
     /// The built-in simulator (the default when nothing else is named).
     #[arg(long)]
     pub sim: bool,
 }
 
-/// The exit code for an error.
+/// A `--tcp` address: `host:port` (`[v6]:port` for IPv6), with a port from 1 to 65535.
+fn host_port(text: &str) -> Result<String, String> {
+    let (host, port) = text
+        .rsplit_once(':')
+        .ok_or_else(|| format!("{text:?} is not host:port (e.g. 127.0.0.1:5025)"))?;
+    match port.parse::<u16>() {
+        Ok(p) if p > 0 && !host.is_empty() => Ok(text.to_string()),
+        _ => Err(format!("{text:?} is not host:port with a port from 1 to 65535")),
+    }
+}
+
+/// The exit code for an error: 1 a sweep stopped on request (it resumes) or a
+/// replay that departed from its recording; 2 a usage, configuration or input
+/// error (nothing was done, or a file needs repair); 3 a device, transport or
+/// disk error, or any other failure while running (finished rows are on disk).
+/// The README's table lists the causes; a test holds the two together.
 pub fn exit_code(e: &anyhow::Error) -> u8 {
     if e.downcast_ref::<replay::Diverged>().is_some() {
         return 1;
@@ -151,21 +183,16 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
     if let Some(i) = e.downcast_ref::<sweep::Interrupted>() {
         return if i.device { 3 } else { 1 };
     }
-    if e.downcast_ref::<ConfigError>().is_some() || e.downcast_ref::<UsageError>().is_some() {
-        2
-    } else if let Some(s) = e.downcast_ref::<crate::session::SessionError>() {
-        match s {
-            crate::session::SessionError::Io { .. } => 3,
-            _ => 2,
-        }
-    } else if e.downcast_ref::<DriverError>().is_some()
-        || e.downcast_ref::<TransportError>().is_some()
-        || e.downcast_ref::<std::io::Error>().is_some()
-        || e.downcast_ref::<crate::sweep::event::SinkError>().is_some()
+    if e.downcast_ref::<ConfigError>().is_some()
+        || e.downcast_ref::<UsageError>().is_some()
+        || e.downcast_ref::<crate::domain::OutOfDomain>().is_some()
     {
-        3
-    } else {
-        1
+        return 2;
+    }
+    match e.downcast_ref::<crate::session::SessionError>() {
+        Some(crate::session::SessionError::Io { .. }) => 3,
+        Some(_) => 2,
+        None => 3,
     }
 }
 
@@ -180,6 +207,11 @@ pub fn describe(e: &anyhow::Error) -> String {
     }
     text
 }
+
+/// Standard output could not be written (a full disk, a device that refuses).
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write to standard output: {0}")]
+pub struct StdoutError(pub std::io::Error);
 
 /// A request the command line cannot carry out as given.
 #[derive(Debug, thiserror::Error)]
@@ -211,12 +243,12 @@ fn hms(s: f64) -> String {
 
 fn print_plan(cfg: &SweepConfig) -> Result<()> {
     let plan = cfg.plan().map_err(|e| UsageError(format!("sweep plan: {e}")))?;
-    println!("sample       {} — {}", cfg.sample.name, cfg.sample.description);
-    println!("incidences   {:?}°", plan.incidences);
+    outln!("sample       {} — {}", cfg.sample.name, cfg.sample.description);
+    outln!("incidences   {:?}°", plan.incidences);
     for o in &plan.orientations {
-        println!("ψ = {o:>5.1}°   {} points", plan.count_at(*o));
+        outln!("ψ = {o:>5.1}°   {} points", plan.count_at(*o));
     }
-    println!("total        {} points", plan.steps.len());
+    outln!("total        {} points", plan.steps.len());
     let per_o = plan.skipped.len() / plan.orientations.len().max(1);
     let list: Vec<String> = plan
         .skipped
@@ -224,14 +256,14 @@ fn print_plan(cfg: &SweepConfig) -> Result<()> {
         .take(per_o)
         .map(|s| format!("{}/{}", s.point.inc, s.point.rcv))
         .collect();
-    println!(
+    outln!(
         "skipped      {} occluded (within {}° of the source), per orientation θi/θv: {}",
         plan.skipped.len(),
         cfg.geometry.occlusion_min_deg + cfg.geometry.occlusion_margin_deg,
         list.join(" ")
     );
     let detours = plan.steps.iter().filter(|s| !s.via.is_empty()).count();
-    println!(
+    outln!(
         "order        orientations outermost, incidences ascending, views serpentine; {detours} moves go round the source (tilt {}°)",
         cfg.geometry.detour_tilt_deg
     );
@@ -241,8 +273,8 @@ fn print_plan(cfg: &SweepConfig) -> Result<()> {
         .take(4)
         .map(|s| format!("({}, {}, ψ {})", s.point.inc, s.point.rcv, s.point.orientation))
         .collect();
-    println!("first        {} …", first.join(" → "));
-    println!(
+    outln!("first        {} …", first.join(" → "));
+    outln!(
         "motion       {} (naive order, views always ascending: {}; saves {:.0} %)",
         hms(plan.motion_s),
         hms(plan.naive_motion_s),
@@ -253,7 +285,7 @@ fn print_plan(cfg: &SweepConfig) -> Result<()> {
             0.0
         }
     );
-    println!(
+    outln!(
         "estimate     {} of instrument time, with exposures and references, after the warm-up",
         hms(plan.total_s)
     );
@@ -285,12 +317,12 @@ pub fn run(cli: Cli) -> Result<()> {
                 &args.group,
                 args.out.as_deref(),
             )?;
-            println!("wrote {}", path.display());
+            outln!("wrote {}", path.display());
             Ok(())
         }
         Command::Report(args) => {
             let w = crate::report::write(&args.session, args.out.as_deref())?;
-            println!(
+            outln!(
                 "report in {} ({} figures, each also as SVG and PNG)",
                 w.index.display(),
                 w.figures.len()
@@ -317,10 +349,10 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Ports => {
             let ports = serial::list()?;
             if ports.is_empty() {
-                println!("no serial ports found (the simulator is always available: gonio sim --pty)");
+                outln!("no serial ports found (the simulator is always available: gonio sim --pty)");
             }
             for p in ports {
-                println!("{}\t{}", p.path, p.description);
+                outln!("{}\t{}", p.path, p.description);
             }
             Ok(())
         }
@@ -347,12 +379,12 @@ async fn identify(link: LinkArgs) -> Result<()> {
     let mut d = Driver::new(open_link(&link).await?);
     for (device, name) in [(GONIO, "goniometer"), (SPECTRO, "spectrometer")] {
         let id = d.identify(device).await?;
-        println!("{name:<13} {} {} {}", id.model, id.version, id.serial);
+        outln!("{name:<13} {} {} {}", id.model, id.version, id.serial);
     }
-    println!("axes          {}", d.status(0).await?.word());
-    println!("positions     {:?}", d.positions().await?);
-    println!("lamp          {:?}", d.lamp_state().await?);
-    println!("temperature   {:.2} °C", d.temperature().await?);
+    outln!("axes          {}", d.status(0).await?.word());
+    outln!("positions     {:?}", d.positions().await?);
+    outln!("lamp          {:?}", d.lamp_state().await?);
+    outln!("temperature   {:.2} °C", d.temperature().await?);
     Ok(())
 }
 
@@ -362,7 +394,7 @@ async fn serve_sim(cfg: SimConfig, args: &SimArgs) -> Result<()> {
     let mut sim = Simulator::new(cfg);
     if args.pty {
         let pty = crate::sim::pty::open().context("cannot open a pseudo-terminal")?;
-        println!("{}", pty.path.display());
+        outln!("{}", pty.path.display());
         std::io::stdout().flush()?;
         eprintln!(
             "GSP-SIM serving on {} ({clock} clock); try: picocom -c {}",
@@ -372,7 +404,7 @@ async fn serve_sim(cfg: SimConfig, args: &SimArgs) -> Result<()> {
         crate::sim::serve(&mut sim, origin, pty.master).await?;
     } else if let Some(addr) = args.tcp {
         let listener = tokio::net::TcpListener::bind(addr).await?;
-        println!("{}", listener.local_addr()?);
+        outln!("{}", listener.local_addr()?);
         std::io::stdout().flush()?;
         eprintln!("GSP-SIM listening on {} ({clock} clock)", listener.local_addr()?);
         loop {

@@ -11,7 +11,7 @@ use super::{UsageError, runtime};
 use crate::protocol::transcript::Transcript;
 use crate::session::manifest::Manifest;
 use crate::session::{CRASHED, STOP_MARK};
-use crate::session::{MANIFEST, MEASUREMENTS, RAW, SessionError, TRANSCRIPT, io_err};
+use crate::session::{MANIFEST, MEASUREMENTS, RAW, SessionError, TRANSCRIPT};
 use crate::sweep::event::{Collect, Sink, SinkError, SweepEvent, Tee};
 use crate::sweep::runner::StopSignal;
 use crate::transport::replay::ReplayTransport;
@@ -101,7 +101,7 @@ fn load_runs(path: &Path) -> Result<Vec<RecordedRun>, SessionError> {
             path: path.to_path_buf(),
         });
     }
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let text = crate::session::read_text(path)?;
     let mut runs: Vec<(std::time::SystemTime, usize, String)> = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if let Some(rest) = line.strip_prefix("# run started ") {
@@ -153,7 +153,7 @@ fn load_transcript(path: &Path) -> Result<Transcript, SessionError> {
             path: path.to_path_buf(),
         });
     }
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let text = crate::session::read_text(path)?;
     Transcript::parse(&text).map_err(|e| SessionError::Corrupt {
         path: path.to_path_buf(),
         line: e.line,
@@ -184,8 +184,8 @@ fn compare(original: &Path, replay: &Path) -> Result<Vec<(String, usize)>> {
     let mut counts = Vec::new();
     for name in [MEASUREMENTS, RAW] {
         let (a, b) = (original.join(name), replay.join(name));
-        let ta = std::fs::read_to_string(&a).map_err(io_err(&a))?;
-        let tb = std::fs::read_to_string(&b).map_err(io_err(&b))?;
+        let ta = crate::session::read_text(&a)?;
+        let tb = crate::session::read_text(&b)?;
         if let Some((line, want, got)) = first_difference(&ta, &tb) {
             let seq = got.split(',').next().unwrap_or("?");
             bail!(Diverged(format!(
@@ -349,7 +349,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
     let interim = live.map(LiveFit::finish).unwrap_or_default();
     let dir = out.clone();
     let counts = compare(session, &dir)?;
-    println!(
+    outln!(
         "reproduced {}: identical {}",
         session.display(),
         counts
@@ -358,17 +358,17 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    println!("replayed session in {}", dir.display());
+    outln!("replayed session in {}", dir.display());
     if let Some(models) = &args.fit {
-        println!("{} orientations fitted while the replay ran", interim.len());
+        outln!("{} orientations fitted while the replay ran", interim.len());
         // The final fit takes the very events the replayed sweep emitted, as it would a live sweep's.
         let mut data = super::fit::dataset_from_events(&collect.0, 80.0);
         let white = crate::color::Weights::new(manifest.config.colorimetry).white;
         data.white = Some([white.x, white.y, white.z]);
         let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1)?;
         super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;
-        print!("{}", super::fit::ranking_table(&fits));
-        println!("fit results in {}", dir.join("fit").display());
+        out!("{}", super::fit::ranking_table(&fits));
+        outln!("fit results in {}", dir.join("fit").display());
     }
     Ok(())
 }

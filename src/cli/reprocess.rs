@@ -103,7 +103,7 @@ pub(super) fn run(session: &Path, out: Option<&Path>, config: Option<&Path>) -> 
     manifest.config.colorimetry = settings.colorimetry;
     manifest.config.white = settings.white;
     manifest.save(&out.join(MANIFEST))?;
-    println!(
+    outln!(
         "re-processed {} rows of {} with {}; session in {}",
         rows.len(),
         session.display(),

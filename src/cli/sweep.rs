@@ -88,11 +88,17 @@ pub struct Interrupted {
 pub struct Printer(Arc<Mutex<Option<ProgressBar>>>);
 
 impl Printer {
-    /// Prints `line` on stdout without breaking the bar.
+    /// Prints `line` on stdout without breaking the bar. Progress is best
+    /// effort: a stdout that cannot be written costs the line, not the sweep
+    /// (its results are in the session's files).
     pub fn line(&self, line: &str) {
+        use std::io::Write as _;
+        let print = || {
+            let _ = writeln!(std::io::stdout(), "{line}");
+        };
         match self.0.lock().ok().and_then(|b| b.clone()) {
-            Some(bar) => bar.suspend(|| println!("{line}")),
-            None => println!("{line}"),
+            Some(bar) => bar.suspend(print),
+            None => print(),
         }
     }
 
@@ -636,9 +642,9 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
     // The worker finishes the orientation in hand even if the sweep stopped.
     let interim = live.map(LiveFit::finish).unwrap_or_default();
     let (dir, n) = result?;
-    println!("measured {n} points; session in {}", dir.display());
+    outln!("measured {n} points; session in {}", dir.display());
     if let Some(models) = &args.fit {
-        println!("{} orientations fitted while the sweep ran", interim.len());
+        outln!("{} orientations fitted while the sweep ran", interim.len());
         fit_session(&dir, models)?;
     }
     Ok(())
@@ -651,14 +657,14 @@ fn fit_session(dir: &Path, models: &str) -> Result<()> {
     let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1)?;
     // The files first: a reader that stops early (`| head`) must not cost the results.
     super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;
-    println!();
-    println!(
+    outln!();
+    outln!(
         "joint fit of {} samples (θ ≤ 80°) over every orientation, {:.1} s:",
         data.samples.len(),
         start.elapsed().as_secs_f64()
     );
-    print!("{}", super::fit::ranking_table(&fits));
-    println!("fit results in {}", dir.join("fit").display());
+    out!("{}", super::fit::ranking_table(&fits));
+    outln!("fit results in {}", dir.join("fit").display());
     Ok(())
 }
 
@@ -713,41 +719,41 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
         })
         .collect();
     let instrument_s = points.last().map_or(0.0, |m| m.t_s);
-    println!("gonio demo: the default plan on the built-in simulator (plain-weave silk)");
-    println!(
+    outln!("gonio demo: the default plan on the built-in simulator (plain-weave silk)");
+    outln!(
         "measured {n} points in {:.0} min of instrument time ({:.2} s wall)",
         instrument_s / 60.0,
         wall.as_secs_f64()
     );
-    println!();
-    println!("Y (D65/10°) at θi = 45°, by sample orientation ψ and viewing angle θv:");
+    outln!();
+    outln!("Y (D65/10°) at θi = 45°, by sample orientation ψ and viewing angle θv:");
     let views = [-60.0, -30.0, 0.0, 20.0, 44.0, 60.0, 80.0];
-    print!("{:>10}", "ψ \\ θv");
+    out!("{:>10}", "ψ \\ θv");
     for v in views {
-        print!("{v:>8.0}°");
+        out!("{v:>8.0}°");
     }
-    println!();
+    outln!();
     for o in [0.0, 45.0, 90.0] {
-        print!("{o:>9.0}°");
+        out!("{o:>9.0}°");
         for v in views {
             let y = points
                 .iter()
                 .filter(|m| m.orientation == o && (m.pose.inc - 45.0).abs() < 0.5)
                 .min_by(|a, b| (a.pose.rcv - v).abs().total_cmp(&(b.pose.rcv - v).abs()))
                 .map_or(f64::NAN, |m| m.xyz.y);
-            print!("{y:>9.1}");
+            out!("{y:>9.1}");
         }
-        println!();
+        outln!();
     }
-    println!();
-    println!("retro-reflection near θv = −45°, the specular sheen near +45°, and the warp's anisotropy across ψ.");
+    outln!();
+    outln!("retro-reflection near θv = −45°, the specular sheen near +45°, and the warp's anisotropy across ψ.");
     if args.models != "none" {
         fit_session(&dir, &args.models)?;
     }
     let report = crate::report::write(&dir, None)?;
-    println!("session     {}", dir.display());
-    println!("            manifest.toml, measurements.csv, raw.csv, transcript.log, gonio.log, fit/, report/");
-    println!("report      {}", report.index.display());
+    outln!("session     {}", dir.display());
+    outln!("            manifest.toml, measurements.csv, raw.csv, transcript.log, gonio.log, fit/, report/");
+    outln!("report      {}", report.index.display());
     Ok(())
 }
 

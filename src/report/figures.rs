@@ -94,7 +94,7 @@ pub fn render(plot: &impl Plot, dir: &Path, name: &str, title: &str) -> Result<F
         root.present().map_err(|e| anyhow!("{}: {e:?}", png.display()))?;
     }
     let path = dir.join(format!("{name}.svg"));
-    std::fs::write(&path, &svg).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    std::fs::write(&path, &svg).map_err(crate::session::io_err(&path))?;
     Ok(Figure {
         name: name.to_string(),
         title: title.to_string(),

@@ -14,7 +14,7 @@ pub mod render;
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Result, anyhow};
+use anyhow::Result;
 
 use crate::color::Weights;
 use data::{FitRecord, SessionData};
@@ -55,7 +55,8 @@ fn slug(group: &str) -> String {
 pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
     let data = SessionData::load(session)?;
     let dir = out.map_or_else(|| session.join("report"), Path::to_path_buf);
-    std::fs::create_dir_all(&dir).map_err(|e| anyhow!("cannot create {}: {e}", dir.display()))?;
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| crate::cli::UsageError(format!("cannot create the output directory {}: {e}", dir.display())))?;
     let mut figs: Vec<Figure> = Vec::new();
     let models = shown(&data);
     for o in data.orientations() {
@@ -158,11 +159,11 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
     ));
     let preview = dir.join("preview.png");
     render::write_preview(&data, white, &panels, &preview)?;
-    let png = std::fs::read(&preview).map_err(|e| anyhow!("{}: {e}", preview.display()))?;
+    let png = std::fs::read(&preview).map_err(crate::session::io_err(&preview))?;
     let names: Vec<String> = panels.iter().map(|p| p.0.clone()).collect();
     let html = page::html(&data, &figs, &names, &png);
     let index = dir.join("index.html");
-    std::fs::write(&index, html).map_err(|e| anyhow!("{}: {e}", index.display()))?;
+    std::fs::write(&index, html).map_err(crate::session::io_err(&index))?;
     Ok(Written {
         index,
         figures: figs.into_iter().map(|f| f.name).collect(),

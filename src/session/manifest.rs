@@ -87,7 +87,7 @@ impl Manifest {
                 path: path.to_path_buf(),
             });
         }
-        let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+        let text = super::read_text(path)?;
         #[derive(Deserialize)]
         struct Head {
             format: String,

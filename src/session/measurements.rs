@@ -150,7 +150,7 @@ fn read_text(path: &Path) -> Result<String, SessionError> {
             path: path.to_path_buf(),
         });
     }
-    std::fs::read_to_string(path).map_err(io_err(path))
+    super::read_text(path)
 }
 
 /// The `# key: value` lines at the head of a file's text.

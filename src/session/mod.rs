@@ -92,6 +92,21 @@ pub fn io_err(path: &Path) -> impl FnOnce(io::Error) -> SessionError + '_ {
     }
 }
 
+/// Reads a session's text file; bytes that are not UTF-8 make it corrupt at
+/// their line (a damaged file is a file to repair, not a disk failure).
+pub fn read_text(path: &Path) -> Result<String, SessionError> {
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    String::from_utf8(bytes).map_err(|e| {
+        let good = e.utf8_error().valid_up_to();
+        let line = e.as_bytes()[..good].iter().filter(|b| **b == b'\n').count() + 1;
+        SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line,
+            reason: "not UTF-8 text".into(),
+        }
+    })
+}
+
 /// Checks a `major.minor` version against the major this build reads.
 pub fn check_version(path: &Path, format: &str, found: &str, major: u32) -> Result<(), SessionError> {
     let m: Option<u32> = found.split('.').next().and_then(|m| m.parse().ok());

@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::{SessionError, io_err};
+use super::SessionError;
 use crate::sweep::event::RawScan;
 
 /// The header row.
@@ -48,7 +48,7 @@ pub fn max_ids(path: &Path) -> Result<(u64, u64), SessionError> {
             path: path.to_path_buf(),
         });
     }
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let text = super::read_text(path)?;
     let (mut refs, mut samples) = (0, 0);
     for (i, line) in text.lines().enumerate() {
         if line.starts_with('#') || line.starts_with("id,") {
@@ -85,7 +85,7 @@ pub fn read_all(path: &Path) -> Result<Vec<RawScan>, SessionError> {
             path: path.to_path_buf(),
         });
     }
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let text = super::read_text(path)?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.starts_with('#') || line.starts_with("id,") {

@@ -120,10 +120,11 @@ pub fn write(session: &Path, format: &str, model: Option<&str>, group: &str, out
         )));
     }
     let dir = out.map_or_else(|| session.join("export"), Path::to_path_buf);
-    std::fs::create_dir_all(&dir).map_err(|e| anyhow!("cannot create {}: {e}", dir.display()))?;
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| UsageError(format!("cannot create the output directory {}: {e}", dir.display())))?;
     let save = |name: &str, bytes: &[u8]| -> Result<PathBuf> {
         let p = dir.join(name);
-        std::fs::write(&p, bytes).map_err(|e| anyhow!("{}: {e}", p.display()))?;
+        std::fs::write(&p, bytes).map_err(crate::session::io_err(&p))?;
         Ok(p)
     };
     match format {
