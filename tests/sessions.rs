@@ -192,3 +192,28 @@ fn a_simulated_resume_keeps_the_recorded_simulator_and_repairs_a_torn_transcript
     assert_eq!(body.matches("\n# run started").count(), 2);
     gonio::protocol::transcript::Transcript::parse(&body).unwrap();
 }
+
+#[test]
+fn a_resume_refuses_a_row_whose_angle_is_not_a_finite_number_naming_its_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = tmp.path().join("s");
+    assert!(sweep(&["--out", s.to_str().unwrap()]).status.success());
+    let path = s.join("measurements.csv");
+    let body = std::fs::read_to_string(&path).unwrap();
+    let header = body.lines().position(|l| l.starts_with("seq,")).unwrap();
+    let cols: Vec<&str> = body.lines().nth(header).unwrap().split(',').collect();
+    let inc = cols.iter().position(|c| *c == "pos_inc_deg").unwrap();
+    let mut lines: Vec<String> = body.lines().map(String::from).collect();
+    let mut cells: Vec<String> = lines[header + 5].split(',').map(String::from).collect();
+    cells[inc] = "NaN".into();
+    lines[header + 5] = cells.join(",");
+    lines.truncate(header + 10);
+    std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+    let o = gonio().args(["sweep", "--resume"]).arg(&s).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let want = format!(
+        "measurements.csv:{}: pos_inc_deg is \"NaN\", not a finite number",
+        header + 6
+    );
+    assert!(text(&o).contains(&want), "{}", text(&o));
+}

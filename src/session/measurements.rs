@@ -219,9 +219,12 @@ pub fn parse_keys(path: &Path, text: &str) -> Result<(Meta, Vec<RowKey>), Sessio
             return Err(bad(format!("{} fields where the header has {width}", rec.len())));
         }
         let num = |i: usize, name: &str| -> Result<f64, SessionError> {
+            // NaN and ±inf parse as numbers, but no angle the sweep writes is one.
             rec[i]
                 .parse::<f64>()
-                .map_err(|_| bad(format!("{name} is {:?}, not a number", &rec[i])))
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| bad(format!("{name} is {:?}, not a finite number", &rec[i])))
         };
         rows.push(RowKey {
             seq: rec[cs]
