@@ -1,6 +1,8 @@
 //! Integration tests: one binary, one module per capability.
 
 mod cli;
+mod cloth;
+mod cloth_spec;
 mod common;
 mod driver_sim;
 mod exit_codes;

@@ -4,6 +4,7 @@
 //! V (to the detector), N = +z, X = warp. Never touches I/O, clocks or
 //! randomness, so the simulator and the fitter evaluate the same numbers.
 
+pub mod cloth;
 pub mod geom;
 pub mod models;
 pub mod silk;

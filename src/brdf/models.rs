@@ -23,7 +23,7 @@ pub struct Param {
     pub log: bool,
 }
 
-const fn p(name: &'static str, lo: f64, hi: f64, log: bool) -> Param {
+pub(super) const fn p(name: &'static str, lo: f64, hi: f64, log: bool) -> Param {
     Param { name, lo, hi, log }
 }
 
@@ -422,6 +422,21 @@ pub static MODELS: [&dyn Model; 10] = [
     &SilkWardModel,
     &WardGmd,
 ];
+
+/// The cloth models of `docs/cloth.md` §5: `gonio eval` takes them by name.
+/// They are not in [`MODELS`], the set `--models all` fits: `microcylinder`
+/// samples 96 thread sections at every geometry, too slow yet for the default
+/// fit of every model.
+pub static CLOTH_MODELS: [&dyn Model; 2] = [&super::cloth::Microcylinder, &super::cloth::Sheen];
+
+/// The model called `name`, among the fitted [`MODELS`] and the [`CLOTH_MODELS`].
+pub fn any_model(name: &str) -> Result<&'static dyn Model, UnknownModel> {
+    let all = || MODELS.iter().chain(CLOTH_MODELS.iter()).copied();
+    all().find(|m| m.name() == name).ok_or_else(|| UnknownModel {
+        name: name.to_string(),
+        valid: all().map(|m| m.name()).collect(),
+    })
+}
 
 /// No model has this name.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

@@ -6,8 +6,10 @@ use anyhow::{Result, bail};
 use clap::Args;
 
 use super::UsageError;
+use crate::brdf::cloth::{Fabric, PRESETS};
 use crate::brdf::models::{self, Model};
 use crate::domain::Interval;
+use crate::units::Vec3;
 
 /// Options of `gonio eval`.
 #[derive(Debug, Args)]
@@ -72,10 +74,51 @@ fn parameters(m: &dyn Model, text: &str) -> Result<Vec<f64>> {
     Ok(values.into_iter().flatten().collect())
 }
 
+/// The `sadeghi` fabric of `--params preset=NAME,phi0_deg=X` (`preset` is the
+/// one text-valued parameter: a fabric of `docs/cloth.md` §3, monochrome).
+fn fabric(text: &str) -> Result<Fabric> {
+    let (mut preset, mut phi0) = (None, None);
+    for kv in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let Some((k, v)) = kv.split_once('=') else {
+            bail!(UsageError(format!("--params: {kv:?} is not name=value")));
+        };
+        let (k, v) = (k.trim(), v.trim());
+        let slot_taken = match k {
+            "preset" => preset.replace(v.to_string()).is_some(),
+            "phi0_deg" => {
+                let x: f64 = v
+                    .parse()
+                    .map_err(|_| UsageError(format!("--params: phi0_deg = {v:?} is not a number")))?;
+                if !Interval::closed(-90.0, 90.0).contains(x) {
+                    bail!(UsageError(format!("--params: phi0_deg = {x} is outside [-90, 90]")));
+                }
+                phi0.replace(x).is_some()
+            }
+            _ => bail!(UsageError(format!(
+                "sadeghi has no parameter {k:?}; its parameters are preset, phi0_deg"
+            ))),
+        };
+        if slot_taken {
+            bail!(UsageError(format!("--params: {k} is given twice")));
+        }
+    }
+    let (Some(name), Some(phi0_deg)) = (preset, phi0) else {
+        bail!(UsageError("sadeghi needs preset=NAME and phi0_deg=X".into()));
+    };
+    let mut f = Fabric::preset(&name).ok_or_else(|| {
+        UsageError(format!(
+            "--params: preset {name:?} is not a fabric; the fabrics are {}",
+            PRESETS.join(", ")
+        ))
+    })?;
+    f.phi0_deg = phi0_deg;
+    Ok(f)
+}
+
 /// `gonio eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
     if args.model == "list" {
-        for m in models::MODELS.iter() {
+        for m in models::MODELS.iter().chain(models::CLOTH_MODELS.iter()) {
             let ps: Vec<String> = m
                 .params()
                 .iter()
@@ -83,10 +126,20 @@ pub fn run(args: EvalArgs) -> Result<()> {
                 .collect();
             outln!("{:<14} {}", m.name(), ps.join(", "));
         }
+        outln!("{:<14} preset [{}], phi0_deg [-90, 90]", "sadeghi", PRESETS.join(" | "));
         return Ok(());
     }
-    let m = models::model(&args.model).map_err(|e| UsageError(e.to_string()))?;
-    let p = parameters(m, &args.params)?;
+    let fr: Box<dyn Fn([f64; 4]) -> f64> = if args.model == "sadeghi" {
+        let fabric = fabric(&args.params)?;
+        Box::new(move |g| {
+            let (l, v) = (Vec3::from_polar_deg(g[0], g[1]), Vec3::from_polar_deg(g[2], g[3]));
+            fabric.eval(l, v)
+        })
+    } else {
+        let m = models::any_model(&args.model).map_err(|e| UsageError(format!("{e}, sadeghi")))?;
+        let p = parameters(m, &args.params)?;
+        Box::new(move |g| models::eval_deg(m, &p, g))
+    };
     let Some(path) = args.geometry else {
         bail!(UsageError(
             "--geometry FILE.csv is needed (columns theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg)".into()
@@ -100,7 +153,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
         let num = |i: usize| csv.number(n, &f, i);
         let g = [num(a)?, num(b)?, num(c)?, num(d)?];
-        outln!("{line},{}", models::eval_deg(m, &p, g));
+        outln!("{line},{}", fr(g));
     }
     Ok(())
 }
