@@ -2,6 +2,7 @@
 
 mod cli;
 mod common;
+mod driver_robust;
 mod driver_sim;
 mod fit;
 mod proptests;

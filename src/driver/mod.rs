@@ -34,6 +34,12 @@ pub struct DriverConfig {
     /// Time allowed for a reply to arrive.
     pub reply_timeout: Duration,
     /// Attempts after the first for a command whose reply was lost.
+    ///
+    /// Eight: at 5 % of every wire fault an attempt is lost about one time in
+    /// five, so nine attempts lose a command about once in a million, where
+    /// four lost one in 500 and stopped most 36-point sweeps (about 520
+    /// commands each); a silent instrument is still reported within nine
+    /// reply time-outs.
     pub retries: u32,
     /// After a garbled line, how long to wait for more before asking again.
     pub garble_grace: Duration,
@@ -51,7 +57,7 @@ impl Default for DriverConfig {
     fn default() -> Self {
         DriverConfig {
             reply_timeout: Duration::from_millis(1000),
-            retries: 3,
+            retries: 8,
             garble_grace: Duration::from_millis(100),
             poll_after: Duration::from_millis(1000),
             move_timeout: Duration::from_secs(120),
@@ -102,6 +108,11 @@ enum WaitError {
     Reset,
     Closed,
     Io(std::io::Error),
+}
+
+/// The wire line of `cmd` under message id `id`.
+fn request_line<C: Command>(cmd: &C, id: u8) -> String {
+    Request::new(cmd.device(), cmd.axis(), Some(id), cmd.words()).encode()
 }
 
 /// A driver for one GSP instrument over transport `T`.
@@ -278,7 +289,7 @@ impl<T: Transport> Driver<T> {
     /// Sends `cmd` and returns its parsed response, retrying per its [`Retry`] class.
     pub async fn execute<C: Command>(&mut self, cmd: &C) -> Result<Completed<C::Response>, DriverError> {
         let mut id = self.take_id();
-        let mut line = Request::new(cmd.device(), cmd.axis(), Some(id), cmd.words()).encode();
+        let mut line = request_line(cmd, id);
         let mut shown = line.trim_end().to_string();
         self.stats.commands += 1;
         let mut attempts = 0;
@@ -385,7 +396,7 @@ impl<T: Transport> Driver<T> {
                 }
                 // Not taken: a new attempt under a new id.
                 id = self.take_id();
-                line = Request::new(cmd.device(), cmd.axis(), Some(id), cmd.words()).encode();
+                line = request_line(cmd, id);
                 shown = line.trim_end().to_string();
                 fresh = true;
             }

@@ -48,15 +48,15 @@ async fn identify_sends_an_id_and_a_checksum() {
 #[tokio::test(start_paused = true)]
 async fn a_reply_timeout_is_retried_with_the_same_id_then_reported() {
     let mut s = Script::new();
-    for _ in 0..4 {
+    for _ in 0..9 {
         s = s.expect(cmd(1, 0, 1, "get pos"));
     }
     let (t, h) = s.build();
     let mut d = Driver::new(t);
     let start = Instant::now();
     let e = d.positions().await.unwrap_err();
-    assert!(matches!(e, DriverError::Timeout { attempts: 4, .. }), "{e}");
-    assert_eq!(start.elapsed(), Duration::from_secs(4));
+    assert!(matches!(e, DriverError::Timeout { attempts: 9, .. }), "{e}");
+    assert_eq!(start.elapsed(), Duration::from_secs(9));
     assert!(e.to_string().contains("get pos"));
     h.finish().unwrap();
 }

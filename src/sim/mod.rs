@@ -8,8 +8,9 @@
 //!
 //! Physics follows the instrument's own activity: the physics clock stops
 //! while the instrument idles in recovery from a wire fault it injected (from
-//! the fault until the host's next fresh command), so retries and time-outs
-//! never change what is measured.
+//! the fault until the host's next fresh command; after a lost completion
+//! alert, until its next fresh command other than `get pos`), so retries and
+//! time-outs never change what is measured.
 
 pub mod config;
 pub mod faults;
@@ -79,6 +80,8 @@ pub struct Simulator {
     last_update: f64,
     idle: bool,
     recovering: bool,
+    /// A completion alert was lost and the host may still be waiting for it.
+    alert_lost: bool,
     out: Vec<(f64, Vec<u8>)>,
 }
 
@@ -114,6 +117,7 @@ impl Simulator {
             last_update: 0.0,
             idle: true,
             recovering: false,
+            alert_lost: false,
             out: Vec::new(),
             cfg,
         }
@@ -126,10 +130,16 @@ impl Simulator {
 
     fn tick_physics(&mut self, now: f64) {
         let dt = (now - self.last_update).max(0.0);
-        if !(self.recovering && self.idle) {
+        if !self.paused() {
             self.phys += dt;
         }
         self.last_update = self.last_update.max(now);
+    }
+
+    /// True while the physics clock stands still: the instrument idles and the
+    /// host is still recovering from a message the simulator damaged or dropped.
+    fn paused(&self) -> bool {
+        self.idle && (self.recovering || self.alert_lost)
     }
 
     fn update_idle(&mut self) {
@@ -146,7 +156,7 @@ impl Simulator {
     /// When the warming lamp becomes ready, on the clock (while physics runs).
     fn lamp_ready_at(&self) -> Option<f64> {
         match self.lamp {
-            Lamp::On(since) if !(self.recovering && self.idle) => {
+            Lamp::On(since) if !self.paused() => {
                 let left = self.warmup_left(since);
                 (left > 0.0).then_some(self.last_update + left)
             }
@@ -248,14 +258,14 @@ impl Simulator {
                 JobKind::Home => 0,
                 JobKind::Move(a) => a,
             };
-            let alert = DeviceMessage::Alert(Alert {
+            let alert = Alert {
                 device: 1,
                 axis,
                 busy: false,
                 warning: alert_warning,
                 data,
-            });
-            self.emit(now, &[alert]);
+            };
+            self.emit_alert(now, alert);
         }
     }
 
@@ -264,14 +274,14 @@ impl Simulator {
         let id = scan.id;
         self.last_scan = Some(scan);
         if self.alerts_on[1] {
-            let alert = DeviceMessage::Alert(Alert {
+            let alert = Alert {
                 device: 2,
                 axis: 0,
                 busy: false,
                 warning,
                 data: format!("{id:02}"),
-            });
-            self.emit(now, &[alert]);
+            };
+            self.emit_alert(now, alert);
         }
     }
 
@@ -282,7 +292,21 @@ impl Simulator {
         bytes
     }
 
-    fn send_bytes(&mut self, now: f64, bytes: Vec<u8>) {
+    /// Sends a completion alert. If the fault injector keeps it from arriving
+    /// in time, the host waits for it, which a clean run never does: until the
+    /// host shows it has moved on, that wait is not instrument time.
+    fn emit_alert(&mut self, now: f64, alert: Alert) {
+        let bytes = DeviceMessage::Alert(alert).encode().into_bytes();
+        let fault = self.send_bytes(now, bytes);
+        if matches!(
+            fault,
+            Some(FaultKind::Timeout | FaultKind::Garble | FaultKind::Truncate | FaultKind::Late)
+        ) {
+            self.alert_lost = true;
+        }
+    }
+
+    fn send_bytes(&mut self, now: f64, bytes: Vec<u8>) -> Option<FaultKind> {
         let fault = self.faults.on_message();
         if fault.is_some() {
             self.recovering = true;
@@ -290,6 +314,7 @@ impl Simulator {
         for w in self.faults.apply(fault, bytes) {
             self.out.push((now + w.delay, w.bytes));
         }
+        fault
     }
 
     /// Handles one complete line from the host at `now`.
@@ -342,6 +367,11 @@ impl Simulator {
                 continue;
             }
             self.recovering = false;
+            if req.words != "get pos" {
+                // Reading positions is how a host checks a motion it is unsure
+                // of, so it may still await the alert; anything else moves on.
+                self.alert_lost = false;
+            }
             let req = Request { device, ..req.clone() };
             let lines = self.execute(now, &req);
             let bytes = self.emit(now, &lines);

@@ -128,19 +128,23 @@ fn scan_takes_integration_time_and_fetches_41_channels() {
     }
 }
 
-#[test]
-fn physics_clock_stops_while_recovering_from_a_dropped_reply() {
-    let cfg = SimConfig {
+/// A simulator that drops its `at`-th outgoing message.
+fn dropping(at: u64) -> SimConfig {
+    SimConfig {
         faults: config::FaultConfig {
             schedule: vec![config::ScheduledFault {
-                at: 1,
+                at,
                 fault: FaultKind::Timeout,
             }],
             ..Default::default()
         },
         ..SimConfig::default()
-    };
-    let mut sim = Simulator::new(cfg);
+    }
+}
+
+#[test]
+fn physics_clock_stops_while_recovering_from_a_dropped_reply() {
+    let mut sim = Simulator::new(dropping(1));
     assert!(send(&mut sim, 0.0, "/02 0 01 lamp on").is_empty(), "reply dropped");
     // The host waits a second, then repeats: that second is not instrument time.
     assert!(!send(&mut sim, 1.0, "/02 0 01 lamp on").is_empty());
@@ -148,4 +152,22 @@ fn physics_clock_stops_while_recovering_from_a_dropped_reply() {
     assert_eq!(sim.physics_time(), 0.0);
     send(&mut sim, 3.0, "/02 0 03 get lamp");
     assert_eq!(sim.physics_time(), 2.0);
+}
+
+#[test]
+fn physics_clock_stops_while_the_host_awaits_a_lost_completion_alert() {
+    let mut sim = Simulator::new(dropping(3));
+    send(&mut sim, 0.0, "/02 0 01 shutter close");
+    send(&mut sim, 0.0, "/02 0 02 scan");
+    let (end, alerts) = run_until_idle(&mut sim, 0.0);
+    assert!(alerts.is_empty(), "the scan's alert (third message) is dropped");
+    let scanned = sim.physics_time();
+    assert!((scanned - end).abs() < 1e-9);
+    // A host that only reads positions may still be waiting for the alert...
+    send(&mut sim, 1.0, "/01 0 03 get pos");
+    send(&mut sim, 2.0, "/02 0 04 get status");
+    assert_eq!(sim.physics_time(), scanned);
+    // ...asking the status is where it moves on, and instrument time runs again.
+    send(&mut sim, 3.0, "/02 0 05 get temp");
+    assert!((sim.physics_time() - scanned - 1.0).abs() < 1e-9);
 }
