@@ -4,13 +4,17 @@
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
+use std::time::Duration;
 
-use gonio::driver::Driver;
+use gonio::driver::{Driver, DriverError};
+use gonio::protocol::command::Pose;
+use gonio::protocol::{Alert, DeviceMessage, Frame, FramedIo, HOST_STARTS, Reply, Request};
 use gonio::sim::SimConfig;
 use gonio::sim::config::FaultConfig;
 use gonio::sweep::event::{Collect, SweepEvent};
 use gonio::sweep::plan::SweepConfig;
 use gonio::sweep::runner::{Progress, RunError, Runner};
+use tokio::time::Instant;
 
 fn small_plan() -> SweepConfig {
     gonio::config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sessions/small-plan.toml")).unwrap()
@@ -71,4 +75,92 @@ async fn five_percent_noise_on_every_line_measures_what_a_clean_run_measures() {
         seeds.count(),
         failures.join("\n")
     );
+}
+
+/// An instrument whose first `finishing` motions end at once and whose later
+/// ones never do: the axes report MOVING for ever (a stalled drive).
+fn stalling_instrument(finishing: usize) -> tokio::io::DuplexStream {
+    let (host, device) = gonio::transport::memory::pair();
+    tokio::spawn(async move {
+        let mut io = FramedIo::new(device, HOST_STARTS);
+        let mut started = 0;
+        while let Ok(Some(frame)) = io.read_frame().await {
+            let Frame::Line(line) = frame else { continue };
+            let Ok(req) = Request::decode(&line) else { continue };
+            let motion = req.words == "home" || req.words.starts_with("move");
+            let stuck = started >= finishing;
+            let data = match req.words.as_str() {
+                "get status" => if stuck { "MOVING" } else { "READY" }.to_string(),
+                "get pos" => "0 0 0 0".to_string(),
+                _ => "0".to_string(),
+            };
+            let reply = DeviceMessage::Reply(Reply {
+                device: req.device,
+                axis: req.axis,
+                id: req.id,
+                accepted: true,
+                busy: motion || stuck,
+                warning: None,
+                data,
+            });
+            let mut out = reply.encode();
+            if motion {
+                if !stuck {
+                    let alert = DeviceMessage::Alert(Alert {
+                        device: 1,
+                        axis: req.axis,
+                        busy: false,
+                        warning: None,
+                        data: format!("{:02}", req.id.unwrap_or(0)),
+                    });
+                    out.push_str(&alert.encode());
+                }
+                started += 1;
+            }
+            if io.write_all(out.as_bytes()).await.is_err() {
+                break;
+            }
+        }
+    });
+    host
+}
+
+fn gave_up_after(e: &DriverError) -> Duration {
+    match e {
+        DriverError::WaitTimeout { after, .. } => *after,
+        other => panic!("expected a motion time-out, got {other}"),
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_move_that_never_ends_is_given_up_after_its_expected_time_and_a_margin() {
+    let mut d = Driver::new(stalling_instrument(1));
+    let from = Pose {
+        inc: 30.0,
+        rcv: 0.0,
+        tilt: 0.0,
+        rot: 0.0,
+    };
+    d.move_to(from).await.unwrap();
+    // 10° of the arms: a 1 s profile at 20°/s and 40°/s², 150 ms settle.
+    let to = Pose { rcv: 10.0, ..from };
+    let start = Instant::now();
+    let e = d.move_to(to).await.unwrap_err();
+    let took = start.elapsed();
+    let limit = Duration::from_secs_f64(1.15 * 1.5) + Duration::from_secs(5);
+    assert_eq!(gave_up_after(&e), limit, "{e}");
+    assert!(took >= limit && took < limit + Duration::from_secs(2), "{took:?}");
+    assert!(e.to_string().contains("move to"), "{e}");
+}
+
+#[tokio::test(start_paused = true)]
+async fn homing_that_never_ends_is_given_up_after_a_full_travel_not_two_minutes() {
+    let mut d = Driver::new(stalling_instrument(0));
+    let start = Instant::now();
+    let e = d.home().await.unwrap_err();
+    // From anywhere: 170° of arm travel (8.5 s + 0.5 s ramps + 150 ms settle).
+    let limit = Duration::from_secs_f64(9.15 * 1.5) + Duration::from_secs(5);
+    let after = gave_up_after(&e);
+    assert!((after.as_secs_f64() - limit.as_secs_f64()).abs() < 1e-6, "{after:?}");
+    assert!(start.elapsed() < Duration::from_secs(21), "{:?}", start.elapsed());
 }

@@ -26,6 +26,7 @@ use crate::protocol::command::{
 use crate::protocol::{
     Alert, DEVICE_STARTS, DeviceMessage, Frame, FramedIo, Info, NoiseKind, Rejection, Reply, Request, Warning,
 };
+use crate::sweep::plan::{RCV_TRAVEL, TimingModel, move_time};
 use crate::transport::Transport;
 
 /// Timing and retry policy.
@@ -45,8 +46,11 @@ pub struct DriverConfig {
     pub garble_grace: Duration,
     /// Poll the status if no completion alert came within this long.
     pub poll_after: Duration,
-    /// Longest a move or homing may take.
-    pub move_timeout: Duration,
+    /// The instrument's motion timing, from which a motion's expected duration follows.
+    pub motion: TimingModel,
+    /// Time allowed beyond a motion's expected duration (which counts
+    /// half again), for slower axes, settling and the status polls.
+    pub motion_margin: Duration,
     /// Extra time allowed beyond a scan's nominal duration.
     pub scan_margin: Duration,
     /// How often to ask the lamp whether it is warm.
@@ -60,7 +64,8 @@ impl Default for DriverConfig {
             retries: 8,
             garble_grace: Duration::from_millis(100),
             poll_after: Duration::from_millis(1000),
-            move_timeout: Duration::from_secs(120),
+            motion: TimingModel::default(),
+            motion_margin: Duration::from_secs(5),
             scan_margin: Duration::from_secs(5),
             lamp_poll: Duration::from_secs(5),
         }
@@ -115,6 +120,15 @@ fn request_line<C: Command>(cmd: &C, id: u8) -> String {
     Request::new(cmd.device(), cmd.axis(), Some(id), cmd.words()).encode()
 }
 
+/// `pose` with wire axis `axis` (1–4) at `deg`.
+fn with_axis(pose: Pose, axis: u8, deg: f64) -> Pose {
+    let mut a = pose.as_array();
+    if let Some(slot) = a.get_mut(usize::from(axis.saturating_sub(1))) {
+        *slot = deg;
+    }
+    Pose::from_array(a)
+}
+
 /// A driver for one GSP instrument over transport `T`.
 pub struct Driver<T> {
     io: FramedIo<T>,
@@ -123,6 +137,10 @@ pub struct Driver<T> {
     alerts: VecDeque<Alert>,
     reset_seen: bool,
     homed: bool,
+    /// Where the axes are known to be (after a finished move or a read-back).
+    at: Option<Pose>,
+    /// The id and time limit of a motion started without waiting.
+    started: Option<(u8, Duration)>,
     stats: LinkStats,
 }
 
@@ -141,6 +159,8 @@ impl<T: Transport> Driver<T> {
             alerts: VecDeque::new(),
             reset_seen: false,
             homed: false,
+            at: None,
+            started: None,
             stats: LinkStats::default(),
         }
     }
@@ -227,6 +247,7 @@ impl<T: Transport> Driver<T> {
         }
         self.reset_seen = false;
         self.homed = false;
+        self.at = None;
     }
 
     /// Drops input that arrived before a command is sent (alerts are kept).
@@ -488,8 +509,28 @@ impl<T: Transport> Driver<T> {
         }
     }
 
-    async fn finish_motion(&mut self, what: String, id: u8) -> Result<(), DriverError> {
-        let alert = self.wait_done(GONIO, id, &what, self.cfg.move_timeout).await?;
+    /// How long `motion` may take before it is given up: its expected duration
+    /// at the instrument's timing from where the axes are known to be (from
+    /// anywhere in the travel if that is unknown, and always for homing, whose
+    /// end pose is the device's business), half again, plus the margin.
+    pub fn motion_limit(&self, motion: Motion) -> Duration {
+        let t = &self.cfg.motion;
+        // The longest arm travel and half a turn of the sample.
+        let anywhere = move_time(t, &[0.0; 4], &[0.0, RCV_TRAVEL.1 - RCV_TRAVEL.0, 0.0, 180.0]);
+        let expected = match (self.at, motion) {
+            (Some(from), Motion::Geometry(to)) => move_time(t, &from.as_array(), &to.as_array()),
+            (Some(from), Motion::Axis(axis, deg)) => {
+                move_time(t, &from.as_array(), &with_axis(from, axis, deg).as_array())
+            }
+            _ => anywhere,
+        };
+        Duration::from_secs_f64(expected * 1.5) + self.cfg.motion_margin
+    }
+
+    async fn finish_motion(&mut self, what: String, id: u8, limit: Duration) -> Result<(), DriverError> {
+        // Until it ends well, where the axes stop is not known.
+        self.at = None;
+        let alert = self.wait_done(GONIO, id, &what, limit).await?;
         if alert.warning == Some(Warning::WL) {
             let axis = alert
                 .data
@@ -512,8 +553,9 @@ impl<T: Transport> Driver<T> {
 
     /// Homes every axis and waits until it is done.
     pub async fn home(&mut self) -> Result<(), DriverError> {
+        let limit = self.motion_limit(Motion::Home);
         let c = self.execute(&Home).await?;
-        self.finish_motion("home".into(), c.id).await?;
+        self.finish_motion("home".into(), c.id, limit).await?;
         self.homed = true;
         Ok(())
     }
@@ -521,24 +563,41 @@ impl<T: Transport> Driver<T> {
     /// Moves one axis (1–4) to `deg` and waits until it has settled.
     pub async fn move_axis(&mut self, axis: u8, deg: f64) -> Result<(), DriverError> {
         let cmd = MoveAbs { axis, deg };
+        let limit = self.motion_limit(Motion::Axis(axis, deg));
+        let from = self.at;
         let c = self.execute(&cmd).await?;
-        self.finish_motion(format!("move axis {axis} to {deg}°"), c.id).await
+        self.finish_motion(format!("move axis {axis} to {deg}°"), c.id, limit)
+            .await?;
+        self.at = from.map(|p| with_axis(p, axis, deg));
+        Ok(())
     }
 
     /// Moves all four axes together to `pose` and waits until they have settled.
     pub async fn move_to(&mut self, pose: Pose) -> Result<(), DriverError> {
+        let limit = self.motion_limit(Motion::Geometry(pose));
         let c = self.execute(&MoveGeometry(pose)).await?;
-        self.finish_motion(format!("move to {pose:?}"), c.id).await
+        self.finish_motion(format!("move to {pose:?}"), c.id, limit).await?;
+        self.at = Some(pose);
+        Ok(())
     }
 
     /// Starts a move to `pose` without waiting; returns the id whose alert ends it.
     pub async fn start_move(&mut self, pose: Pose) -> Result<u8, DriverError> {
-        Ok(self.execute(&MoveGeometry(pose)).await?.id)
+        let limit = self.motion_limit(Motion::Geometry(pose));
+        let id = self.execute(&MoveGeometry(pose)).await?.id;
+        self.started = Some((id, limit));
+        Ok(id)
     }
 
     /// Waits for the motion started by command `id`.
     pub async fn wait_motion(&mut self, id: u8) -> Result<(), DriverError> {
-        self.finish_motion(format!("motion of command {id:02}"), id).await
+        let limit = match self.started.take() {
+            Some((started, limit)) if started == id => limit,
+            // Not started here: a motion from anywhere, which homing's limit is.
+            _ => self.motion_limit(Motion::Home),
+        };
+        self.finish_motion(format!("motion of command {id:02}"), id, limit)
+            .await
     }
 
     /// Stops all axes.
@@ -548,7 +607,9 @@ impl<T: Transport> Driver<T> {
 
     /// Read-back positions of all axes.
     pub async fn positions(&mut self) -> Result<Pose, DriverError> {
-        Ok(self.execute(&GetPositions).await?.response)
+        let pose = self.execute(&GetPositions).await?.response;
+        self.at = Some(pose);
+        Ok(pose)
     }
 
     /// State of one goniometer axis (0 = all).
