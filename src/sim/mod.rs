@@ -493,18 +493,22 @@ impl Simulator {
     }
 
     fn help(&self, req: &Request) -> Result<Vec<DeviceMessage>, Rejection> {
+        // At most 66 characters a topic: with a message id and the checksum,
+        // an info line then just fits the protocol's 80 bytes.
         let topics: &[&str] = if req.device == 1 {
             &[
                 "help home | stop | move abs <mdeg> | move geom <i> <v> <t> <r>",
                 "help holder sample|white | get pos|status|error|warnings|holder",
                 "help get|set maxspeed|accel|limit.min|limit.max|settle.ms",
-                "help get|set occlusion.min|comm.alert|comm.checksum | clear warnings",
+                "help get|set occlusion.min|comm.alert|comm.checksum",
+                "help clear warnings",
             ]
         } else {
             &[
                 "help lamp on|off | shutter open|close | scan | get scan",
                 "help get|set int|avg|range | get lamp|shutter|wl|temp|status",
-                "help get|set comm.alert|comm.checksum | get warnings | clear warnings",
+                "help get|set comm.alert|comm.checksum | get warnings",
+                "help clear warnings",
             ]
         };
         let mut lines: Vec<DeviceMessage> = topics.iter().map(|t| self.info(req, (*t).to_string())).collect();

@@ -171,3 +171,30 @@ fn physics_clock_stops_while_the_host_awaits_a_lost_completion_alert() {
     send(&mut sim, 3.0, "/02 0 05 get temp");
     assert!((sim.physics_time() - scanned - 1.0).abs() < 1e-9);
 }
+
+#[test]
+fn help_keeps_every_line_within_80_bytes_with_and_without_a_message_id() {
+    let mut sim = Simulator::new(SimConfig::default());
+    let mut topics = 0;
+    for device in ["01", "02", "00"] {
+        for id in ["", " 00", " 07", " 42", " 99"] {
+            let line = Request::decode(&format!("/{device} 0{id} help")).unwrap().encode();
+            sim.receive(0.0, line.trim_end());
+            for chunk in sim.take_due(0.0) {
+                for line in chunk.split_inclusive(|b| *b == b'\n') {
+                    assert!(
+                        line.len() <= crate::protocol::MAX_LINE,
+                        "{}",
+                        String::from_utf8_lossy(line)
+                    );
+                    topics += usize::from(line.starts_with(b"#"));
+                }
+            }
+        }
+    }
+    assert_eq!(
+        topics,
+        5 * (2 * (5 + 4)),
+        "every topic of both devices, answered every time"
+    );
+}
