@@ -164,3 +164,33 @@ async fn homing_that_never_ends_is_given_up_after_a_full_travel_not_two_minutes(
     assert!((after.as_secs_f64() - limit.as_secs_f64()).abs() < 1e-6, "{after:?}");
     assert!(start.elapsed() < Duration::from_secs(21), "{:?}", start.elapsed());
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_device_that_floods_the_link_with_alerts_is_an_error_and_memory_stays_bounded() {
+    let (host, mut device) = gonio::transport::memory::pair();
+    tokio::spawn(async move {
+        use tokio::io::AsyncWriteExt;
+        let line = DeviceMessage::Alert(Alert {
+            device: 2,
+            axis: 0,
+            busy: false,
+            warning: None,
+            data: "17".into(),
+        })
+        .encode();
+        // Far more than any wait may see, then silence (so that a driver
+        // without a bound ends too, by time-out, with everything queued).
+        let burst = line.repeat(100);
+        for _ in 0..50 {
+            if device.write_all(burst.as_bytes()).await.is_err() {
+                return;
+            }
+        }
+        std::future::pending::<()>().await;
+    });
+    let mut d = Driver::new(host);
+    let e = d.identify(1).await.unwrap_err();
+    assert!(matches!(e, DriverError::AlertFlood { device: 2, .. }), "{e}");
+    assert!(e.to_string().contains("device 02 floods"), "{e}");
+    assert!(d.queued_alerts() <= gonio::driver::ALERT_QUEUE);
+}

@@ -80,6 +80,17 @@ pub enum DriverError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// The device sent alerts without pause, drowning every reply.
+    #[error(
+        "`{command}`: device {device:02} floods the link with alerts (over {} while waiting); check the instrument",
+        crate::driver::ALERT_FLOOD
+    )]
+    AlertFlood {
+        /// The command or wait in progress.
+        command: String,
+        /// The device sending them.
+        device: u8,
+    },
     /// The transport closed (port unplugged, peer gone).
     #[error("`{command}`: the connection to the instrument closed")]
     Closed {

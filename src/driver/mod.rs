@@ -72,6 +72,15 @@ impl Default for DriverConfig {
     }
 }
 
+/// Most unsolicited alerts kept waiting to be claimed; beyond it the oldest
+/// goes. A sweep has at most a few outstanding (one per motion or scan).
+pub const ALERT_QUEUE: usize = 256;
+
+/// Alerts arriving during one command or one wait that mark the device as
+/// flooding the link: a device that sends nothing else would otherwise keep
+/// the driver reading for ever, since its time-outs only run out in silence.
+pub const ALERT_FLOOD: usize = 1024;
+
 /// Counters of what the link had to cope with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct LinkStats {
@@ -111,6 +120,7 @@ struct Damage {
 enum WaitError {
     Lost { detail: String },
     Reset,
+    Flood { device: u8 },
     Closed,
     Io(std::io::Error),
 }
@@ -141,6 +151,10 @@ pub struct Driver<T> {
     at: Option<Pose>,
     /// The id and time limit of a motion started without waiting.
     started: Option<(u8, Duration)>,
+    /// Alerts filed since the current command or wait began.
+    alerts_filed: usize,
+    /// The device that sent more than [`ALERT_FLOOD`] of them, once it has.
+    flooding: Option<u8>,
     stats: LinkStats,
 }
 
@@ -161,6 +175,8 @@ impl<T: Transport> Driver<T> {
             homed: false,
             at: None,
             started: None,
+            alerts_filed: 0,
+            flooding: None,
             stats: LinkStats::default(),
         }
     }
@@ -173,6 +189,11 @@ impl<T: Transport> Driver<T> {
     /// The policy in force.
     pub fn config(&self) -> &DriverConfig {
         &self.cfg
+    }
+
+    /// Unsolicited alerts waiting to be claimed (at most [`ALERT_QUEUE`]).
+    pub fn queued_alerts(&self) -> usize {
+        self.alerts.len()
     }
 
     /// Gives back the transport.
@@ -202,6 +223,17 @@ impl<T: Transport> Driver<T> {
         match msg {
             DeviceMessage::Alert(a) if a.data == "RESET" => true,
             DeviceMessage::Alert(a) => {
+                self.alerts_filed += 1;
+                if self.alerts_filed > ALERT_FLOOD {
+                    self.flooding = Some(a.device);
+                }
+                if self.alerts.len() >= ALERT_QUEUE
+                    && let Some(old) = self.alerts.pop_front()
+                {
+                    let device = old.device;
+                    let dropped = DeviceMessage::Alert(old).encode();
+                    tracing::warn!(device, dropped = %dropped.trim_end(), "alert queue full; dropped the oldest alert");
+                }
                 self.alerts.push_back(a);
                 false
             }
@@ -240,7 +272,9 @@ impl<T: Transport> Driver<T> {
     /// After a reset is seen, takes in what arrived with it (banner and `RESET`
     /// alert come together), so one reset is reported once.
     async fn absorb_reset(&mut self) {
-        while let Some(Ok(Some(frame))) = self.read_now().await {
+        while self.flooding.is_none()
+            && let Some(Ok(Some(frame))) = self.read_now().await
+        {
             if let Ok(m) = self.classify(frame) {
                 let _ = self.file_unsolicited(m);
             }
@@ -252,7 +286,9 @@ impl<T: Transport> Driver<T> {
 
     /// Drops input that arrived before a command is sent (alerts are kept).
     async fn flush_stale(&mut self) {
-        while let Some(Ok(Some(frame))) = self.read_now().await {
+        while self.flooding.is_none()
+            && let Some(Ok(Some(frame))) = self.read_now().await
+        {
             if let Ok(m) = self.classify(frame)
                 && self.file_unsolicited(m)
             {
@@ -302,6 +338,9 @@ impl<T: Transport> Driver<T> {
                     if self.file_unsolicited(other) {
                         return Err(WaitError::Reset);
                     }
+                    if let Some(device) = self.flooding {
+                        return Err(WaitError::Flood { device });
+                    }
                 }
             }
         }
@@ -313,11 +352,15 @@ impl<T: Transport> Driver<T> {
         let mut line = request_line(cmd, id);
         let mut shown = line.trim_end().to_string();
         self.stats.commands += 1;
+        self.alerts_filed = 0;
         let mut attempts = 0;
         let mut fresh = true;
         loop {
             attempts += 1;
             self.flush_stale().await;
+            if let Some(device) = self.flooding.take() {
+                return Err(DriverError::AlertFlood { command: shown, device });
+            }
             if self.reset_seen {
                 self.absorb_reset().await;
                 return Err(DriverError::DeviceReset { command: shown });
@@ -363,6 +406,10 @@ impl<T: Transport> Driver<T> {
                 Err(WaitError::Reset) => {
                     self.absorb_reset().await;
                     return Err(DriverError::DeviceReset { command: shown });
+                }
+                Err(WaitError::Flood { device }) => {
+                    self.flooding = None;
+                    return Err(DriverError::AlertFlood { command: shown, device });
                 }
                 Err(WaitError::Closed) => return Err(DriverError::Closed { command: shown }),
                 Err(WaitError::Io(source)) => {
@@ -445,6 +492,7 @@ impl<T: Transport> Driver<T> {
     async fn wait_done(&mut self, device: u8, id: u8, what: &str, limit: Duration) -> Result<Alert, DriverError> {
         let give_up = Instant::now() + limit;
         let mut next_poll = Instant::now() + self.cfg.poll_after;
+        self.alerts_filed = 0;
         loop {
             if let Some(a) = self.take_alert(device, id) {
                 return Ok(a);
@@ -462,6 +510,12 @@ impl<T: Transport> Driver<T> {
                         && self.file_unsolicited(m)
                     {
                         self.reset_seen = true;
+                    }
+                    if let Some(device) = self.flooding.take() {
+                        return Err(DriverError::AlertFlood {
+                            command: what.to_string(),
+                            device,
+                        });
                     }
                 }
                 Ok(Ok(None)) => {

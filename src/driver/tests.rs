@@ -394,3 +394,20 @@ async fn shutter_holder_exposure_wavelengths_and_stop_say_what_the_protocol_says
     assert!(matches!(e, DriverError::Interrupted { .. }), "{e}");
     h.finish().unwrap();
 }
+
+#[tokio::test(start_paused = true)]
+async fn the_alert_queue_keeps_the_newest_alerts_and_drops_the_oldest() {
+    let mut s = Script::new().expect(cmd(1, 0, 1, "get id"));
+    for i in 1..=300 {
+        s = s.send(alert(2, 0, None, &format!("{:02} {i}", i % 100)));
+    }
+    let (t, h) = s
+        .send(reply(1, 0, 1, true, false, None, "GSP-SIM 1.0.0 SN0001"))
+        .build();
+    let mut d = Driver::new(t);
+    d.identify(1).await.unwrap();
+    assert_eq!(d.queued_alerts(), ALERT_QUEUE);
+    let kept: Vec<&str> = d.alerts.iter().map(|a| a.data.as_str()).collect();
+    assert_eq!((kept[0], kept[ALERT_QUEUE - 1]), ("45 45", "00 300"));
+    h.finish().unwrap();
+}
