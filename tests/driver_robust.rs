@@ -194,3 +194,43 @@ async fn a_device_that_floods_the_link_with_alerts_is_an_error_and_memory_stays_
     assert!(e.to_string().contains("device 02 floods"), "{e}");
     assert!(d.queued_alerts() <= gonio::driver::ALERT_QUEUE);
 }
+
+/// `gonio sim --tcp` on a free loopback port, killed when dropped.
+struct TcpSim(std::process::Child);
+
+impl Drop for TcpSim {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn tcp_sim() -> (TcpSim, String) {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args(["sim", "--tcp", "127.0.0.1:0"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut addr = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(child.stdout.take().unwrap()), &mut addr).unwrap();
+    (TcpSim(child), addr.trim().to_string())
+}
+
+#[tokio::test]
+async fn a_second_tcp_client_is_told_the_instrument_is_in_use_while_the_first_is_served_on() {
+    let (_sim, addr) = tcp_sim();
+    let connect = || async { Driver::new(gonio::transport::tcp::connect(&addr).await.unwrap()) };
+    let mut first = connect().await;
+    assert_eq!(first.identify(1).await.unwrap().model, "GSP-SIM");
+    let mut second = connect().await;
+    let start = std::time::Instant::now();
+    let e = second.identify(1).await.unwrap_err();
+    assert!(matches!(e, DriverError::InUse { .. }), "{e}");
+    assert!(e.to_string().contains("in use by another client"), "{e}");
+    assert!(
+        start.elapsed() < Duration::from_secs(1),
+        "refused at once, not timed out"
+    );
+    assert_eq!(first.identify(2).await.unwrap().model, "GSP-SIM");
+}

@@ -373,7 +373,20 @@ async fn serve_sim(cfg: SimConfig, args: &SimArgs) -> Result<()> {
             // Line-at-a-time traffic: Nagle's algorithm would hold each reply for the host's delayed ACK.
             stream.set_nodelay(true)?;
             eprintln!("connection from {peer}");
-            if let Err(e) = crate::sim::serve(&mut sim, origin, stream).await {
+            let served = crate::sim::serve(&mut sim, origin, stream);
+            tokio::pin!(served);
+            // One instrument, one host: others are told so and closed, not left to time out.
+            let ended = loop {
+                tokio::select! {
+                    r = &mut served => break r,
+                    other = listener.accept() => {
+                        let (other, from) = other?;
+                        eprintln!("refused {from}: in use by {peer}");
+                        tokio::spawn(crate::sim::refuse(other));
+                    }
+                }
+            };
+            if let Err(e) = ended {
                 eprintln!("connection from {peer} ended: {e}");
             }
         }

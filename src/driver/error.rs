@@ -91,6 +91,12 @@ pub enum DriverError {
         /// The device sending them.
         device: u8,
     },
+    /// The instrument is serving another host and refused this connection.
+    #[error("`{command}`: the instrument is in use by another client, which must disconnect first")]
+    InUse {
+        /// The command in progress.
+        command: String,
+    },
     /// The transport closed (port unplugged, peer gone).
     #[error("`{command}`: the connection to the instrument closed")]
     Closed {

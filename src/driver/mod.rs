@@ -120,7 +120,7 @@ struct Damage {
 enum WaitError {
     Lost { detail: String },
     Reset,
-    Flood { device: u8 },
+    Fault(LinkFault),
     Closed,
     Io(std::io::Error),
 }
@@ -139,6 +139,25 @@ fn with_axis(pose: Pose, axis: u8, deg: f64) -> Pose {
     Pose::from_array(a)
 }
 
+/// What makes the link unusable, seen among unsolicited lines.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LinkFault {
+    /// This device sent more than [`ALERT_FLOOD`] alerts.
+    Flood(u8),
+    /// The instrument serves another host (`INUSE` alert) and closes this link.
+    InUse,
+}
+
+impl LinkFault {
+    fn error(self, command: &str) -> DriverError {
+        let command = command.to_string();
+        match self {
+            LinkFault::Flood(device) => DriverError::AlertFlood { command, device },
+            LinkFault::InUse => DriverError::InUse { command },
+        }
+    }
+}
+
 /// A driver for one GSP instrument over transport `T`.
 pub struct Driver<T> {
     io: FramedIo<T>,
@@ -153,8 +172,8 @@ pub struct Driver<T> {
     started: Option<(u8, Duration)>,
     /// Alerts filed since the current command or wait began.
     alerts_filed: usize,
-    /// The device that sent more than [`ALERT_FLOOD`] of them, once it has.
-    flooding: Option<u8>,
+    /// Set once a line shows the link cannot be used.
+    fault: Option<LinkFault>,
     stats: LinkStats,
 }
 
@@ -176,7 +195,7 @@ impl<T: Transport> Driver<T> {
             at: None,
             started: None,
             alerts_filed: 0,
-            flooding: None,
+            fault: None,
             stats: LinkStats::default(),
         }
     }
@@ -222,10 +241,14 @@ impl<T: Transport> Driver<T> {
     fn file_unsolicited(&mut self, msg: DeviceMessage) -> bool {
         match msg {
             DeviceMessage::Alert(a) if a.data == "RESET" => true,
+            DeviceMessage::Alert(a) if a.data == "INUSE" => {
+                self.fault = Some(LinkFault::InUse);
+                false
+            }
             DeviceMessage::Alert(a) => {
                 self.alerts_filed += 1;
                 if self.alerts_filed > ALERT_FLOOD {
-                    self.flooding = Some(a.device);
+                    self.fault = Some(LinkFault::Flood(a.device));
                 }
                 if self.alerts.len() >= ALERT_QUEUE
                     && let Some(old) = self.alerts.pop_front()
@@ -243,6 +266,11 @@ impl<T: Transport> Driver<T> {
                 false
             }
         }
+    }
+
+    /// The error for a [`LinkFault`] seen during `command`, if one was.
+    fn link_fault(&mut self, command: &str) -> Option<DriverError> {
+        self.fault.take().map(|f| f.error(command))
     }
 
     /// Decodes a frame; what could not be used is described as [`Damage`].
@@ -272,7 +300,7 @@ impl<T: Transport> Driver<T> {
     /// After a reset is seen, takes in what arrived with it (banner and `RESET`
     /// alert come together), so one reset is reported once.
     async fn absorb_reset(&mut self) {
-        while self.flooding.is_none()
+        while self.fault.is_none()
             && let Some(Ok(Some(frame))) = self.read_now().await
         {
             if let Ok(m) = self.classify(frame) {
@@ -286,7 +314,7 @@ impl<T: Transport> Driver<T> {
 
     /// Drops input that arrived before a command is sent (alerts are kept).
     async fn flush_stale(&mut self) {
-        while self.flooding.is_none()
+        while self.fault.is_none()
             && let Some(Ok(Some(frame))) = self.read_now().await
         {
             if let Ok(m) = self.classify(frame)
@@ -338,8 +366,8 @@ impl<T: Transport> Driver<T> {
                     if self.file_unsolicited(other) {
                         return Err(WaitError::Reset);
                     }
-                    if let Some(device) = self.flooding {
-                        return Err(WaitError::Flood { device });
+                    if let Some(f) = self.fault.take() {
+                        return Err(WaitError::Fault(f));
                     }
                 }
             }
@@ -358,8 +386,8 @@ impl<T: Transport> Driver<T> {
         loop {
             attempts += 1;
             self.flush_stale().await;
-            if let Some(device) = self.flooding.take() {
-                return Err(DriverError::AlertFlood { command: shown, device });
+            if let Some(e) = self.link_fault(&shown) {
+                return Err(e);
             }
             if self.reset_seen {
                 self.absorb_reset().await;
@@ -407,10 +435,7 @@ impl<T: Transport> Driver<T> {
                     self.absorb_reset().await;
                     return Err(DriverError::DeviceReset { command: shown });
                 }
-                Err(WaitError::Flood { device }) => {
-                    self.flooding = None;
-                    return Err(DriverError::AlertFlood { command: shown, device });
-                }
+                Err(WaitError::Fault(f)) => return Err(f.error(&shown)),
                 Err(WaitError::Closed) => return Err(DriverError::Closed { command: shown }),
                 Err(WaitError::Io(source)) => {
                     return Err(DriverError::Io { command: shown, source });
@@ -511,11 +536,8 @@ impl<T: Transport> Driver<T> {
                     {
                         self.reset_seen = true;
                     }
-                    if let Some(device) = self.flooding.take() {
-                        return Err(DriverError::AlertFlood {
-                            command: what.to_string(),
-                            device,
-                        });
+                    if let Some(e) = self.link_fault(what) {
+                        return Err(e);
                     }
                 }
                 Ok(Ok(None)) => {

@@ -31,7 +31,7 @@ pub use config::SimConfig;
 use faults::FaultInjector;
 use motion::{Goniometer, JobEnd, JobKind, MoveError};
 use optics::{CHANNELS, Exposure, FULL_SCALE, Optics, Spectrum, WL_FIRST, WL_STEP};
-pub use serve::{serve, spawn_in_memory};
+pub use serve::{refuse, serve, spawn_in_memory};
 
 /// Lamp state on the spectrometer.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -7,12 +7,12 @@
 use std::io;
 use std::time::Duration;
 
-use tokio::io::{AsyncRead, AsyncWrite, DuplexStream};
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt, DuplexStream};
 use tokio::task::JoinHandle;
 use tokio::time::Instant;
 
 use super::{SimConfig, Simulator};
-use crate::protocol::{Frame, FramedIo, HOST_STARTS};
+use crate::protocol::{Alert, DeviceMessage, Frame, FramedIo, HOST_STARTS};
 use crate::transport::memory;
 
 fn secs_since(origin: Instant) -> f64 {
@@ -57,6 +57,34 @@ pub async fn serve<S: AsyncRead + AsyncWrite + Unpin>(sim: &mut Simulator, origi
             }
         }
     }
+}
+
+/// Most a refused host may send before its connection is dropped regardless.
+const REFUSED_INPUT: usize = 4096;
+
+/// Turns away a host while another is served: the alert `!01 0 IDLE -- INUSE`,
+/// then the end of the stream. What the host sent meanwhile is read (up to a
+/// bound) until it closes, so the close is orderly and the alert is not lost
+/// to a reset.
+pub async fn refuse<S: AsyncRead + AsyncWrite + Unpin>(mut io: S) -> io::Result<()> {
+    let alert = DeviceMessage::Alert(Alert {
+        device: 1,
+        axis: 0,
+        busy: false,
+        warning: None,
+        data: "INUSE".into(),
+    });
+    io.write_all(alert.encode().as_bytes()).await?;
+    io.shutdown().await?;
+    let mut buf = [0u8; 512];
+    let mut seen = 0;
+    while seen < REFUSED_INPUT {
+        match io.read(&mut buf).await? {
+            0 => break,
+            n => seen += n,
+        }
+    }
+    Ok(())
 }
 
 /// Starts a simulator on an in-memory pipe; returns the host end and the task,
