@@ -168,8 +168,8 @@ pub struct Driver<T> {
     homed: bool,
     /// Where the axes are known to be (after a finished move or a read-back).
     at: Option<Pose>,
-    /// The id and time limit of a motion started without waiting.
-    started: Option<(u8, Duration)>,
+    /// The id, time limit and target of a motion started without waiting.
+    started: Option<(u8, Duration, Pose)>,
     /// Alerts filed since the current command or wait began.
     alerts_filed: usize,
     /// Set once a line shows the link cannot be used.
@@ -661,19 +661,21 @@ impl<T: Transport> Driver<T> {
     pub async fn start_move(&mut self, pose: Pose) -> Result<u8, DriverError> {
         let limit = self.motion_limit(Motion::Geometry(pose));
         let id = self.execute(&MoveGeometry(pose)).await?.id;
-        self.started = Some((id, limit));
+        self.started = Some((id, limit, pose));
         Ok(id)
     }
 
     /// Waits for the motion started by command `id`.
     pub async fn wait_motion(&mut self, id: u8) -> Result<(), DriverError> {
-        let limit = match self.started.take() {
-            Some((started, limit)) if started == id => limit,
+        let (limit, target) = match self.started.take() {
+            Some((started, limit, pose)) if started == id => (limit, Some(pose)),
             // Not started here: a motion from anywhere, which homing's limit is.
-            _ => self.motion_limit(Motion::Home),
+            _ => (self.motion_limit(Motion::Home), None),
         };
         self.finish_motion(format!("motion of command {id:02}"), id, limit)
-            .await
+            .await?;
+        self.at = target;
+        Ok(())
     }
 
     /// Stops all axes.
