@@ -192,6 +192,7 @@ async fn a_device_that_floods_the_link_with_alerts_is_an_error_and_memory_stays_
     let e = d.identify(1).await.unwrap_err();
     assert!(matches!(e, DriverError::AlertFlood { device: 2, .. }), "{e}");
     assert!(e.to_string().contains("device 02 floods"), "{e}");
+    assert!(e.is_link_lost(), "a sweep stops without parking over a drowned link");
     assert!(d.queued_alerts() <= gonio::driver::ALERT_QUEUE);
 }
 
@@ -228,6 +229,7 @@ async fn a_second_tcp_client_is_told_the_instrument_is_in_use_while_the_first_is
     let e = second.identify(1).await.unwrap_err();
     assert!(matches!(e, DriverError::InUse { .. }), "{e}");
     assert!(e.to_string().contains("in use by another client"), "{e}");
+    assert!(e.is_link_lost());
     assert!(
         start.elapsed() < Duration::from_secs(1),
         "refused at once, not timed out"

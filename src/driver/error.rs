@@ -110,11 +110,16 @@ fn detail_suffix(d: &str) -> String {
 }
 
 impl DriverError {
-    /// True if the instrument can no longer be reached (rather than it refusing something).
+    /// True if the instrument can no longer be reached (rather than it refusing
+    /// something): the link is gone, silent, drowned in alerts or another host's.
     pub fn is_link_lost(&self) -> bool {
         matches!(
             self,
-            DriverError::Closed { .. } | DriverError::Io { .. } | DriverError::Timeout { .. }
+            DriverError::Closed { .. }
+                | DriverError::Io { .. }
+                | DriverError::Timeout { .. }
+                | DriverError::AlertFlood { .. }
+                | DriverError::InUse { .. }
         )
     }
 }
