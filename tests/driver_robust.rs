@@ -236,3 +236,22 @@ async fn a_second_tcp_client_is_told_the_instrument_is_in_use_while_the_first_is
     );
     assert_eq!(first.identify(2).await.unwrap().model, "GSP-SIM");
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_sweep_on_a_stalled_goniometer_stops_in_well_under_a_minute() {
+    let plan = small_plan();
+    let steps = plan.plan().unwrap();
+    let mut d = Driver::new(stalling_instrument(0));
+    let mut sink = Collect::default();
+    let start = Instant::now();
+    let r = Runner::new(&mut d, &plan, &steps, &mut sink, Arc::new(AtomicBool::new(false)))
+        .run(&Progress::default())
+        .await;
+    assert!(
+        matches!(r, Err(RunError::Device(DriverError::WaitTimeout { .. }))),
+        "{r:?}"
+    );
+    // Homing and parking each given up after a full travel's time and margin
+    // (about 19 s), where a flat two minutes each took four.
+    assert!(start.elapsed() < Duration::from_secs(40), "{:?}", start.elapsed());
+}
