@@ -80,6 +80,23 @@ pub enum DriverError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// The device sent alerts without pause, drowning every reply.
+    #[error(
+        "`{command}`: device {device:02} floods the link with alerts (over {} while waiting); check the instrument",
+        crate::driver::ALERT_FLOOD
+    )]
+    AlertFlood {
+        /// The command or wait in progress.
+        command: String,
+        /// The device sending them.
+        device: u8,
+    },
+    /// The instrument is serving another host and refused this connection.
+    #[error("`{command}`: the instrument is in use by another client, which must disconnect first")]
+    InUse {
+        /// The command in progress.
+        command: String,
+    },
     /// The transport closed (port unplugged, peer gone).
     #[error("`{command}`: the connection to the instrument closed")]
     Closed {
@@ -93,11 +110,16 @@ fn detail_suffix(d: &str) -> String {
 }
 
 impl DriverError {
-    /// True if the instrument can no longer be reached (rather than it refusing something).
+    /// True if the instrument can no longer be reached (rather than it refusing
+    /// something): the link is gone, silent, drowned in alerts or another host's.
     pub fn is_link_lost(&self) -> bool {
         matches!(
             self,
-            DriverError::Closed { .. } | DriverError::Io { .. } | DriverError::Timeout { .. }
+            DriverError::Closed { .. }
+                | DriverError::Io { .. }
+                | DriverError::Timeout { .. }
+                | DriverError::AlertFlood { .. }
+                | DriverError::InUse { .. }
         )
     }
 }

@@ -26,6 +26,7 @@ use crate::protocol::command::{
 use crate::protocol::{
     Alert, DEVICE_STARTS, DeviceMessage, Frame, FramedIo, Info, NoiseKind, Rejection, Reply, Request, Warning,
 };
+use crate::sweep::plan::{RCV_TRAVEL, TimingModel, move_time};
 use crate::transport::Transport;
 
 /// How often a wait that can be stopped (the lamp's warm-up) asks whether it should stop.
@@ -37,13 +38,22 @@ pub struct DriverConfig {
     /// Time allowed for a reply to arrive.
     pub reply_timeout: Duration,
     /// Attempts after the first for a command whose reply was lost.
+    ///
+    /// Eight: at 5 % of every wire fault an attempt is lost about one time in
+    /// five, so nine attempts lose a command about once in a million, where
+    /// four lost one in 500 and stopped most 36-point sweeps (about 520
+    /// commands each); a silent instrument is still reported within nine
+    /// reply time-outs.
     pub retries: u32,
     /// After a garbled line, how long to wait for more before asking again.
     pub garble_grace: Duration,
     /// Poll the status if no completion alert came within this long.
     pub poll_after: Duration,
-    /// Longest a move or homing may take.
-    pub move_timeout: Duration,
+    /// The instrument's motion timing, from which a motion's expected duration follows.
+    pub motion: TimingModel,
+    /// Time allowed beyond a motion's expected duration (which counts
+    /// half again), for slower axes, settling and the status polls.
+    pub motion_margin: Duration,
     /// Extra time allowed beyond a scan's nominal duration.
     pub scan_margin: Duration,
     /// How often to ask the lamp whether it is warm.
@@ -54,15 +64,25 @@ impl Default for DriverConfig {
     fn default() -> Self {
         DriverConfig {
             reply_timeout: Duration::from_millis(1000),
-            retries: 3,
+            retries: 8,
             garble_grace: Duration::from_millis(100),
             poll_after: Duration::from_millis(1000),
-            move_timeout: Duration::from_secs(120),
+            motion: TimingModel::default(),
+            motion_margin: Duration::from_secs(5),
             scan_margin: Duration::from_secs(5),
             lamp_poll: Duration::from_secs(5),
         }
     }
 }
+
+/// Most unsolicited alerts kept waiting to be claimed; beyond it the oldest
+/// goes. A sweep has at most a few outstanding (one per motion or scan).
+pub const ALERT_QUEUE: usize = 256;
+
+/// Alerts arriving during one command or one wait that mark the device as
+/// flooding the link: a device that sends nothing else would otherwise keep
+/// the driver reading for ever, since its time-outs only run out in silence.
+pub const ALERT_FLOOD: usize = 1024;
 
 /// Counters of what the link had to cope with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -103,8 +123,42 @@ struct Damage {
 enum WaitError {
     Lost { detail: String },
     Reset,
+    Fault(LinkFault),
     Closed,
     Io(std::io::Error),
+}
+
+/// The wire line of `cmd` under message id `id`.
+fn request_line<C: Command>(cmd: &C, id: u8) -> String {
+    Request::new(cmd.device(), cmd.axis(), Some(id), cmd.words()).encode()
+}
+
+/// `pose` with wire axis `axis` (1–4) at `deg`.
+fn with_axis(pose: Pose, axis: u8, deg: f64) -> Pose {
+    let mut a = pose.as_array();
+    if let Some(slot) = a.get_mut(usize::from(axis.saturating_sub(1))) {
+        *slot = deg;
+    }
+    Pose::from_array(a)
+}
+
+/// What makes the link unusable, seen among unsolicited lines.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LinkFault {
+    /// This device sent more than [`ALERT_FLOOD`] alerts.
+    Flood(u8),
+    /// The instrument serves another host (`INUSE` alert) and closes this link.
+    InUse,
+}
+
+impl LinkFault {
+    fn error(self, command: &str) -> DriverError {
+        let command = command.to_string();
+        match self {
+            LinkFault::Flood(device) => DriverError::AlertFlood { command, device },
+            LinkFault::InUse => DriverError::InUse { command },
+        }
+    }
 }
 
 /// A driver for one GSP instrument over transport `T`.
@@ -115,6 +169,14 @@ pub struct Driver<T> {
     alerts: VecDeque<Alert>,
     reset_seen: bool,
     homed: bool,
+    /// Where the axes are known to be (after a finished move or a read-back).
+    at: Option<Pose>,
+    /// The id, time limit and target of a motion started without waiting.
+    started: Option<(u8, Duration, Pose)>,
+    /// Alerts filed since the current command or wait began.
+    alerts_filed: usize,
+    /// Set once a line shows the link cannot be used.
+    fault: Option<LinkFault>,
     stats: LinkStats,
 }
 
@@ -133,6 +195,10 @@ impl<T: Transport> Driver<T> {
             alerts: VecDeque::new(),
             reset_seen: false,
             homed: false,
+            at: None,
+            started: None,
+            alerts_filed: 0,
+            fault: None,
             stats: LinkStats::default(),
         }
     }
@@ -145,6 +211,11 @@ impl<T: Transport> Driver<T> {
     /// The policy in force.
     pub fn config(&self) -> &DriverConfig {
         &self.cfg
+    }
+
+    /// Unsolicited alerts waiting to be claimed (at most [`ALERT_QUEUE`]).
+    pub fn queued_alerts(&self) -> usize {
+        self.alerts.len()
     }
 
     /// Gives back the transport.
@@ -173,7 +244,22 @@ impl<T: Transport> Driver<T> {
     fn file_unsolicited(&mut self, msg: DeviceMessage) -> bool {
         match msg {
             DeviceMessage::Alert(a) if a.data == "RESET" => true,
+            DeviceMessage::Alert(a) if a.data == "INUSE" => {
+                self.fault = Some(LinkFault::InUse);
+                false
+            }
             DeviceMessage::Alert(a) => {
+                self.alerts_filed += 1;
+                if self.alerts_filed > ALERT_FLOOD {
+                    self.fault = Some(LinkFault::Flood(a.device));
+                }
+                if self.alerts.len() >= ALERT_QUEUE
+                    && let Some(old) = self.alerts.pop_front()
+                {
+                    let device = old.device;
+                    let dropped = DeviceMessage::Alert(old).encode();
+                    tracing::warn!(device, dropped = %dropped.trim_end(), "alert queue full; dropped the oldest alert");
+                }
                 self.alerts.push_back(a);
                 false
             }
@@ -183,6 +269,11 @@ impl<T: Transport> Driver<T> {
                 false
             }
         }
+    }
+
+    /// The error for a [`LinkFault`] seen during `command`, if one was.
+    fn link_fault(&mut self, command: &str) -> Option<DriverError> {
+        self.fault.take().map(|f| f.error(command))
     }
 
     /// Decodes a frame; what could not be used is described as [`Damage`].
@@ -212,18 +303,23 @@ impl<T: Transport> Driver<T> {
     /// After a reset is seen, takes in what arrived with it (banner and `RESET`
     /// alert come together), so one reset is reported once.
     async fn absorb_reset(&mut self) {
-        while let Some(Ok(Some(frame))) = self.read_now().await {
+        while self.fault.is_none()
+            && let Some(Ok(Some(frame))) = self.read_now().await
+        {
             if let Ok(m) = self.classify(frame) {
                 let _ = self.file_unsolicited(m);
             }
         }
         self.reset_seen = false;
         self.homed = false;
+        self.at = None;
     }
 
     /// Drops input that arrived before a command is sent (alerts are kept).
     async fn flush_stale(&mut self) {
-        while let Some(Ok(Some(frame))) = self.read_now().await {
+        while self.fault.is_none()
+            && let Some(Ok(Some(frame))) = self.read_now().await
+        {
             if let Ok(m) = self.classify(frame)
                 && self.file_unsolicited(m)
             {
@@ -273,6 +369,9 @@ impl<T: Transport> Driver<T> {
                     if self.file_unsolicited(other) {
                         return Err(WaitError::Reset);
                     }
+                    if let Some(f) = self.fault.take() {
+                        return Err(WaitError::Fault(f));
+                    }
                 }
             }
         }
@@ -281,14 +380,18 @@ impl<T: Transport> Driver<T> {
     /// Sends `cmd` and returns its parsed response, retrying per its [`Retry`] class.
     pub async fn execute<C: Command>(&mut self, cmd: &C) -> Result<Completed<C::Response>, DriverError> {
         let mut id = self.take_id();
-        let mut line = Request::new(cmd.device(), cmd.axis(), Some(id), cmd.words()).encode();
+        let mut line = request_line(cmd, id);
         let mut shown = line.trim_end().to_string();
         self.stats.commands += 1;
+        self.alerts_filed = 0;
         let mut attempts = 0;
         let mut fresh = true;
         loop {
             attempts += 1;
             self.flush_stale().await;
+            if let Some(e) = self.link_fault(&shown) {
+                return Err(e);
+            }
             if self.reset_seen {
                 self.absorb_reset().await;
                 return Err(DriverError::DeviceReset { command: shown });
@@ -335,6 +438,7 @@ impl<T: Transport> Driver<T> {
                     self.absorb_reset().await;
                     return Err(DriverError::DeviceReset { command: shown });
                 }
+                Err(WaitError::Fault(f)) => return Err(f.error(&shown)),
                 Err(WaitError::Closed) => return Err(DriverError::Closed { command: shown }),
                 Err(WaitError::Io(source)) => {
                     return Err(DriverError::Io { command: shown, source });
@@ -388,7 +492,7 @@ impl<T: Transport> Driver<T> {
                 }
                 // Not taken: a new attempt under a new id.
                 id = self.take_id();
-                line = Request::new(cmd.device(), cmd.axis(), Some(id), cmd.words()).encode();
+                line = request_line(cmd, id);
                 shown = line.trim_end().to_string();
                 fresh = true;
             }
@@ -416,6 +520,7 @@ impl<T: Transport> Driver<T> {
     async fn wait_done(&mut self, device: u8, id: u8, what: &str, limit: Duration) -> Result<Alert, DriverError> {
         let give_up = Instant::now() + limit;
         let mut next_poll = Instant::now() + self.cfg.poll_after;
+        self.alerts_filed = 0;
         loop {
             if let Some(a) = self.take_alert(device, id) {
                 return Ok(a);
@@ -433,6 +538,9 @@ impl<T: Transport> Driver<T> {
                         && self.file_unsolicited(m)
                     {
                         self.reset_seen = true;
+                    }
+                    if let Some(e) = self.link_fault(what) {
+                        return Err(e);
                     }
                 }
                 Ok(Ok(None)) => {
@@ -480,8 +588,28 @@ impl<T: Transport> Driver<T> {
         }
     }
 
-    async fn finish_motion(&mut self, what: String, id: u8) -> Result<(), DriverError> {
-        let alert = self.wait_done(GONIO, id, &what, self.cfg.move_timeout).await?;
+    /// How long `motion` may take before it is given up: its expected duration
+    /// at the instrument's timing from where the axes are known to be (from
+    /// anywhere in the travel if that is unknown, and always for homing, whose
+    /// end pose is the device's business), half again, plus the margin.
+    pub fn motion_limit(&self, motion: Motion) -> Duration {
+        let t = &self.cfg.motion;
+        // The longest arm travel and half a turn of the sample.
+        let anywhere = move_time(t, &[0.0; 4], &[0.0, RCV_TRAVEL.1 - RCV_TRAVEL.0, 0.0, 180.0]);
+        let expected = match (self.at, motion) {
+            (Some(from), Motion::Geometry(to)) => move_time(t, &from.as_array(), &to.as_array()),
+            (Some(from), Motion::Axis(axis, deg)) => {
+                move_time(t, &from.as_array(), &with_axis(from, axis, deg).as_array())
+            }
+            _ => anywhere,
+        };
+        Duration::from_secs_f64(expected * 1.5) + self.cfg.motion_margin
+    }
+
+    async fn finish_motion(&mut self, what: String, id: u8, limit: Duration) -> Result<(), DriverError> {
+        // Until it ends well, where the axes stop is not known.
+        self.at = None;
+        let alert = self.wait_done(GONIO, id, &what, limit).await?;
         if alert.warning == Some(Warning::WL) {
             let axis = alert
                 .data
@@ -504,8 +632,9 @@ impl<T: Transport> Driver<T> {
 
     /// Homes every axis and waits until it is done.
     pub async fn home(&mut self) -> Result<(), DriverError> {
+        let limit = self.motion_limit(Motion::Home);
         let c = self.execute(&Home).await?;
-        self.finish_motion("home".into(), c.id).await?;
+        self.finish_motion("home".into(), c.id, limit).await?;
         self.homed = true;
         Ok(())
     }
@@ -513,24 +642,43 @@ impl<T: Transport> Driver<T> {
     /// Moves one axis (1–4) to `deg` and waits until it has settled.
     pub async fn move_axis(&mut self, axis: u8, deg: f64) -> Result<(), DriverError> {
         let cmd = MoveAbs { axis, deg };
+        let limit = self.motion_limit(Motion::Axis(axis, deg));
+        let from = self.at;
         let c = self.execute(&cmd).await?;
-        self.finish_motion(format!("move axis {axis} to {deg}°"), c.id).await
+        self.finish_motion(format!("move axis {axis} to {deg}°"), c.id, limit)
+            .await?;
+        self.at = from.map(|p| with_axis(p, axis, deg));
+        Ok(())
     }
 
     /// Moves all four axes together to `pose` and waits until they have settled.
     pub async fn move_to(&mut self, pose: Pose) -> Result<(), DriverError> {
+        let limit = self.motion_limit(Motion::Geometry(pose));
         let c = self.execute(&MoveGeometry(pose)).await?;
-        self.finish_motion(format!("move to {pose:?}"), c.id).await
+        self.finish_motion(format!("move to {pose:?}"), c.id, limit).await?;
+        self.at = Some(pose);
+        Ok(())
     }
 
     /// Starts a move to `pose` without waiting; returns the id whose alert ends it.
     pub async fn start_move(&mut self, pose: Pose) -> Result<u8, DriverError> {
-        Ok(self.execute(&MoveGeometry(pose)).await?.id)
+        let limit = self.motion_limit(Motion::Geometry(pose));
+        let id = self.execute(&MoveGeometry(pose)).await?.id;
+        self.started = Some((id, limit, pose));
+        Ok(id)
     }
 
     /// Waits for the motion started by command `id`.
     pub async fn wait_motion(&mut self, id: u8) -> Result<(), DriverError> {
-        self.finish_motion(format!("motion of command {id:02}"), id).await
+        let (limit, target) = match self.started.take() {
+            Some((started, limit, pose)) if started == id => (limit, Some(pose)),
+            // Not started here: a motion from anywhere, which homing's limit is.
+            _ => (self.motion_limit(Motion::Home), None),
+        };
+        self.finish_motion(format!("motion of command {id:02}"), id, limit)
+            .await?;
+        self.at = target;
+        Ok(())
     }
 
     /// Stops all axes.
@@ -540,7 +688,9 @@ impl<T: Transport> Driver<T> {
 
     /// Read-back positions of all axes.
     pub async fn positions(&mut self) -> Result<Pose, DriverError> {
-        Ok(self.execute(&GetPositions).await?.response)
+        let pose = self.execute(&GetPositions).await?.response;
+        self.at = Some(pose);
+        Ok(pose)
     }
 
     /// State of one goniometer axis (0 = all).

@@ -48,15 +48,15 @@ async fn identify_sends_an_id_and_a_checksum() {
 #[tokio::test(start_paused = true)]
 async fn a_reply_timeout_is_retried_with_the_same_id_then_reported() {
     let mut s = Script::new();
-    for _ in 0..4 {
+    for _ in 0..9 {
         s = s.expect(cmd(1, 0, 1, "get pos"));
     }
     let (t, h) = s.build();
     let mut d = Driver::new(t);
     let start = Instant::now();
     let e = d.positions().await.unwrap_err();
-    assert!(matches!(e, DriverError::Timeout { attempts: 4, .. }), "{e}");
-    assert_eq!(start.elapsed(), Duration::from_secs(4));
+    assert!(matches!(e, DriverError::Timeout { attempts: 9, .. }), "{e}");
+    assert_eq!(start.elapsed(), Duration::from_secs(9));
     assert!(e.to_string().contains("get pos"));
     h.finish().unwrap();
 }
@@ -392,5 +392,22 @@ async fn shutter_holder_exposure_wavelengths_and_stop_say_what_the_protocol_says
     d.stop().await.unwrap();
     let e = d.wait_motion(id).await.unwrap_err();
     assert!(matches!(e, DriverError::Interrupted { .. }), "{e}");
+    h.finish().unwrap();
+}
+
+#[tokio::test(start_paused = true)]
+async fn the_alert_queue_keeps_the_newest_alerts_and_drops_the_oldest() {
+    let mut s = Script::new().expect(cmd(1, 0, 1, "get id"));
+    for i in 1..=300 {
+        s = s.send(alert(2, 0, None, &format!("{:02} {i}", i % 100)));
+    }
+    let (t, h) = s
+        .send(reply(1, 0, 1, true, false, None, "GSP-SIM 1.0.0 SN0001"))
+        .build();
+    let mut d = Driver::new(t);
+    d.identify(1).await.unwrap();
+    assert_eq!(d.queued_alerts(), ALERT_QUEUE);
+    let kept: Vec<&str> = d.alerts.iter().map(|a| a.data.as_str()).collect();
+    assert_eq!((kept[0], kept[ALERT_QUEUE - 1]), ("45 45", "00 300"));
     h.finish().unwrap();
 }
