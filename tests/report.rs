@@ -19,7 +19,7 @@ fn run(args: &[&str], path: &Path) -> Output {
 }
 
 /// A copy of the clean golden session (36 points, ψ 0° and 90°).
-fn clean(tmp: &Path) -> PathBuf {
+pub fn clean(tmp: &Path) -> PathBuf {
     let from = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sessions/clean");
     let to = tmp.join("clean");
     std::fs::create_dir_all(&to).unwrap();

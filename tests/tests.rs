@@ -5,6 +5,7 @@ mod common;
 mod driver_sim;
 mod fit;
 mod interrupt;
+mod messages;
 mod proptests;
 mod pty;
 mod replay;

@@ -87,9 +87,12 @@ impl SessionData {
             return Err(crate::session::SessionError::Missing { path }.into());
         }
         let text = std::fs::read_to_string(&path).with_context(|| format!("{}", path.display()))?;
+        // A line without its end is a row a killed run was writing, not a
+        // measured point (a resume cuts it).
+        let whole = text.rfind('\n').map_or("", |i| &text[..=i]);
         // The session reader checks the format and version; the report reads the rest.
-        let (meta, _) = crate::session::measurements::parse_keys(&path, &text)?;
-        let (points, flags) = read_points(&path, &text)?;
+        let (meta, _) = crate::session::measurements::parse_keys(&path, whole)?;
+        let (points, flags) = read_points(&path, whole)?;
         let fits = read_fits(&dir.join("fit/summary.toml"))?;
         let convergence = read_convergence(&dir.join("fit/convergence.csv"))?;
         Ok(SessionData {

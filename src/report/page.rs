@@ -7,6 +7,26 @@ use base64::Engine as _;
 
 use super::data::SessionData;
 use super::figures::Figure;
+use crate::session::manifest::{Manifest, Status};
+
+/// What a run that never closed the session did, as far as the files can tell.
+const NOT_CLOSED: &str =
+    "the last run ended without closing the session (killed, crashed or lost power), or is still measuring";
+
+/// Where the session stands, in words, with why its last run ended.
+pub fn status_words(m: &Manifest) -> String {
+    let last = m.runs.last();
+    match m.status {
+        Status::Complete => "complete".into(),
+        Status::Interrupted => format!(
+            "interrupted ({})",
+            last.and_then(|r| r.ended_because.as_deref())
+                .unwrap_or("stopped before the end")
+        ),
+        Status::Running if last.is_none() => "created, never measured".into(),
+        Status::Running => NOT_CLOSED.into(),
+    }
+}
 
 /// Escapes text for XML.
 pub fn esc(s: &str) -> String {
@@ -56,10 +76,14 @@ pub fn html(data: &SessionData, figs: &[Figure], panels: &[String], preview_png:
                 .into(),
         );
     }
-    if m.points_measured < m.points_planned {
+    // The rows on disk, not the manifest's count: that is saved only when a
+    // run ends, so a killed run's rows are missing from it.
+    let measured = data.points.len();
+    if measured < m.points_planned || m.status != Status::Complete {
         notes.push(format!(
-            "The sweep is incomplete: {} of {} planned points were measured (status {:?}); resume it with <code>gonio sweep --resume</code>.",
-            m.points_measured, m.points_planned, m.status
+            "The sweep is incomplete: {measured} of {} planned points were measured ({}); resume it with <code>gonio sweep --resume</code>.",
+            m.points_planned,
+            esc(&status_words(m))
         ));
     }
     if data.orientations().len() == 1 {
@@ -178,11 +202,11 @@ fn metadata(data: &SessionData) -> String {
         ("instrument".into(), m.instrument.clone()),
         ("link".into(), m.link.clone()),
         ("software".into(), m.software.clone()),
-        ("status".into(), format!("{:?}", m.status)),
+        ("status".into(), status_words(m)),
         ("created".into(), m.created.clone()),
         (
             "points".into(),
-            format!("{} measured of {} planned", m.points_measured, m.points_planned),
+            format!("{} measured of {} planned", data.points.len(), m.points_planned),
         ),
     ];
     let plan = &m.config.geometry;
@@ -215,14 +239,21 @@ fn metadata(data: &SessionData) -> String {
             flags.join(", ")
         },
     ));
+    let earlier: usize = m.runs.iter().rev().skip(1).map(|r| r.measured).sum();
     for (i, r) in m.runs.iter().enumerate() {
+        let open = r.ended.is_none() && r.ended_because.is_none();
+        // An open run never saved its count; the rows on disk say what it finished.
+        let count = if open && i + 1 == m.runs.len() {
+            data.points.len().saturating_sub(earlier)
+        } else {
+            r.measured
+        };
         rows.push((
             format!("run {}", i + 1),
             format!(
-                "started {}, {} points, {}",
+                "started {}, {count} points, {}",
                 r.started,
-                r.measured,
-                r.ended_because.clone().unwrap_or_else(|| "did not end cleanly".into())
+                r.ended_because.clone().unwrap_or_else(|| NOT_CLOSED.into())
             ),
         ));
     }
