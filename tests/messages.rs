@@ -2,6 +2,8 @@
 //! help texts and error messages in words (never a Rust `Debug` name), and
 //! choices typed in any case.
 
+use std::path::{Path, PathBuf};
+
 use crate::report::clean;
 use std::process::{Command, Output};
 
@@ -83,4 +85,56 @@ fn the_report_of_a_stopped_session_says_it_was_interrupted_and_why() {
     let page = std::fs::read_to_string(s.join("report/index.html")).unwrap();
     assert!(page.contains("interrupted (stopped on request)"), "{page}");
     assert!(!page.contains("Interrupted"), "{page}");
+}
+
+/// Every text file of the repository outside `target/` and `.git/`.
+fn repo_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap().to_string_lossy().to_string();
+        if p.is_dir() {
+            if !["target", ".git", "data", "sessions"].contains(&name.as_str()) {
+                repo_files(&p, out);
+            }
+        } else if [".rs", ".md", ".toml", ".py"].iter().any(|x| name.ends_with(x)) {
+            out.push(p);
+        }
+    }
+}
+
+#[test]
+fn the_model_document_the_code_cites_is_in_the_repository() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let doc = std::fs::read_to_string(root.join("docs/models.md")).expect("docs/models.md");
+    for section in ["## 4", "## 5"] {
+        assert!(doc.contains(section), "docs/models.md has no {section}");
+    }
+    // Every model the code has is described, by its name.
+    for m in gonio::brdf::models::MODELS {
+        assert!(
+            doc.contains(&format!("`{}`", m.name())),
+            "docs/models.md lacks {}",
+            m.name()
+        );
+        for p in m.params() {
+            assert!(
+                doc.contains(&format!("`{}`", p.name)),
+                "docs/models.md lacks {}'s {}",
+                m.name(),
+                p.name
+            );
+        }
+    }
+    let mut files = Vec::new();
+    repo_files(root, &mut files);
+    for f in files.into_iter().filter(|f| !f.ends_with("tests/messages.rs")) {
+        let t = std::fs::read_to_string(&f).unwrap_or_default();
+        for (i, _) in t.match_indices("models.md") {
+            assert!(
+                t[..i].ends_with("docs/"),
+                "{} cites models.md, not docs/models.md",
+                f.display()
+            );
+        }
+    }
 }

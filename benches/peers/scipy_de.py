@@ -52,7 +52,7 @@ def directions(theta, phi):
 
 
 def silk_ward(p, L, V):
-    """f_r of silk-ward (models.md §5); p has shape (8,) or (8, S), L and V (3, n)."""
+    """f_r of silk-ward (docs/models.md §5); p has shape (8,) or (8, S), L and V (3, n)."""
     rho_d, k, c_r, w_r, rho_s, ax, ay, phi0 = (q[..., None] for q in p)
     lz, vz = L[2], V[2]
     h = L + V
@@ -70,7 +70,7 @@ def silk_ward(p, L, V):
 
 
 def check_reference():
-    """The numpy model must match models.md's reference values, or the comparison is void."""
+    """The numpy model must match docs/models.md's reference values, or the comparison is void."""
     geoms = [(0, 0, 30, 180), (60, 0, 60, 180), (60, 0, 40, 0), (45, 0, 30, 90)]
     want = [0.2506282949, 0.3405817221, 0.3578274961, 0.1661739104]
     g = np.array(geoms, dtype=float).T

@@ -40,7 +40,7 @@ pub fn lambert(rho: f64) -> f64 {
 
 #[cfg(test)]
 pub(crate) mod reference {
-    //! The reference geometries of `models.md` §4.
+    //! The reference geometries of `docs/models.md` §4.
     use crate::units::Vec3;
 
     /// (θi, φi, θo, φo) in degrees: G1..G4.

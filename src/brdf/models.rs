@@ -1,4 +1,4 @@
-//! The model set of `models.md`, each with named parameters, search bounds and log flags.
+//! The model set of `docs/models.md`, each with named parameters, search bounds and log flags.
 //!
 //! A [`Model`] evaluates f_r(L, V) from a parameter slice in the order of
 //! [`Model::params`], so the fitter can treat every model alike. Every model
@@ -359,7 +359,7 @@ impl Model for OrenNayar {
     }
 }
 
-/// `silk-ward`: the project's reconstruction of the seed thesis's modified Ward (models.md §5).
+/// `silk-ward`: the project's reconstruction of the seed thesis's modified Ward (docs/models.md §5).
 pub struct SilkWardModel;
 impl Model for SilkWardModel {
     fn name(&self) -> &'static str {
@@ -409,7 +409,7 @@ impl Model for SilkWardModel {
     }
 }
 
-/// Every model, in the order of `models.md`.
+/// Every model, in the order of `docs/models.md` §2.
 pub static MODELS: [&dyn Model; 10] = [
     &Lambert,
     &Phong,
@@ -557,6 +557,11 @@ mod tests {
             "ward-duer",
             &[0.0, 1.0, 0.1, 0.1, 0.0],
             [0.007001086013, 31.83098862, 4.322510368e-61, 8.95321284e-13],
+        );
+        check(
+            "ward-gmd",
+            &[0.0, 1.0, 0.1, 0.3, 0.0],
+            [0.002488353756, 10.61032954, 3.333234398e-61, 3.056040188e-09],
         );
         check(
             "cook-torrance",

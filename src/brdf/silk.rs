@@ -9,7 +9,7 @@ use crate::units::Vec3;
 ///
 /// Source: the 2012 thesis on plain-weave silk proposed a Ward variant whose
 /// extra parameters shape the diffuse term; its exact form is lost, so this is
-/// the reconstruction of `models.md` §5. The Minnaert exponent k flattens or
+/// the reconstruction of `docs/models.md` §5. The Minnaert exponent k flattens or
 /// darkens the diffuse lobe toward grazing; c_r and w_r set the strength and
 /// width of the retro-reflection peak around the back vector B.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -27,7 +27,7 @@ pub struct SilkWard {
 }
 
 impl SilkWard {
-    /// The reference parameters of `models.md` §5, also the simulator's default sample.
+    /// The reference parameters of `docs/models.md` §5, also the simulator's default sample.
     pub const REFERENCE: SilkWard = SilkWard {
         rho_d: 0.5,
         k: 0.8,
