@@ -87,6 +87,68 @@ fn the_report_of_a_stopped_session_says_it_was_interrupted_and_why() {
     assert!(!page.contains("Interrupted"), "{page}");
 }
 
+/// No Rust `Debug` rendering of gonio's types in `s`.
+fn no_debug_names(s: &str) {
+    for pat in [
+        "Pose {", "Off", "Ready", "Warmup(", "Torn", "Garble", "untagged", "[0.0",
+    ] {
+        assert!(!s.contains(pat), "a Debug name ({pat}) reaches the user:\n{s}");
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn a_malformed_angle_set_says_what_is_expected_at_its_file_line_and_key() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = write(
+        tmp.path(),
+        "sweep.toml",
+        "[geometry]\nincidence_deg = [0, 15]\nview_deg = { start = -80, stop = 80 }\n",
+    );
+    let out = gonio().args(["plan", "--config"]).arg(&cfg).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out));
+    let t = text(&out);
+    assert!(t.contains(&format!("{}:3:", cfg.display())), "{t}");
+    assert!(t.contains("key `view_deg`"), "{t}");
+    assert!(
+        t.contains("a list of angles") && t.contains("{ start = -80, stop = 80, step = 2 }"),
+        "{t}"
+    );
+    no_debug_names(&t);
+}
+
+#[test]
+fn a_partial_colorimetry_section_takes_the_defaults_for_the_rest() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = write(tmp.path(), "sweep.toml", "[colorimetry]\nilluminant = \"A\"\n");
+    let out = gonio().args(["plan", "--config"]).arg(&cfg).output().unwrap();
+    assert!(out.status.success(), "{}", text(&out));
+}
+
+#[test]
+fn a_sample_named_without_a_description_does_not_keep_the_silks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = write(tmp.path(), "sweep.toml", "[sample]\nname = \"velvet\"\n");
+    let out = gonio().args(["plan", "--config"]).arg(&cfg).output().unwrap();
+    assert!(out.status.success(), "{}", text(&out));
+    let t = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(t.contains("sample       velvet\n"), "{t}");
+    assert!(!t.contains("silk"), "{t}");
+    // The default sample keeps its description, and a description given is kept.
+    let cfg = write(tmp.path(), "sweep.toml", "[sample]\ndescription = \"cut pile\"\n");
+    let out = gonio().args(["plan", "--config"]).arg(&cfg).output().unwrap();
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("sample       silk — cut pile"),
+        "{}",
+        text(&out)
+    );
+}
+
 /// Every text file of the repository outside `target/` and `.git/`.
 fn repo_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {

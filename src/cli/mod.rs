@@ -211,8 +211,9 @@ fn hms(s: f64) -> String {
 
 fn print_plan(cfg: &SweepConfig) -> Result<()> {
     let plan = cfg.plan().map_err(|e| UsageError(format!("sweep plan: {e}")))?;
-    println!("sample       {} — {}", cfg.sample.name, cfg.sample.description);
-    println!("incidences   {:?}°", plan.incidences);
+    println!("sample       {}", cfg.sample.label());
+    let incs: Vec<String> = plan.incidences.iter().map(|i| format!("{i}°")).collect();
+    println!("incidences   {}", incs.join(", "));
     for o in &plan.orientations {
         println!("ψ = {o:>5.1}°   {} points", plan.count_at(*o));
     }

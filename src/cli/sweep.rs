@@ -263,7 +263,7 @@ pub(super) fn meta(
     vec![
         ("software", format!("gonio {}", env!("CARGO_PKG_VERSION"))),
         ("instrument", instrument.to_string()),
-        ("sample", format!("{} — {}", cfg.sample.name, cfg.sample.description)),
+        ("sample", cfg.sample.label()),
         (
             "orientation_reference",
             "orientation_deg 0 = warp along the plane of incidence; angles in degrees".into(),

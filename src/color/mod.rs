@@ -34,7 +34,7 @@ pub enum Observer {
 
 /// Which illuminant and observer the colour values use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Colorimetry {
     /// Illuminant.
     pub illuminant: Illuminant,

@@ -61,7 +61,9 @@ pub fn html(data: &SessionData, figs: &[Figure], panels: &[String], preview_png:
         "<h1>{} — goniospectrophotometric session</h1>",
         esc(&m.config.sample.name)
     );
-    let _ = writeln!(h, "<p>{}</p>", esc(&m.config.sample.description));
+    if !m.config.sample.description.is_empty() {
+        let _ = writeln!(h, "<p>{}</p>", esc(&m.config.sample.description));
+    }
 
     // What the reader should know first: what is missing or incomplete.
     let mut notes = Vec::new();

@@ -17,7 +17,7 @@ use crate::domain::{AGE_S, DURATION_MS, Interval, OCCLUSION_MIN_DEG, OutOfDomain
 use crate::units::{Trapezoid, closest_approach, phase_angle};
 
 /// A set of angles: an explicit list or an inclusive range.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum AngleSet {
     /// Explicit values, degrees.
@@ -31,6 +31,26 @@ pub enum AngleSet {
         /// Spacing, > 0.
         step: f64,
     },
+}
+
+/// Read through an untagged mirror, whose own error ("did not match any
+/// variant of untagged enum") names a Rust type instead of what to write.
+impl<'de> Deserialize<'de> for AngleSet {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Form {
+            List(Vec<f64>),
+            Range { start: f64, stop: f64, step: f64 },
+        }
+        match Form::deserialize(d) {
+            Ok(Form::List(v)) => Ok(AngleSet::List(v)),
+            Ok(Form::Range { start, stop, step }) => Ok(AngleSet::Range { start, stop, step }),
+            Err(_) => Err(serde::de::Error::custom(
+                "expected a list of angles in degrees, e.g. [0, 15, 30], or a range { start = -80, stop = 80, step = 2 }",
+            )),
+        }
+    }
 }
 
 impl std::fmt::Display for AngleSet {
@@ -108,7 +128,7 @@ fn refuse_repeats(key: &str, values: &[f64], period: Option<f64>) -> Result<(), 
 
 /// What the sample is.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(from = "SampleGiven")]
 pub struct SampleInfo {
     /// Short name.
     pub name: String,
@@ -121,6 +141,42 @@ impl Default for SampleInfo {
         SampleInfo {
             name: "silk".into(),
             description: "plain-weave silk; orientation 0° = warp along the plane of incidence".into(),
+        }
+    }
+}
+
+impl SampleInfo {
+    /// `name — description`, or the name alone when there is no description.
+    pub fn label(&self) -> String {
+        if self.description.is_empty() {
+            self.name.clone()
+        } else {
+            format!("{} — {}", self.name, self.description)
+        }
+    }
+}
+
+/// `[sample]` as written: the default description is the default sample's, so
+/// it is kept only for that sample (another `name` alone has no description).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SampleGiven {
+    name: Option<String>,
+    description: Option<String>,
+}
+
+impl From<SampleGiven> for SampleInfo {
+    fn from(g: SampleGiven) -> Self {
+        let d = SampleInfo::default();
+        match (g.name, g.description) {
+            (Some(name), None) if name != d.name => SampleInfo {
+                name,
+                description: String::new(),
+            },
+            (name, description) => SampleInfo {
+                name: name.unwrap_or(d.name),
+                description: description.unwrap_or(d.description),
+            },
         }
     }
 }
