@@ -149,6 +149,63 @@ fn a_sample_named_without_a_description_does_not_keep_the_silks() {
     );
 }
 
+fn run(args: &[&str]) -> Output {
+    gonio().args(args).output().unwrap()
+}
+
+#[test]
+fn identify_and_plan_say_poses_lamp_states_and_angles_in_words() {
+    let out = run(&["identify", "--sim"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let t = String::from_utf8_lossy(&out.stdout).to_string();
+    // Wherever the arms stand before homing, in words.
+    assert!(t.contains("positions     θi ") && t.contains("°, tilt "), "{t}");
+    assert!(t.contains("lamp          off"), "{t}");
+    no_debug_names(&t);
+    let out = run(&["plan"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let t = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(t.contains("incidences   0°, 15°, 30°, 45°, 60°"), "{t}");
+    no_debug_names(&t);
+}
+
+#[test]
+fn poses_lamp_states_noise_and_faults_display_in_words() {
+    use gonio::protocol::codec::NoiseKind;
+    use gonio::protocol::command::{LampState, Pose};
+    let p = Pose {
+        inc: 12.0,
+        rcv: -30.0,
+        tilt: 0.0,
+        rot: 45.0,
+    };
+    assert_eq!(p.to_string(), "θi 12°, θv −30°, tilt 0°, ψ 45°");
+    assert_eq!(LampState::Warmup(41.6).to_string(), "warming up (42 s left)");
+    assert_eq!(LampState::Fault.to_string(), "fault");
+    assert_eq!(NoiseKind::Torn.to_string(), "torn");
+    assert_eq!(gonio::sim::config::FaultKind::GarbleIn.to_string(), "garble_in");
+}
+
+#[test]
+fn a_fault_scheduled_at_0_is_named_as_the_config_writes_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = write(
+        tmp.path(),
+        "sim.toml",
+        "[faults]\nschedule = [{ at = 0, fault = \"garble\" }]\n",
+    );
+    let out = gonio()
+        .args(["sim", "--config"])
+        .arg(&cfg)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out));
+    let t = text(&out);
+    assert!(t.contains("garble at 0"), "{t}");
+    no_debug_names(&t);
+}
+
 /// Every text file of the repository outside `target/` and `.git/`.
 fn repo_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {

@@ -351,8 +351,8 @@ async fn identify(link: LinkArgs) -> Result<()> {
         println!("{name:<13} {} {} {}", id.model, id.version, id.serial);
     }
     println!("axes          {}", d.status(0).await?.word());
-    println!("positions     {:?}", d.positions().await?);
-    println!("lamp          {:?}", d.lamp_state().await?);
+    println!("positions     {}", d.positions().await?);
+    println!("lamp          {}", d.lamp_state().await?);
     println!("temperature   {:.2} °C", d.temperature().await?);
     Ok(())
 }

@@ -192,7 +192,7 @@ impl<T: Transport> Driver<T> {
                 self.stats.noise += 1;
                 Err(Damage {
                     torn: kind == NoiseKind::Torn,
-                    text: format!("{kind:?} input {:?}", String::from_utf8_lossy(&bytes)),
+                    text: format!("{kind} input {:?}", String::from_utf8_lossy(&bytes)),
                 })
             }
             Frame::Line(line) => match DeviceMessage::decode(&line) {
@@ -520,7 +520,7 @@ impl<T: Transport> Driver<T> {
     /// Moves all four axes together to `pose` and waits until they have settled.
     pub async fn move_to(&mut self, pose: Pose) -> Result<(), DriverError> {
         let c = self.execute(&MoveGeometry(pose)).await?;
-        self.finish_motion(format!("move to {pose:?}"), c.id).await
+        self.finish_motion(format!("move to {pose}"), c.id).await
     }
 
     /// Starts a move to `pose` without waiting; returns the id whose alert ends it.

@@ -31,6 +31,18 @@ pub enum NoiseKind {
     NotText,
 }
 
+/// In words, for messages: `stray`, `torn`, `over-long`, `non-text`.
+impl std::fmt::Display for NoiseKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            NoiseKind::Stray => "stray",
+            NoiseKind::Torn => "torn",
+            NoiseKind::TooLong => "over-long",
+            NoiseKind::NotText => "non-text",
+        })
+    }
+}
+
 /// One unit of framed input.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Frame {

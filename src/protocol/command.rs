@@ -255,6 +255,21 @@ pub struct Pose {
     pub rot: f64,
 }
 
+/// In words, as the user reads it: `θi 12°, θv −30°, tilt 0°, ψ 45°`.
+impl std::fmt::Display for Pose {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let deg = |v: f64| format!("{v}°").replace('-', "−");
+        write!(
+            f,
+            "θi {}, θv {}, tilt {}, ψ {}",
+            deg(self.inc),
+            deg(self.rcv),
+            deg(self.tilt),
+            deg(self.rot)
+        )
+    }
+}
+
 impl Pose {
     /// The pose as an array in axis order.
     pub fn as_array(&self) -> [f64; 4] {
@@ -569,6 +584,18 @@ pub enum LampState {
     Ready,
     /// Failed.
     Fault,
+}
+
+/// In words: `off`, `warming up (42 s left)`, `ready`, `fault`.
+impl std::fmt::Display for LampState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LampState::Off => f.write_str("off"),
+            LampState::Warmup(left) => write!(f, "warming up ({left:.0} s left)"),
+            LampState::Ready => f.write_str("ready"),
+            LampState::Fault => f.write_str("fault"),
+        }
+    }
 }
 
 /// `get lamp`.

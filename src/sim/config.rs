@@ -258,6 +258,25 @@ pub enum FaultKind {
     Saturation,
 }
 
+/// The name the configuration uses (`garble_in`, `reset`, …).
+impl std::fmt::Display for FaultKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            FaultKind::Timeout => "timeout",
+            FaultKind::Garble => "garble",
+            FaultKind::Split => "split",
+            FaultKind::Truncate => "truncate",
+            FaultKind::Duplicate => "duplicate",
+            FaultKind::Late => "late",
+            FaultKind::GarbleIn => "garble_in",
+            FaultKind::Reset => "reset",
+            FaultKind::Limit => "limit",
+            FaultKind::Lamp => "lamp",
+            FaultKind::Saturation => "saturation",
+        })
+    }
+}
+
 /// One fault at a fixed place, for deterministic tests and golden transcripts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -454,7 +473,7 @@ impl FaultConfig {
             // Opportunities are counted from 1: a fault at 0 would never happen.
             Some(f) => Err(OutOfDomain::new(
                 "faults.schedule",
-                format!("{:?} at 0: places are counted from 1", f.fault),
+                format!("{} at 0: places are counted from 1", f.fault),
             )),
             None => Ok(()),
         }
