@@ -206,6 +206,63 @@ fn a_fault_scheduled_at_0_is_named_as_the_config_writes_it() {
     no_debug_names(&t);
 }
 
+#[test]
+fn choices_are_read_in_any_case_and_export_groups_in_the_reports_form_too() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = clean(tmp.path());
+    let out = gonio()
+        .args([
+            "fit",
+            "--models",
+            "LAMBERT,Phong",
+            "--mode",
+            "Per-Orientation",
+            "--channel",
+            "y",
+        ])
+        .args([
+            "--generations",
+            "2",
+            "--restarts",
+            "1",
+            "--selection",
+            "Tournament:2",
+            "--crossover",
+            "UNIFORM",
+        ])
+        .arg(&s)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out));
+    let out = gonio().args(["export", "--format", "JSON"]).arg(&s).output().unwrap();
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(s.join("export/params.json").exists());
+    for group in ["psi0", "ψ 0°", "PSI90"] {
+        let out = gonio()
+            .args(["export", "--format", "Explorer", "--model", "Lambert", "--group", group])
+            .arg(&s)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "--group {group}: {}", text(&out));
+    }
+    // An unknown value is refused with the valid ones listed.
+    let out = gonio()
+        .args([
+            "export", "--format", "explorer", "--model", "lambert", "--group", "psi45",
+        ])
+        .arg(&s)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out).contains("lambert (ψ 0°)"), "{}", text(&out));
+    let out = gonio().args(["export", "--format", "csv"]).arg(&s).output().unwrap();
+    assert!(
+        text(&out).contains("toml, json, merl, explorer, astm"),
+        "{}",
+        text(&out)
+    );
+}
+
 /// Every text file of the repository outside `target/` and `.git/`.
 fn repo_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {

@@ -438,7 +438,8 @@ pub fn model(name: &str) -> Result<&'static dyn Model, UnknownModel> {
     MODELS
         .iter()
         .copied()
-        .find(|m| m.name() == name)
+        // Names are matched in any case, as every other choice on the command line.
+        .find(|m| m.name().eq_ignore_ascii_case(name))
         .ok_or_else(|| UnknownModel {
             name: name.to_string(),
             valid: MODELS.iter().map(|m| m.name()).collect(),

@@ -74,7 +74,7 @@ fn parameters(m: &dyn Model, text: &str) -> Result<Vec<f64>> {
 
 /// `gonio eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
-    if args.model == "list" {
+    if args.model.eq_ignore_ascii_case("list") {
         for m in models::MODELS.iter() {
             let ps: Vec<String> = m
                 .params()

@@ -36,7 +36,7 @@ pub struct FitArgs {
     #[arg(long, default_value = "all")]
     pub models: String,
     /// Per orientation, joint, or both.
-    #[arg(long, value_enum, default_value = "both")]
+    #[arg(long, value_enum, ignore_case = true, default_value = "both")]
     pub mode: Mode,
     /// Seed of the fitter.
     #[arg(long, default_value_t = 1)]
@@ -109,7 +109,7 @@ pub fn channel(text: &str) -> Result<Channel, String> {
 /// tournament of 1 to 100 (refused outside them, not clamped).
 pub fn selection(text: &str) -> Result<Selection, String> {
     let (name, arg) = text.split_once(':').map_or((text, None), |(n, a)| (n, Some(a)));
-    Ok(match name {
+    Ok(match name.to_ascii_lowercase().as_str() {
         "roulette" => Selection::Roulette,
         "sus" => Selection::Sus,
         "rank" => {
@@ -143,7 +143,7 @@ pub fn selection(text: &str) -> Result<Selection, String> {
 
 /// Reads a crossover name; the error lists the valid names.
 pub fn crossover(text: &str) -> Result<Crossover, String> {
-    Ok(match text {
+    Ok(match text.to_ascii_lowercase().as_str() {
         "single-point" => Crossover::SinglePoint,
         "two-point" => Crossover::TwoPoint,
         "uniform" => Crossover::Uniform,
@@ -292,7 +292,7 @@ fn colour_difference(m: &dyn Model, f: &Fit, samples: &[Sample], white: [f64; 3]
 
 /// The models a list names (`all`, or comma-separated names).
 pub fn chosen(models: &str) -> Result<Vec<&'static dyn Model>> {
-    if models == "all" {
+    if models.trim().eq_ignore_ascii_case("all") {
         return Ok(models::MODELS.to_vec());
     }
     models

@@ -84,7 +84,7 @@ pub struct ExportArgs {
     /// The model to export (merl, explorer; default silk-ward).
     #[arg(long)]
     pub model: Option<String>,
-    /// The fit group: `joint`, or `ψ 0°` etc. (merl, explorer).
+    /// The fit group: `joint`, or an orientation as `ψ 0°` or `psi0` (merl, explorer).
     #[arg(long, default_value = "joint")]
     pub group: String,
     /// Where to write (default: `export/` in the session).

@@ -665,7 +665,7 @@ fn fit_session(dir: &Path, models: &str) -> Result<()> {
 /// `gonio demo`: the default plan on the simulator, then a short summary.
 pub fn run_demo(args: DemoArgs) -> Result<()> {
     // The models before the sweep, so a mistyped name costs nothing.
-    if args.models != "none" {
+    if !args.models.eq_ignore_ascii_case("none") {
         super::fit::chosen(&args.models)?;
     }
     let cfg = SweepConfig::default();
@@ -741,7 +741,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     }
     println!();
     println!("retro-reflection near θv = −45°, the specular sheen near +45°, and the warp's anisotropy across ψ.");
-    if args.models != "none" {
+    if !args.models.eq_ignore_ascii_case("none") {
         fit_session(&dir, &args.models)?;
     }
     let report = crate::report::write(&dir, None)?;

@@ -47,7 +47,7 @@ fn shown(data: &SessionData) -> Vec<&FitRecord> {
 }
 
 /// A file-name form of a fit group: `joint`, `psi0`, `psi90`.
-fn slug(group: &str) -> String {
+pub(crate) fn slug(group: &str) -> String {
     group.replace("ψ ", "psi").replace(['°', ' '], "")
 }
 

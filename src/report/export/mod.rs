@@ -54,12 +54,19 @@ fn params_of(data: &SessionData) -> Vec<ParamsOut> {
         .collect()
 }
 
+/// Whether the user's `asked` names fit group `group`: as the summary writes it
+/// (`ψ 0°`), as the report's file names do (`psi0`), in any case and spacing.
+pub fn same_group(group: &str, asked: &str) -> bool {
+    let key = |g: &str| super::slug(&g.to_lowercase().replace("ψ", "psi"));
+    key(group) == key(asked)
+}
+
 /// The fit to export: `model` in `group`, or the best of `group`.
 fn pick<'a>(data: &'a SessionData, model: Option<&str>, group: &str) -> Result<&'a FitRecord> {
-    let mut in_group: Vec<&FitRecord> = data.fits.iter().filter(|f| f.group == group).collect();
+    let mut in_group: Vec<&FitRecord> = data.fits.iter().filter(|f| same_group(&f.group, group)).collect();
     in_group.sort_by(|a, b| crate::fit::ga::order(a.log, b.log));
     let found = match model {
-        Some(m) => in_group.into_iter().find(|f| f.model.name() == m),
+        Some(m) => in_group.into_iter().find(|f| f.model.name().eq_ignore_ascii_case(m)),
         None => in_group.into_iter().next(),
     };
     found.ok_or_else(|| {
@@ -104,6 +111,9 @@ pub fn merl_value(f: &FitRecord, th: f64, td: f64, pd: f64) -> f64 {
 
 /// Writes `format` for the session in `session` into `out` (default `session/export`); returns the file.
 pub fn write(session: &Path, format: &str, model: Option<&str>, group: &str, out: Option<&Path>) -> Result<PathBuf> {
+    // Choices are read in any case (`JSON`), as `--channel` and `--mode` are.
+    let format = format.to_ascii_lowercase();
+    let format = format.as_str();
     if !FORMATS.contains(&format) {
         bail!(UsageError(format!(
             "unknown export format {format:?}; the formats are: {}",
