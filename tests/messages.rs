@@ -263,6 +263,48 @@ fn choices_are_read_in_any_case_and_export_groups_in_the_reports_form_too() {
     );
 }
 
+#[test]
+fn replay_help_and_errors_name_what_it_writes_and_the_flags_it_has() {
+    let out = run(&["replay", "--help"]);
+    let t = text(&out);
+    assert!(
+        t.contains("<session>.replay") && t.contains("<session>.reprocessed"),
+        "{t}"
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let s = clean(tmp.path());
+    let taken = tmp.path().join("taken");
+    std::fs::create_dir_all(&taken).unwrap();
+    std::fs::copy(s.join("manifest.toml"), taken.join("manifest.toml")).unwrap();
+    let out = gonio().arg("replay").arg(&s).arg("--out").arg(&taken).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out));
+    let t = text(&out);
+    assert!(!t.contains("--resume") && t.contains("choose another --out"), "{t}");
+}
+
+#[test]
+fn the_docs_name_flags_that_exist() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let sim = std::fs::read_to_string(root.join("config/sim.toml")).unwrap();
+    assert!(
+        !sim.contains("demo --config") && sim.contains("demo --sim-config"),
+        "{sim}"
+    );
+    assert!(text(&run(&["demo", "--help"])).contains("--sim-config"));
+    assert!(text(&run(&["sweep", "--help"])).contains("--sim-config"));
+    assert!(text(&run(&["fit", "--help"])).contains("--max-theta"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let row = |cmd: &str| {
+        readme
+            .lines()
+            .find(|l| l.starts_with(&format!("| `gonio {cmd} [")) || l.starts_with(&format!("| `gonio {cmd} INPUT")))
+            .unwrap_or_else(|| panic!("no README row for {cmd}"))
+            .to_string()
+    };
+    assert!(row("sweep").contains("--sim-config"), "{}", row("sweep"));
+    assert!(row("fit").contains("--max-theta"), "{}", row("fit"));
+}
+
 /// Every text file of the repository outside `target/` and `.git/`.
 fn repo_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {

@@ -21,7 +21,8 @@ use crate::transport::replay::ReplayTransport;
 pub struct ReplayArgs {
     /// The recorded session directory.
     pub session: PathBuf,
-    /// Where to regenerate the session (default: `<session>.replay`).
+    /// Where to regenerate the session (default: `<session>.replay`, or
+    /// `<session>.reprocessed` with --reprocess).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Recompute β, f_r, XYZ and CIELAB from `raw.csv` instead of replaying the wire.
@@ -249,6 +250,13 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
     });
     if args.speed.is_some_and(|x| !(x.is_finite() && x > 0.0)) {
         bail!(UsageError("--speed must be a positive number".into()));
+    }
+    // Before the sweep's own check, whose advice (--resume) a replay has no flag for.
+    if out.join(MANIFEST).exists() {
+        bail!(UsageError(format!(
+            "{} already holds a session (an earlier replay?); remove it, or choose another --out",
+            out.display()
+        )));
     }
     let claim = super::sweep::claim(&out)?;
     let printer = super::sweep::Printer::default();
