@@ -27,8 +27,8 @@ pub trait Plot {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
 }
 
-fn err<E: std::fmt::Debug>(e: E) -> String {
-    format!("{e:?}")
+fn err<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
 }
 
 /// Registers the embedded font once, so text renders on a machine without fonts.
@@ -85,13 +85,13 @@ pub fn render(plot: &impl Plot, dir: &Path, name: &str, title: &str) -> Result<F
     {
         let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
         plot.draw(&root).map_err(|e| anyhow!("{name}: {e}"))?;
-        root.present().map_err(|e| anyhow!("{name}: {e:?}"))?;
+        root.present().map_err(|e| anyhow!("{name}: {e}"))?;
     }
     let png = dir.join(format!("{name}.png"));
     {
         let root = BitMapBackend::new(&png, SIZE).into_drawing_area();
         plot.draw(&root).map_err(|e| anyhow!("{name}: {e}"))?;
-        root.present().map_err(|e| anyhow!("{}: {e:?}", png.display()))?;
+        root.present().map_err(|e| anyhow!("{}: {e}", png.display()))?;
     }
     let path = dir.join(format!("{name}.svg"));
     std::fs::write(&path, &svg).map_err(|e| anyhow!("{}: {e}", path.display()))?;
