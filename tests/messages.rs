@@ -21,54 +21,58 @@ fn text(out: &Output) -> String {
 
 #[test]
 fn the_report_of_a_killed_session_counts_the_rows_on_disk_and_says_what_happened() {
-    let tmp = tempfile::tempdir().unwrap();
-    let s = clean(tmp.path());
     // As a SIGKILL after 9 rows leaves it: the manifest as the run started
-    // (nothing counted, no end), 9 whole rows and a torn tenth.
-    let manifest = std::fs::read_to_string(s.join("manifest.toml")).unwrap();
-    let manifest = manifest
-        .replace("status = \"complete\"", "status = \"running\"")
-        .replace("points_measured = 36", "points_measured = 0")
-        .replace("measured = 36\n", "measured = 0\n")
-        .replace("ended_because = \"every planned point measured\"\n", "");
-    let manifest: String = manifest
-        .lines()
-        .filter(|l| !l.starts_with("ended ="))
-        .map(|l| format!("{l}\n"))
-        .collect();
-    std::fs::write(s.join("manifest.toml"), manifest).unwrap();
-    let meas = std::fs::read_to_string(s.join("measurements.csv")).unwrap();
-    let mut kept = String::new();
-    let mut rows = 0;
-    for l in meas.lines() {
-        if l.starts_with('#') || l.starts_with("seq") || l.is_empty() {
-            kept.push_str(l);
-            kept.push('\n');
-        } else if rows < 9 {
-            kept.push_str(l);
-            kept.push('\n');
-            rows += 1;
-        } else {
-            kept.push_str(&l[..l.len() / 2]);
-            break;
+    // (nothing counted, no end) and 9 whole rows, with or without a torn tenth.
+    for torn in [false, true] {
+        let tmp = tempfile::tempdir().unwrap();
+        let s = clean(tmp.path());
+        let manifest = std::fs::read_to_string(s.join("manifest.toml")).unwrap();
+        let manifest = manifest
+            .replace("status = \"complete\"", "status = \"running\"")
+            .replace("points_measured = 36", "points_measured = 0")
+            .replace("measured = 36\n", "measured = 0\n")
+            .replace("ended_because = \"every planned point measured\"\n", "");
+        let manifest: String = manifest
+            .lines()
+            .filter(|l| !l.starts_with("ended ="))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        std::fs::write(s.join("manifest.toml"), manifest).unwrap();
+        let meas = std::fs::read_to_string(s.join("measurements.csv")).unwrap();
+        let mut kept = String::new();
+        let mut rows = 0;
+        for l in meas.lines() {
+            if l.starts_with('#') || l.starts_with("seq") || l.is_empty() {
+                kept.push_str(l);
+                kept.push('\n');
+            } else if rows < 9 {
+                kept.push_str(l);
+                kept.push('\n');
+                rows += 1;
+            } else {
+                if torn {
+                    kept.push_str(&l[..l.len() / 2]);
+                }
+                break;
+            }
         }
-    }
-    std::fs::write(s.join("measurements.csv"), kept).unwrap();
+        std::fs::write(s.join("measurements.csv"), kept).unwrap();
 
-    let out = gonio().arg("report").arg(&s).output().unwrap();
-    assert!(out.status.success(), "{}", text(&out));
-    let page = std::fs::read_to_string(s.join("report/index.html")).unwrap();
-    assert!(page.contains("9 of 36 planned points were measured"), "{page}");
-    assert!(page.contains("9 measured of 36 planned"), "{page}");
-    assert!(
-        page.contains("without closing the session (killed, crashed or lost power)"),
-        "{page}"
-    );
-    assert!(page.contains("9 points"), "the run's own count: {page}");
-    assert!(
-        !page.contains("status Running") && !page.contains(">Running<"),
-        "{page}"
-    );
+        let out = gonio().arg("report").arg(&s).output().unwrap();
+        assert!(out.status.success(), "torn {torn}: {}", text(&out));
+        let page = std::fs::read_to_string(s.join("report/index.html")).unwrap();
+        assert!(page.contains("9 of 36 planned points were measured"), "{page}");
+        assert!(page.contains("9 measured of 36 planned"), "{page}");
+        assert!(
+            page.contains("without closing the session (killed, crashed or lost power)"),
+            "{page}"
+        );
+        assert!(page.contains("9 points"), "the run's own count: {page}");
+        assert!(
+            !page.contains("status Running") && !page.contains(">Running<"),
+            "{page}"
+        );
+    }
 }
 
 #[test]
