@@ -9,6 +9,7 @@ mod driver_sim;
 mod exit_codes;
 mod fit;
 mod interrupt;
+mod messages;
 mod proptests;
 mod pty;
 mod replay;

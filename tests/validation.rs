@@ -380,9 +380,15 @@ mod fuzz {
             }
             Err(e) => {
                 let e = e.to_string();
-                let last = key.rsplit('.').next().unwrap();
+                // A plan too large to list is named by the angle set whose size it is
+                // (a range's tiny `step`, say), not by the number inside it.
+                let named = match key.rsplit_once('.') {
+                    Some((set, _)) if e.contains("points") && e.contains(&format!("key `{set}`")) => set,
+                    _ => key.as_str(),
+                };
+                let last = named.rsplit('.').next().unwrap();
                 prop_assert!(
-                    e.contains(&format!("key `{key}`")) || e.contains(&format!("key `{last}`")),
+                    e.contains(&format!("key `{named}`")) || e.contains(&format!("key `{last}`")),
                     "{e}"
                 );
                 let line = e.split(':').nth(1).unwrap().parse::<usize>().unwrap();

@@ -1,4 +1,4 @@
-//! The model set of `models.md`, each with named parameters, search bounds and log flags.
+//! The model set of `docs/models.md`, each with named parameters, search bounds and log flags.
 //!
 //! A [`Model`] evaluates f_r(L, V) from a parameter slice in the order of
 //! [`Model::params`], so the fitter can treat every model alike. Every model
@@ -359,7 +359,7 @@ impl Model for OrenNayar {
     }
 }
 
-/// `silk-ward`: the project's reconstruction of the seed thesis's modified Ward (models.md §5).
+/// `silk-ward`: the project's reconstruction of the seed thesis's modified Ward (docs/models.md §5).
 pub struct SilkWardModel;
 impl Model for SilkWardModel {
     fn name(&self) -> &'static str {
@@ -409,7 +409,7 @@ impl Model for SilkWardModel {
     }
 }
 
-/// Every model, in the order of `models.md`.
+/// Every model, in the order of `docs/models.md` §2.
 pub static MODELS: [&dyn Model; 10] = [
     &Lambert,
     &Phong,
@@ -432,10 +432,12 @@ pub static CLOTH_MODELS: [&dyn Model; 2] = [&super::cloth::Microcylinder, &super
 /// The model called `name`, among the fitted [`MODELS`] and the [`CLOTH_MODELS`].
 pub fn any_model(name: &str) -> Result<&'static dyn Model, UnknownModel> {
     let all = || MODELS.iter().chain(CLOTH_MODELS.iter()).copied();
-    all().find(|m| m.name() == name).ok_or_else(|| UnknownModel {
-        name: name.to_string(),
-        valid: all().map(|m| m.name()).collect(),
-    })
+    all()
+        .find(|m| m.name().eq_ignore_ascii_case(name))
+        .ok_or_else(|| UnknownModel {
+            name: name.to_string(),
+            valid: all().map(|m| m.name()).collect(),
+        })
 }
 
 /// No model has this name.
@@ -453,7 +455,8 @@ pub fn model(name: &str) -> Result<&'static dyn Model, UnknownModel> {
     MODELS
         .iter()
         .copied()
-        .find(|m| m.name() == name)
+        // Names are matched in any case, as every other choice on the command line.
+        .find(|m| m.name().eq_ignore_ascii_case(name))
         .ok_or_else(|| UnknownModel {
             name: name.to_string(),
             valid: MODELS.iter().map(|m| m.name()).collect(),
@@ -572,6 +575,11 @@ mod tests {
             "ward-duer",
             &[0.0, 1.0, 0.1, 0.1, 0.0],
             [0.007001086013, 31.83098862, 4.322510368e-61, 8.95321284e-13],
+        );
+        check(
+            "ward-gmd",
+            &[0.0, 1.0, 0.1, 0.3, 0.0],
+            [0.002488353756, 10.61032954, 3.333234398e-61, 3.056040188e-09],
         );
         check(
             "cook-torrance",

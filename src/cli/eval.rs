@@ -117,7 +117,7 @@ fn fabric(text: &str) -> Result<Fabric> {
 
 /// `gonio eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
-    if args.model == "list" {
+    if args.model.eq_ignore_ascii_case("list") {
         for m in models::MODELS.iter().chain(models::CLOTH_MODELS.iter()) {
             let ps: Vec<String> = m
                 .params()
@@ -129,7 +129,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         outln!("{:<14} preset [{}], phi0_deg [-90, 90]", "sadeghi", PRESETS.join(" | "));
         return Ok(());
     }
-    let fr: Box<dyn Fn([f64; 4]) -> f64> = if args.model == "sadeghi" {
+    let fr: Box<dyn Fn([f64; 4]) -> f64> = if args.model.eq_ignore_ascii_case("sadeghi") {
         let fabric = fabric(&args.params)?;
         Box::new(move |g| {
             let (l, v) = (Vec3::from_polar_deg(g[0], g[1]), Vec3::from_polar_deg(g[2], g[3]));

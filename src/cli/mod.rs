@@ -101,7 +101,7 @@ pub struct ExportArgs {
     /// The model to export (merl, explorer; default silk-ward).
     #[arg(long)]
     pub model: Option<String>,
-    /// The fit group: `joint`, or `ψ 0°` etc. (merl, explorer).
+    /// The fit group: `joint`, or an orientation as `ψ 0°` or `psi0` (merl, explorer).
     #[arg(long, default_value = "joint")]
     pub group: String,
     /// Where to write (default: `export/` in the session).
@@ -243,8 +243,9 @@ fn hms(s: f64) -> String {
 
 fn print_plan(cfg: &SweepConfig) -> Result<()> {
     let plan = cfg.plan().map_err(|e| UsageError(format!("sweep plan: {e}")))?;
-    outln!("sample       {} — {}", cfg.sample.name, cfg.sample.description);
-    outln!("incidences   {:?}°", plan.incidences);
+    outln!("sample       {}", cfg.sample.label());
+    let incs: Vec<String> = plan.incidences.iter().map(|i| format!("{i}°")).collect();
+    outln!("incidences   {}", incs.join(", "));
     for o in &plan.orientations {
         outln!("ψ = {o:>5.1}°   {} points", plan.count_at(*o));
     }
@@ -382,8 +383,8 @@ async fn identify(link: LinkArgs) -> Result<()> {
         outln!("{name:<13} {} {} {}", id.model, id.version, id.serial);
     }
     outln!("axes          {}", d.status(0).await?.word());
-    outln!("positions     {:?}", d.positions().await?);
-    outln!("lamp          {:?}", d.lamp_state().await?);
+    outln!("positions     {}", d.positions().await?);
+    outln!("lamp          {}", d.lamp_state().await?);
     outln!("temperature   {:.2} °C", d.temperature().await?);
     Ok(())
 }

@@ -269,7 +269,7 @@ pub(super) fn meta(
     vec![
         ("software", format!("gonio {}", env!("CARGO_PKG_VERSION"))),
         ("instrument", instrument.to_string()),
-        ("sample", format!("{} — {}", cfg.sample.name, cfg.sample.description)),
+        ("sample", cfg.sample.label()),
         (
             "orientation_reference",
             "orientation_deg 0 = warp along the plane of incidence; angles in degrees".into(),
@@ -671,7 +671,7 @@ fn fit_session(dir: &Path, models: &str) -> Result<()> {
 /// `gonio demo`: the default plan on the simulator, then a short summary.
 pub fn run_demo(args: DemoArgs) -> Result<()> {
     // The models before the sweep, so a mistyped name costs nothing.
-    if args.models != "none" {
+    if !args.models.eq_ignore_ascii_case("none") {
         super::fit::chosen(&args.models)?;
     }
     let cfg = SweepConfig::default();
@@ -747,7 +747,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     }
     outln!();
     outln!("retro-reflection near θv = −45°, the specular sheen near +45°, and the warp's anisotropy across ψ.");
-    if args.models != "none" {
+    if !args.models.eq_ignore_ascii_case("none") {
         fit_session(&dir, &args.models)?;
     }
     let report = crate::report::write(&dir, None)?;

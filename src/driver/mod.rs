@@ -283,7 +283,7 @@ impl<T: Transport> Driver<T> {
                 self.stats.noise += 1;
                 Err(Damage {
                     torn: kind == NoiseKind::Torn,
-                    text: format!("{kind:?} input {:?}", String::from_utf8_lossy(&bytes)),
+                    text: format!("{kind} input {:?}", String::from_utf8_lossy(&bytes)),
                 })
             }
             Frame::Line(line) => match DeviceMessage::decode(&line) {
@@ -655,7 +655,7 @@ impl<T: Transport> Driver<T> {
     pub async fn move_to(&mut self, pose: Pose) -> Result<(), DriverError> {
         let limit = self.motion_limit(Motion::Geometry(pose));
         let c = self.execute(&MoveGeometry(pose)).await?;
-        self.finish_motion(format!("move to {pose:?}"), c.id, limit).await?;
+        self.finish_motion(format!("move to {pose}"), c.id, limit).await?;
         self.at = Some(pose);
         Ok(())
     }
