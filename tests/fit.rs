@@ -279,7 +279,7 @@ fn a_time_limit_ends_each_ga_and_the_summary_says_so() {
     fit_clean(&args, tmp.path());
     let summary = std::fs::read_to_string(tmp.path().join("summary.toml")).unwrap();
     assert!(
-        summary.contains("stops = [\"Time\", \"Time\", \"Time\", \"Time\"]"),
+        summary.contains("stops = [\"time\", \"time\", \"time\", \"time\"]"),
         "{summary}"
     );
 }

@@ -550,7 +550,7 @@ pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64) -> 
             de00_max: f.de00.map(|d| d.1),
             params_x: f.fit.xyz.as_ref().map(|x| table(&x.params[0])),
             params_z: f.fit.xyz.as_ref().map(|x| table(&x.params[2])),
-            stops: f.fit.runs.iter().map(|r| format!("{:?}", r.stop)).collect(),
+            stops: f.fit.runs.iter().map(|r| r.stop.word().to_string()).collect(),
             evaluations: f.fit.evaluations,
             albedo: f
                 .albedo

@@ -133,6 +133,18 @@ pub enum Stop {
     Time,
 }
 
+impl Stop {
+    /// Its name in `summary.toml`, as serde writes it.
+    pub fn word(self) -> &'static str {
+        match self {
+            Stop::Generations => "generations",
+            Stop::Stall => "stall",
+            Stop::Target => "target",
+            Stop::Time => "time",
+        }
+    }
+}
+
 /// What an observer learns of each generation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Generation {
