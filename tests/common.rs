@@ -113,3 +113,21 @@ pub fn sim_on_tcp(args: &[&std::ffi::OsStr]) -> (std::process::Child, String) {
     std::io::BufRead::read_line(&mut std::io::BufReader::new(sim.stdout.take().unwrap()), &mut addr).unwrap();
     (sim, addr.trim().to_string())
 }
+
+/// Replays `session` into `out` with the `gonio` binary and requires it to reproduce.
+pub fn assert_replays(session: &std::path::Path, out: &std::path::Path) {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .arg("replay")
+        .arg(session)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "the replay of {} did not reproduce: {}{}",
+        session.display(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

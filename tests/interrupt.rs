@@ -82,14 +82,7 @@ fn ctrl_c_during_the_lamp_warm_up_stops_at_once_and_the_session_replays() {
     assert!(took < Duration::from_secs(4), "{took:?}");
     let manifest = std::fs::read_to_string(s.join("manifest.toml")).unwrap();
     assert!(manifest.contains("stopped on request"), "{manifest}");
-    let replay = gonio()
-        .arg("replay")
-        .arg(&s)
-        .arg("--out")
-        .arg(tmp.path().join("r"))
-        .output()
-        .unwrap();
-    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    crate::common::assert_replays(&s, &tmp.path().join("r"));
 }
 
 #[test]

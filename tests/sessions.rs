@@ -95,14 +95,7 @@ fn a_second_process_on_a_session_in_use_is_refused_at_once_and_the_session_stays
         );
     }
     assert_eq!(done.code(), Some(1), "stopped on request");
-    let replay = gonio()
-        .arg("replay")
-        .arg(&s)
-        .arg("--out")
-        .arg(tmp.path().join("r"))
-        .output()
-        .unwrap();
-    assert!(replay.status.success(), "{}", text(&replay));
+    crate::common::assert_replays(&s, &tmp.path().join("r"));
 }
 
 #[test]

@@ -270,14 +270,7 @@ fn ctrl_c_stops_after_the_current_point_parks_and_leaves_a_session_that_resumes(
         "{manifest}"
     );
     // The replay stops where the recorded run saw the request, and parks as it did.
-    let replay = gonio()
-        .arg("replay")
-        .arg(&dir)
-        .arg("--out")
-        .arg(base.path().join("r"))
-        .output()
-        .unwrap();
-    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    crate::common::assert_replays(&dir, &base.path().join("r"));
     let st = gonio()
         .args(["sweep", "--resume"])
         .arg(&dir)
