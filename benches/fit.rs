@@ -4,6 +4,7 @@
 //! (`gonio sweep --seed 2`, 1 146 points, all within θ ≤ 80°), then
 //! measures:
 //! - `cost/<model>`: the objective over every sample for a GA population of 60
+//!   (every fitted model and the cloth models of `docs/cloth.md`)
 //!   parameter vectors, evaluated in parallel as the GA does; the throughput is
 //!   geometry evaluations per second;
 //! - `fit/silk-ward-joint`: one joint `silk-ward` fit with the default settings,
@@ -15,7 +16,7 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use gonio::brdf::models::{MODELS, model};
+use gonio::brdf::models::{CLOTH_MODELS, MODELS, model};
 use gonio::cli::fit::{Mode, fit_all_with, read_dataset};
 use gonio::fit::{Dataset, FitConfig, Prepared, Spec, Tie, fit};
 use rand::{Rng, SeedableRng};
@@ -40,7 +41,8 @@ fn cost(c: &mut Criterion, data: &Dataset) {
     let prepared = Prepared::new(&data.samples);
     let mut g = c.benchmark_group("cost");
     g.throughput(Throughput::Elements((60 * prepared.len()) as u64));
-    for m in MODELS {
+    // The cloth models too, though `--models all` does not fit them yet: their cost is what keeps them out.
+    for m in MODELS.iter().chain(CLOTH_MODELS.iter()).copied() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let population: Vec<Vec<f64>> = (0..60)
             .map(|_| {
