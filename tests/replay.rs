@@ -99,6 +99,27 @@ fn a_session_measured_over_tcp_reproduces_timestamps_included() {
     );
 }
 
+/// Over a real link a duplicated reply can trickle in as fragments that the host
+/// flushes just before its next command; the replay serves them before that
+/// command, as the host read them. (Half of these seeds diverged when the replay
+/// held each fragment back to its recorded time.)
+#[test]
+fn sessions_over_tcp_with_duplicated_and_split_replies_reproduce() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("sim.toml");
+    std::fs::write(&cfg, "[faults]\nduplicate = 0.15\nsplit = 0.1\n").unwrap();
+    for seed in ["2", "4", "5"] {
+        let (mut sim, addr) =
+            crate::common::sim_on_tcp(&["--seed".as_ref(), seed.as_ref(), "--config".as_ref(), cfg.as_os_str()]);
+        let s = tmp.path().join(format!("s{seed}"));
+        let st = sweep_small(&["--tcp", &addr], &s);
+        let _ = sim.kill();
+        let _ = sim.wait();
+        assert!(st.success(), "seed {seed}");
+        crate::common::assert_replays(&s, &tmp.path().join(format!("r{seed}")));
+    }
+}
+
 /// Keeps the lines of `path` that `keep` (given the line) accepts.
 fn keep_lines(path: &Path, mut keep: impl FnMut(&str) -> bool) {
     let text = std::fs::read_to_string(path).unwrap();

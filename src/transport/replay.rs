@@ -1,9 +1,10 @@
-//! A transport that plays a recorded session back: the device's bytes at
-//! their recorded times, and a check of every byte the host sends.
+//! A transport that plays a recorded session back: the device's bytes in
+//! their recorded order, the host's writes at their recorded times, and a
+//! check of every byte the host sends.
 //!
-//! Under a paused runtime the host then sees exactly the timeline it saw when
-//! the session was recorded, so an unchanged driver and runner reproduce it
-//! byte for byte. The first byte the host sends that differs from the
+//! Under a paused runtime the host then sees the timeline it saw when the
+//! session was recorded, so an unchanged driver and runner reproduce it byte
+//! for byte. The first byte the host sends that differs from the
 //! recording is kept as a [`Divergence`] and fails the write.
 
 use std::io;
@@ -50,7 +51,6 @@ pub struct ReplayTransport {
     entries: Arc<Vec<Entry>>,
     state: Arc<Mutex<State>>,
     origin: Instant,
-    sleep: Option<Pin<Box<Sleep>>>,
     write_sleep: Option<Pin<Box<Sleep>>>,
 }
 
@@ -75,7 +75,6 @@ impl ReplayTransport {
                 entries: entries.clone(),
                 state: state.clone(),
                 origin: Instant::now(),
-                sleep: None,
                 write_sleep: None,
             },
             ReplayHandle { entries, state },
@@ -123,14 +122,15 @@ impl AsyncRead for ReplayTransport {
             lock(&this.state).reader = Some(cx.waker().clone());
             return Poll::Pending;
         }
+        // The device's entries up to the host's next write go out as soon as the host
+        // reads, without waiting for their recorded time: the host read them all
+        // before that write, and over a real link it may have read some in the flush
+        // just before it, after they trickled in (a duplicated reply in fragments).
+        // Time moves on at the host's writes, each at its recorded time, so the
+        // host's time-outs run as they did. The entries of one recorded instant go
+        // out together, as the recording's read saw them, and a later one waits for
+        // the next read, so that a tap on the replay stamps each with its own time.
         let first_us = micros(e);
-        let due = this.origin + Duration::from_micros(first_us);
-        if wait_until(&mut this.sleep, due, cx).is_pending() {
-            return Poll::Pending;
-        }
-        // The entries recorded at this one instant go out together, as the recording's
-        // read saw them together; a later one waits for the next read, so that a tap
-        // on the replay stamps every entry with its own recorded time.
         let mut s = lock(&this.state);
         s.last_us = first_us;
         while buf.remaining() > 0 {
@@ -239,21 +239,26 @@ mod tests {
     }
 
     #[tokio::test(start_paused = true)]
-    async fn device_bytes_arrive_at_their_recorded_time() {
+    async fn device_bytes_come_at_once_up_to_the_next_host_write_which_waits_for_its_time() {
         let (mut t, h) = ReplayTransport::new(vec![
             entry(0.0, Direction::ToDevice, "/01 0 01 home\n"),
             entry(0.0, Direction::ToHost, "@01 0 01 OK BUSY WH 0\r\n"),
             entry(2.5, Direction::ToHost, "!01 0 IDLE -- 01\r\n"),
+            entry(2.5, Direction::ToHost, "!01 0 IDLE -- 01\r\n"),
+            entry(3.0, Direction::ToDevice, "/01 0 02 get pos\n"),
         ]);
         let start = Instant::now();
         t.write_all(b"/01 0 01 home\n").await.unwrap();
         let mut b = [0u8; 64];
         let n = t.read(&mut b).await.unwrap();
         assert_eq!(&b[..n], b"@01 0 01 OK BUSY WH 0\r\n");
-        assert_eq!(start.elapsed(), Duration::ZERO);
+        // The next instant's entries, together, and without waiting for 2.5 s.
         let n = t.read(&mut b).await.unwrap();
-        assert_eq!(&b[..n], b"!01 0 IDLE -- 01\r\n");
-        assert_eq!(start.elapsed(), Duration::from_millis(2500));
+        assert_eq!(&b[..n], b"!01 0 IDLE -- 01\r\n!01 0 IDLE -- 01\r\n");
+        assert_eq!(h.last_micros(), 2_500_000);
+        assert_eq!(start.elapsed(), Duration::ZERO);
+        t.write_all(b"/01 0 02 get pos\n").await.unwrap();
+        assert_eq!(start.elapsed(), Duration::from_secs(3));
         assert_eq!(h.remaining(), 0);
     }
 
