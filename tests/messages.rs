@@ -360,3 +360,60 @@ fn the_model_document_the_code_cites_is_in_the_repository() {
         }
     }
 }
+
+#[test]
+fn a_session_file_that_is_not_utf8_is_named_by_its_line_in_every_command() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = tmp.path().join("s");
+    for f in ["manifest.toml", "measurements.csv", "raw.csv", "transcript.log"] {
+        std::fs::create_dir_all(&s).unwrap();
+        std::fs::copy(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("data/sessions/clean")
+                .join(f),
+            s.join(f),
+        )
+        .unwrap();
+    }
+    let m = s.join("measurements.csv");
+    let lines = std::fs::read_to_string(&m).unwrap().lines().count();
+    let mut bytes = std::fs::read(&m).unwrap();
+    bytes.extend_from_slice(b"\xff\n");
+    std::fs::write(&m, bytes).unwrap();
+    let want = format!("measurements.csv:{}: not UTF-8 text", lines + 1);
+    for args in [vec!["report"], vec!["export", "--format", "astm"], vec!["fit"]] {
+        let o = Command::new(env!("CARGO_BIN_EXE_gonio"))
+            .args(&args)
+            .arg(&s)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(&want), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn export_refuses_a_choice_of_fit_for_formats_that_export_every_fit_and_a_baud_of_zero() {
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sessions/clean");
+    for args in [
+        ["--format", "json", "--group", "bogus"],
+        ["--format", "astm", "--model", "phong"],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_gonio"))
+            .arg("export")
+            .arg(&golden)
+            .args(args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("merl and explorer"), "{err}");
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args(["identify", "--port", "/dev/null", "--baud", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--baud"));
+}

@@ -210,3 +210,59 @@ fn a_resume_refuses_a_row_whose_angle_is_not_a_finite_number_naming_its_line() {
     );
     assert!(text(&o).contains(&want), "{}", text(&o));
 }
+
+#[test]
+fn a_resume_refuses_a_damaged_transcript_or_cell_naming_its_line_and_appends_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = tmp.path().join("s");
+    assert!(sweep(&["--out", s.to_str().unwrap()]).status.success());
+    delete_rows(&s, 2);
+    let t = s.join("transcript.log");
+    let good = std::fs::read_to_string(&t).unwrap();
+    let mut lines: Vec<&str> = good.lines().collect();
+    lines[99] = "garbage line";
+    std::fs::write(&t, lines.join("\n") + "\n").unwrap();
+    let o = gonio().args(["sweep", "--resume"]).arg(&s).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("transcript.log:100:"), "{}", text(&o));
+    assert_eq!(
+        std::fs::read_to_string(&t).unwrap().lines().count(),
+        lines.len(),
+        "nothing appended"
+    );
+    std::fs::write(&t, &good).unwrap();
+    // A damaged number in a column the resume does not match points by.
+    let m = s.join("measurements.csv");
+    let body = std::fs::read_to_string(&m).unwrap();
+    let n = body.lines().count();
+    let last = body.lines().last().unwrap();
+    let mut cells: Vec<&str> = last.split(',').collect();
+    let y = cells.len() - 1;
+    cells[y] = "abc";
+    let damaged = body.replace(last, &cells.join(","));
+    std::fs::write(&m, damaged).unwrap();
+    let o = gonio().args(["sweep", "--resume"]).arg(&s).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains(&format!("measurements.csv:{n}:")) && text(&o).contains("\"abc\""),
+        "{}",
+        text(&o)
+    );
+}
+
+#[test]
+fn a_replay_refused_for_its_options_leaves_no_directory() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("r");
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sessions/clean");
+    let o = gonio()
+        .arg("replay")
+        .arg(&golden)
+        .arg("--out")
+        .arg(&out)
+        .args(["--fit", "bogus"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(!out.exists());
+}

@@ -145,7 +145,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
             "--geometry FILE.csv is needed (columns theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg)".into()
         ));
     };
-    let text = std::fs::read_to_string(&path).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
+    let text = super::read_input(&path)?;
     let csv = super::table::Csv::parse(&path, &text)?;
     let [a, b, c, d] = csv.geometry()?;
     outln!("{},f_r", csv.header);

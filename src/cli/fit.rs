@@ -163,7 +163,7 @@ pub fn crossover(text: &str) -> Result<Crossover, String> {
 /// `brdf_Y_sr` or `Y`; `X`, `Y` and `Z` together give the tristimulus channels);
 /// errors name the file and line.
 pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
-    let text = std::fs::read_to_string(path).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
+    let text = super::read_input(path)?;
     parse_rows(path, &text)
 }
 
@@ -210,7 +210,7 @@ fn parse_rows(path: &Path, text: &str) -> Result<Vec<Row>> {
 /// The dataset of a gsp-csv (or foreign) file: its rows, and the white point of the
 /// colorimetry its header names (`# colorimetry: D65/10°, …`), if it names one.
 pub fn read_dataset(path: &Path, max_theta: f64) -> Result<Dataset> {
-    let text = std::fs::read_to_string(path).map_err(|e| UsageError(format!("{}: {e}", path.display())))?;
+    let text = super::read_input(path)?;
     let text = super::table::without_bom(&text);
     let mut data = Dataset::from_rows(parse_rows(path, text)?, max_theta);
     if let Some(c) = crate::session::measurements::colorimetry(&crate::session::measurements::header_meta(text)) {

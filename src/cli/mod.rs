@@ -101,9 +101,9 @@ pub struct ExportArgs {
     /// The model to export (merl, explorer; default silk-ward).
     #[arg(long)]
     pub model: Option<String>,
-    /// The fit group: `joint`, or an orientation as `ψ 0°` or `psi0` (merl, explorer).
-    #[arg(long, default_value = "joint")]
-    pub group: String,
+    /// The fit group: `joint` (the default), or an orientation as `ψ 0°` or `psi0` (merl, explorer).
+    #[arg(long)]
+    pub group: Option<String>,
     /// Where to write (default: `export/` in the session).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -149,8 +149,9 @@ pub struct LinkArgs {
     /// Serial port path.
     #[arg(long, conflicts_with_all = ["tcp", "sim"])]
     pub port: Option<String>,
-    /// Baud rate of the serial port.
-    #[arg(long, default_value_t = serial::DEFAULT_BAUD, requires = "port")]
+    /// Baud rate of the serial port (1 to 4 000 000).
+    #[arg(long, default_value_t = serial::DEFAULT_BAUD, requires = "port",
+          value_parser = clap::value_parser!(u32).range(1..=4_000_000))]
     pub baud: u32,
     /// A serial-to-network bridge (or `gonio sim --tcp`), host:port.
     #[arg(long, conflicts_with = "sim", value_parser = host_port)]
@@ -213,6 +214,16 @@ pub fn describe(e: &anyhow::Error) -> String {
 #[error("cannot write to standard output: {0}")]
 pub struct StdoutError(pub std::io::Error);
 
+/// The text of an input file named on the command line: one that cannot be
+/// read is the caller's mistake (exit 2), and bytes that are not UTF-8 make it
+/// corrupt at their line.
+pub(crate) fn read_input(path: &Path) -> Result<String> {
+    crate::session::read_text(path).map_err(|e| match e {
+        crate::session::SessionError::Io { .. } => UsageError(e.to_string()).into(),
+        other => other.into(),
+    })
+}
+
 /// A request the command line cannot carry out as given.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -258,10 +269,14 @@ fn print_plan(cfg: &SweepConfig) -> Result<()> {
         .map(|s| format!("{}/{}", s.point.inc, s.point.rcv))
         .collect();
     outln!(
-        "skipped      {} occluded (within {}° of the source), per orientation θi/θv: {}",
+        "skipped      {} occluded (within {}° of the source){}",
         plan.skipped.len(),
         cfg.geometry.occlusion_min_deg + cfg.geometry.occlusion_margin_deg,
-        list.join(" ")
+        if list.is_empty() {
+            String::new()
+        } else {
+            format!(", per orientation θi/θv: {}", list.join(" "))
+        }
     );
     let detours = plan.steps.iter().filter(|s| !s.via.is_empty()).count();
     outln!(
@@ -315,7 +330,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 &args.session,
                 &args.format,
                 args.model.as_deref(),
-                &args.group,
+                args.group.as_deref(),
                 args.out.as_deref(),
             )?;
             outln!("wrote {}", path.display());
@@ -324,9 +339,10 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Report(args) => {
             let w = crate::report::write(&args.session, args.out.as_deref())?;
             outln!(
-                "report in {} ({} figures, each also as SVG and PNG)",
+                "report in {} ({} figure{}, each also as SVG and PNG)",
                 w.index.display(),
-                w.figures.len()
+                w.figures.len(),
+                if w.figures.len() == 1 { "" } else { "s" }
             );
             Ok(())
         }

@@ -258,10 +258,10 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             out.display()
         )));
     }
-    let claim = super::sweep::claim(&out)?;
     let printer = super::sweep::Printer::default();
     // The fitter takes each orientation while the replay goes on, as it would a live sweep's.
     let mut live = LiveFit::printing(args.fit.as_deref(), &printer)?;
+    let claim = super::sweep::claim(&out)?;
     let mut collect = Collect::default();
     let last = runs.len() - 1;
     // A run that was killed is replayed as far as the rows it finished, which resuming

@@ -359,7 +359,7 @@ impl LinkKind {
     /// How to ask for this kind on the command line.
     fn how(self) -> &'static str {
         match self {
-            LinkKind::Simulator => "without --port or --tcp (the built-in simulator)",
+            LinkKind::Simulator => "on the built-in simulator (no --port or --tcp)",
             LinkKind::Tcp => "with --tcp ADDR",
             LinkKind::Serial => "with --port PATH",
         }
@@ -374,7 +374,7 @@ fn same_kind_of_link(dir: &Path, recorded: &str, given: &LinkArgs) -> Result<()>
     let got = LinkKind::of_args(given);
     if got != want {
         bail!(UsageError(format!(
-            "{} was measured over {recorded}: resume it on the same instrument, {}, not {}",
+            "{} was measured over {recorded}: resume it on the same instrument, {}; this resume asked for one {}",
             dir.display(),
             want.how(),
             got.how()
@@ -565,6 +565,13 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
     let printer = Printer::default();
     // With --fit, each orientation is fitted while the next is measured.
     let mut live = LiveFit::printing(args.fit.as_deref(), &printer)?;
+    // A simulated session resumes on the simulator without the "no instrument named" banner.
+    let mut link = LinkArgs {
+        port: args.link.port.clone(),
+        baud: args.link.baud,
+        tcp: args.link.tcp.clone(),
+        sim: args.link.sim,
+    };
     let (cfg, dir, resume, mut sim) = match &args.resume {
         Some(dir) => {
             let m = Manifest::load(&dir.join(MANIFEST))?;
@@ -587,6 +594,7 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
                 .filter(|l| !l.is_empty())
                 .unwrap_or(&m.link);
             same_kind_of_link(dir, recorded, &args.link)?;
+            link.sim |= LinkKind::of_text(recorded) == Some(LinkKind::Simulator);
             // The simulator as the last run had it, unless told otherwise.
             let mut sim = match (&args.sim_config, m.runs.last().and_then(|r| r.sim.clone())) {
                 (Some(path), _) => sim_config(Some(path), None)?,
@@ -619,7 +627,7 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
     let start = crate::session::whole_micros(SystemTime::now());
     let ctrl_c = CtrlC::install()?;
     let result = runtime(simulated)?.block_on(async {
-        let source = match open(&args.link, sim).await {
+        let source = match open(&link, sim).await {
             Ok(s) => s,
             Err(e) => {
                 claim.abandon();

@@ -86,7 +86,7 @@ impl SessionData {
         if !path.exists() {
             return Err(crate::session::SessionError::Missing { path }.into());
         }
-        let text = std::fs::read_to_string(&path).with_context(|| format!("{}", path.display()))?;
+        let text = crate::session::read_text(&path)?;
         // A line without its end is a row a killed run was writing, not a
         // measured point (a resume cuts it).
         let whole = text.rfind('\n').map_or("", |i| &text[..=i]);
@@ -195,7 +195,7 @@ fn read_fits(path: &Path) -> Result<Vec<FitRecord>> {
     if !path.exists() {
         return Ok(Vec::new());
     }
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let text = crate::session::read_text(path)?;
     let t: toml::Table = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
     let mut out = Vec::new();
     for f in t.get("fits").and_then(|v| v.as_array()).into_iter().flatten() {

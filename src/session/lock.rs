@@ -39,9 +39,14 @@ impl SessionLock {
             Err(TryLockError::WouldBlock) => {
                 let mut holder = String::new();
                 let _ = file.read_to_string(&mut holder);
+                // The holder writes its name just after it takes the lock.
+                let holder = match holder.trim() {
+                    "" => "another gonio process, just starting".to_string(),
+                    h => h.to_string(),
+                };
                 return Err(SessionError::Busy {
                     dir: dir.to_path_buf(),
-                    holder: holder.trim().to_string(),
+                    holder,
                 });
             }
             Err(TryLockError::Error(e)) => return Err(io_err(&path)(e)),
@@ -76,5 +81,17 @@ mod tests {
         );
         drop(first);
         SessionLock::acquire(tmp.path()).unwrap();
+    }
+
+    #[test]
+    fn a_holder_that_has_not_written_its_name_yet_is_still_named_as_a_process() {
+        let tmp = tempfile::tempdir().unwrap();
+        let f = File::create(tmp.path().join(LOCK)).unwrap();
+        f.try_lock().unwrap();
+        let text = SessionLock::acquire(tmp.path()).unwrap_err().to_string();
+        assert!(
+            text.contains("in use by another gonio process, just starting"),
+            "{text}"
+        );
     }
 }

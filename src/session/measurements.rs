@@ -188,6 +188,7 @@ pub fn parse_keys(path: &Path, text: &str) -> Result<(Meta, Vec<RowKey>), Sessio
         line: meta.len() + 3,
         reason: e.to_string(),
     })?;
+    let headers = headers.clone();
     let col = |name: &str| headers.iter().position(|h| h == name);
     let (Some(cs), Some(co), Some(ci), Some(cr)) = (
         col("seq"),
@@ -226,6 +227,23 @@ pub fn parse_keys(path: &Path, text: &str) -> Result<(Meta, Vec<RowKey>), Sessio
                 .filter(|v| v.is_finite())
                 .ok_or_else(|| bad(format!("{name} is {:?}, not a finite number", &rec[i])))
         };
+        // Every other cell is a number (NaN marks an unmeasured value) but the
+        // timestamp and the flags: a row damaged anywhere is named here, before a
+        // resume appends to the file or a fit reads it.
+        for (i, name) in headers.iter().enumerate() {
+            match name {
+                "timestamp_utc" => {
+                    humantime::parse_rfc3339(&rec[i])
+                        .map_err(|_| bad(format!("timestamp_utc is {:?}, not an RFC 3339 time", &rec[i])))?;
+                }
+                "flags" => {}
+                _ => {
+                    rec[i]
+                        .parse::<f64>()
+                        .map_err(|_| bad(format!("{name} is {:?}, not a number", &rec[i])))?;
+                }
+            }
+        }
         rows.push(RowKey {
             seq: rec[cs]
                 .parse()

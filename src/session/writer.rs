@@ -101,6 +101,16 @@ impl SessionWriter {
                 tracing::warn!("{}: removed a torn last line ({cut} bytes)", p.display());
             }
         }
+        // A damaged transcript is refused now: a run appended to it could never be replayed.
+        if tp.exists() {
+            crate::protocol::transcript::Transcript::parse(&super::read_text(&tp)?).map_err(|e| {
+                SessionError::Corrupt {
+                    path: tp.clone(),
+                    line: e.line,
+                    reason: e.reason,
+                }
+            })?;
+        }
         let (_, rows) = measurements::read_keys(&mp)?;
         let (max_ref, max_sample) = raw::max_ids(&rp)?;
         let mut progress = Progress {

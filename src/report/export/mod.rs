@@ -110,7 +110,13 @@ pub fn merl_value(f: &FitRecord, th: f64, td: f64, pd: f64) -> f64 {
 }
 
 /// Writes `format` for the session in `session` into `out` (default `session/export`); returns the file.
-pub fn write(session: &Path, format: &str, model: Option<&str>, group: &str, out: Option<&Path>) -> Result<PathBuf> {
+pub fn write(
+    session: &Path,
+    format: &str,
+    model: Option<&str>,
+    group: Option<&str>,
+    out: Option<&Path>,
+) -> Result<PathBuf> {
     // Choices are read in any case (`JSON`), as `--channel` and `--mode` are.
     let format = format.to_ascii_lowercase();
     let format = format.as_str();
@@ -120,6 +126,18 @@ pub fn write(session: &Path, format: &str, model: Option<&str>, group: &str, out
             FORMATS.join(", ")
         )));
     }
+    // Only merl and explorer export one fit; elsewhere a choice of fit would be silently ignored.
+    if matches!(format, "toml" | "json" | "astm") && (model.is_some() || group.is_some()) {
+        bail!(UsageError(format!(
+            "--model and --group choose the fit for merl and explorer; {format} exports {}",
+            if format == "astm" {
+                "the measurements"
+            } else {
+                "every fit"
+            }
+        )));
+    }
+    let group = group.unwrap_or("joint");
     let data = SessionData::load(session)?;
     // An empty table would look like a session whose every fit failed.
     if matches!(format, "toml" | "json") && data.fits.is_empty() {
