@@ -120,6 +120,31 @@ fn sessions_over_tcp_with_duplicated_and_split_replies_reproduce() {
     }
 }
 
+/// A sweep killed (SIGKILL) and never resumed replays as far as it got: the rows it
+/// finished, its transcript up to the kill.
+#[test]
+fn a_killed_session_that_was_never_resumed_replays_as_far_as_it_got() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (k, rows) in [40usize, 300].into_iter().enumerate() {
+        let s = tmp.path().join(format!("s{k}"));
+        let meas = s.join("measurements.csv");
+        let mut child = gonio()
+            .args(["sweep", "--out"])
+            .arg(&s)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        while std::fs::read_to_string(&meas).map_or(0, |t| t.lines().count()) < rows + 15 {
+            assert!(child.try_wait().unwrap().is_none(), "the sweep ended before the kill");
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+        crate::common::assert_replays(&s, &tmp.path().join(format!("r{k}")));
+    }
+}
+
 /// Keeps the lines of `path` that `keep` (given the line) accepts.
 fn keep_lines(path: &Path, mut keep: impl FnMut(&str) -> bool) {
     let text = std::fs::read_to_string(path).unwrap();

@@ -104,7 +104,7 @@ fn load_runs(path: &Path) -> Result<Vec<RecordedRun>, SessionError> {
     }
     let text = crate::session::read_text(path)?;
     let mut runs: Vec<(std::time::SystemTime, usize, String)> = Vec::new();
-    for (i, line) in text.lines().enumerate() {
+    for (i, line) in whole_lines(&text).lines().enumerate() {
         if let Some(rest) = line.strip_prefix("# run started ") {
             let stamp = rest.split_whitespace().next().unwrap_or("");
             let t = humantime::parse_rfc3339(stamp).map_err(|e| SessionError::Corrupt {
@@ -148,6 +148,12 @@ fn load_runs(path: &Path) -> Result<Vec<RecordedRun>, SessionError> {
         .collect()
 }
 
+/// `text` up to its last complete line: a process killed while writing leaves a torn one,
+/// which resuming would cut and which no replay writes.
+fn whole_lines(text: &str) -> &str {
+    &text[..text.rfind('\n').map_or(0, |i| i + 1)]
+}
+
 fn load_transcript(path: &Path) -> Result<Transcript, SessionError> {
     if !path.exists() {
         return Err(SessionError::Missing {
@@ -155,7 +161,7 @@ fn load_transcript(path: &Path) -> Result<Transcript, SessionError> {
         });
     }
     let text = crate::session::read_text(path)?;
-    Transcript::parse(&text).map_err(|e| SessionError::Corrupt {
+    Transcript::parse(whole_lines(&text)).map_err(|e| SessionError::Corrupt {
         path: path.to_path_buf(),
         line: e.line,
         reason: e.reason,
@@ -181,13 +187,25 @@ fn first_difference(a: &str, b: &str) -> Option<(usize, String, String)> {
     None
 }
 
-fn compare(original: &Path, replay: &Path) -> Result<Vec<(String, usize)>> {
+/// Compares the recorded session's files with the replay's. `killed`: the last run was
+/// killed, so the recorded `raw.csv` may end with the counts of a point whose row was
+/// never written (the kill fell between the two), which the replay does not write.
+fn compare(original: &Path, replay: &Path, killed: bool) -> Result<Vec<(String, usize)>> {
     let mut counts = Vec::new();
     for name in [MEASUREMENTS, RAW] {
         let (a, b) = (original.join(name), replay.join(name));
         let ta = crate::session::read_text(&a)?;
+        let mut ta = whole_lines(&ta);
         let tb = crate::session::read_text(&b)?;
-        if let Some((line, want, got)) = first_difference(&ta, &tb) {
+        if killed
+            && name == RAW
+            && let Some(orphan) = ta.strip_prefix(tb.as_str())
+            && orphan.lines().count() == 1
+            && orphan.split(',').nth(1) == Some("sample")
+        {
+            ta = &ta[..tb.len()];
+        }
+        if let Some((line, want, got)) = first_difference(ta, &tb) {
             let seq = got.split(',').next().unwrap_or("?");
             bail!(Diverged(format!(
                 "{name} differs first at line {line} (row {seq}):\n  recorded: {}\n  replayed: {}",
@@ -266,7 +284,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
     let last = runs.len() - 1;
     // A run that was killed is replayed as far as the rows it finished, which resuming
     // recorded; a kill can land after a reply reached the transcript but before its row.
-    let limits: Vec<Option<usize>> = (0..runs.len())
+    let mut limits: Vec<Option<usize>> = (0..runs.len())
         .map(|k| {
             let run = manifest
                 .runs
@@ -275,6 +293,19 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             run.map(|r| r.measured)
         })
         .collect();
+    // A last run that never closed the session (killed, and not resumed since) ends
+    // where its recording ends, after the complete rows it left on disk.
+    let killed_last = manifest.status == crate::session::manifest::Status::Running;
+    if killed_last {
+        let text = crate::session::read_text(&session.join(MEASUREMENTS))?;
+        let rows = whole_lines(&text)
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .count()
+            .saturating_sub(1);
+        let earlier: usize = manifest.runs.iter().take(last).map(|r| r.measured).sum();
+        limits[last] = Some(rows.saturating_sub(earlier));
+    }
     for (k, run) in runs.into_iter().enumerate() {
         let entries = run.transcript.entries.len();
         let (transport, handle) = ReplayTransport::new(run.transcript.entries);
@@ -324,7 +355,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
         }
         if let Some(d) = handle.divergence() {
             // An earlier run that was cut short (killed, unplugged) ends where its recording ends.
-            let cut_short = k < last && d.entry >= entries;
+            let cut_short = (k < last || killed_last) && d.entry >= entries;
             if !cut_short {
                 let rows = collect
                     .0
@@ -356,7 +387,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
     }
     let interim = live.map(LiveFit::finish).unwrap_or_default();
     let dir = out.clone();
-    let counts = compare(session, &dir)?;
+    let counts = compare(session, &dir, killed_last)?;
     outln!(
         "reproduced {}: identical {}",
         session.display(),
