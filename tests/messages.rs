@@ -417,3 +417,21 @@ fn export_refuses_a_choice_of_fit_for_formats_that_export_every_fit_and_a_baud_o
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--baud"));
 }
+
+#[test]
+fn eval_prints_nothing_when_a_row_is_bad() {
+    let tmp = tempfile::tempdir().unwrap();
+    let csv = tmp.path().join("g.csv");
+    std::fs::write(
+        &csv,
+        "theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg\n30,0,30,180\n30,0,nan,180\n",
+    )
+    .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .args(["eval", "--model", "lambert", "--params", "rho_d=0.5", "--geometry"])
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(o.stdout.is_empty(), "{}", String::from_utf8_lossy(&o.stdout));
+}

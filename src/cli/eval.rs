@@ -148,12 +148,14 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let text = super::read_input(&path)?;
     let csv = super::table::Csv::parse(&path, &text)?;
     let [a, b, c, d] = csv.geometry()?;
-    outln!("{},f_r", csv.header);
+    // Every row is read before any is printed: a bad row gives an error, not half a table.
+    let mut out = format!("{},f_r\n", csv.header);
     for &(n, line) in &csv.rows {
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
         let num = |i: usize| csv.number(n, &f, i);
         let g = [num(a)?, num(b)?, num(c)?, num(d)?];
-        outln!("{line},{}", fr(g));
+        out.push_str(&format!("{line},{}\n", fr(g)));
     }
+    out!("{out}");
     Ok(())
 }

@@ -420,7 +420,9 @@ async fn serve_sim(cfg: SimConfig, args: &SimArgs) -> Result<()> {
         );
         crate::sim::serve(&mut sim, origin, pty.master).await?;
     } else if let Some(addr) = args.tcp {
-        let listener = tokio::net::TcpListener::bind(addr).await?;
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .with_context(|| format!("cannot listen on {addr}"))?;
         outln!("{}", listener.local_addr()?);
         std::io::stdout().flush()?;
         eprintln!("GSP-SIM listening on {} ({clock} clock)", listener.local_addr()?);
