@@ -37,7 +37,7 @@ pub enum DriverError {
         command: String,
     },
     /// A motion stopped on a limit switch.
-    #[error("`{command}`: axis {axis} hit a limit switch and stopped")]
+    #[error("`{command}`: {} hit a limit switch and stopped", axis_name(*axis))]
     LimitHit {
         /// The motion command.
         command: String,
@@ -57,7 +57,7 @@ pub enum DriverError {
         command: String,
     },
     /// A wait for completion ran out of time.
-    #[error("{what}: not finished after {after:?}")]
+    #[error("{what}: not finished after {:.1} s", after.as_secs_f64())]
     WaitTimeout {
         /// What was awaited.
         what: String,
@@ -121,5 +121,39 @@ impl DriverError {
                 | DriverError::AlertFlood { .. }
                 | DriverError::InUse { .. }
         )
+    }
+}
+
+/// The goniometer axis a protocol axis number names (`protocol/README.md` §3).
+fn axis_name(axis: u8) -> String {
+    match axis {
+        1 => "the incidence arm (axis 1)".into(),
+        2 => "the receiver arm (axis 2)".into(),
+        3 => "the tilt axis (axis 3)".into(),
+        4 => "the sample rotation (axis 4)".into(),
+        0 => "an axis (which one the instrument did not say)".into(),
+        n => format!("axis {n}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn limit_switches_and_time_outs_are_said_in_words() {
+        let e = DriverError::LimitHit {
+            command: "move geom".into(),
+            axis: 2,
+        };
+        assert_eq!(
+            e.to_string(),
+            "`move geom`: the receiver arm (axis 2) hit a limit switch and stopped"
+        );
+        let e = DriverError::WaitTimeout {
+            what: "homing".into(),
+            after: Duration::from_micros(7_475_075),
+        };
+        assert_eq!(e.to_string(), "homing: not finished after 7.5 s");
     }
 }
