@@ -435,3 +435,17 @@ fn eval_prints_nothing_when_a_row_is_bad() {
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(o.stdout.is_empty(), "{}", String::from_utf8_lossy(&o.stdout));
 }
+
+#[test]
+fn an_illuminant_is_read_in_any_case() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("plan.toml");
+    std::fs::write(&cfg, "[colorimetry]\nilluminant = \"d65\"\n").unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .arg("plan")
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

@@ -15,9 +15,11 @@ pub const GRID: (f64, f64, usize) = (380.0, 10.0, 41);
 /// CIE illuminants available for tristimulus weighting.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Illuminant {
-    /// Average daylight, 6504 K.
+    /// Average daylight, 6504 K (`d65` is read too: names are read in any case).
+    #[serde(alias = "d65")]
     D65,
     /// Incandescent (tungsten), 2856 K.
+    #[serde(alias = "a")]
     A,
 }
 
