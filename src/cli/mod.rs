@@ -144,7 +144,7 @@ pub struct SimArgs {
 }
 
 /// How to reach an instrument.
-#[derive(Debug, Args)]
+#[derive(Debug, Clone, Args)]
 pub struct LinkArgs {
     /// Serial port path.
     #[arg(long, conflicts_with_all = ["tcp", "sim"])]

@@ -154,6 +154,11 @@ fn whole_lines(text: &str) -> &str {
     &text[..text.rfind('\n').map_or(0, |i| i + 1)]
 }
 
+/// The data rows of a CSV text (its lines but the `#` header and the column names).
+fn data_rows(text: &str) -> usize {
+    text.lines().filter(|l| !l.starts_with('#')).count().saturating_sub(1)
+}
+
 fn load_transcript(path: &Path) -> Result<Transcript, SessionError> {
     if !path.exists() {
         return Err(SessionError::Missing {
@@ -213,10 +218,7 @@ fn compare(original: &Path, replay: &Path, killed: bool) -> Result<Vec<(String, 
                 got.chars().take(160).collect::<String>()
             )));
         }
-        counts.push((
-            name.to_string(),
-            ta.lines().filter(|l| !l.starts_with('#')).count().saturating_sub(1),
-        ));
+        counts.push((name.to_string(), data_rows(ta)));
     }
     let (ta, tb) = (
         load_transcript(&original.join(TRANSCRIPT))?,
@@ -298,11 +300,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
     let killed_last = manifest.status == crate::session::manifest::Status::Running;
     if killed_last {
         let text = crate::session::read_text(&session.join(MEASUREMENTS))?;
-        let rows = whole_lines(&text)
-            .lines()
-            .filter(|l| !l.starts_with('#'))
-            .count()
-            .saturating_sub(1);
+        let rows = data_rows(whole_lines(&text));
         let earlier: usize = manifest.runs.iter().take(last).map(|r| r.measured).sum();
         limits[last] = Some(rows.saturating_sub(earlier));
     }

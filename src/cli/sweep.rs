@@ -566,12 +566,7 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
     // With --fit, each orientation is fitted while the next is measured.
     let mut live = LiveFit::printing(args.fit.as_deref(), &printer)?;
     // A simulated session resumes on the simulator without the "no instrument named" banner.
-    let mut link = LinkArgs {
-        port: args.link.port.clone(),
-        baud: args.link.baud,
-        tcp: args.link.tcp.clone(),
-        sim: args.link.sim,
-    };
+    let mut link = args.link.clone();
     let (cfg, dir, resume, mut sim) = match &args.resume {
         Some(dir) => {
             let m = Manifest::load(&dir.join(MANIFEST))?;
