@@ -392,22 +392,20 @@ impl<'a, T: Transport, S: Sink> Runner<'a, T, S> {
             WarmupPolicy::Wait => {
                 let (stop, sink) = (&self.stop, &mut *self.sink);
                 // A sink that fails (a full disk) ends the wait as a stop would.
-                let sink_error = std::cell::Cell::new(None);
-                let failed = std::cell::Cell::new(false);
+                let sink_error = std::cell::RefCell::new(None);
                 let warm = self
                     .d
                     .wait_lamp_ready_or(
                         Duration::from_secs_f64(self.cfg.references.warmup_max_s),
                         |left_s| {
                             if let Err(e) = sink.emit(&SweepEvent::Warmup { left_s }) {
-                                sink_error.set(Some(e));
-                                failed.set(true);
+                                *sink_error.borrow_mut() = Some(e);
                             }
                         },
-                        || failed.get() || stop.requested(),
+                        || sink_error.borrow().is_some() || stop.requested(),
                     )
                     .await?;
-                if let Some(e) = sink_error.take() {
+                if let Some(e) = sink_error.into_inner() {
                     return Err(e.into());
                 }
                 if !warm {
