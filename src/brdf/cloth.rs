@@ -164,6 +164,12 @@ impl Fabric {
     pub fn eval(&self, l: Vec3, v: Vec3) -> f64 {
         Sampled::new(self).eval(l, v)
     }
+
+    /// [`Fabric::eval`] with the thread curves sampled once, for many geometries.
+    pub fn evaluator(&self) -> impl Fn(Vec3, Vec3) -> f64 + Send + Sync + 'static {
+        let sampled = Sampled::new(self);
+        move |l, v| sampled.eval(l, v)
+    }
 }
 
 /// A fabric with its curves sampled: what an evaluation needs, built once.
