@@ -54,10 +54,18 @@ pub fn parse<T: DeserializeOwned + Validate>(path: &Path, text: &str) -> Result<
             .map(str::to_string)
             .or_else(|| {
                 let this_line = text[line_start..].lines().next().unwrap_or("");
+                // The key as written, dotted with the table it is under.
+                let table = before
+                    .lines()
+                    .rev()
+                    .map(str::trim)
+                    .find(|l| l.starts_with('['))
+                    .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
                 this_line
                     .split_once('=')
                     .map(|(k, _)| k.trim().trim_matches('"').to_string())
                     .filter(|k| !k.is_empty() && !k.starts_with('['))
+                    .map(|k| table.map_or(k.clone(), |t| format!("{t}.{k}")))
             });
         ConfigError::Invalid {
             path: path.to_path_buf(),

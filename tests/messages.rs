@@ -118,7 +118,7 @@ fn a_malformed_angle_set_says_what_is_expected_at_its_file_line_and_key() {
     assert_eq!(out.status.code(), Some(2), "{}", text(&out));
     let t = text(&out);
     assert!(t.contains(&format!("{}:3:", cfg.display())), "{t}");
-    assert!(t.contains("key `view_deg`"), "{t}");
+    assert!(t.contains("key `geometry.view_deg`"), "{t}");
     assert!(
         t.contains("a list of angles") && t.contains("{ start = -80, stop = 80, step = 2 }"),
         "{t}"

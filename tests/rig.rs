@@ -72,10 +72,10 @@ fn default_plan_sweeps_on_both_simulated_rigs_replay_byte_for_byte() {
         assert_eq!(raw.contains("# signal: radiance"), radiometer, "{rig}");
         // A radiometer needs no darks; a spectrometer's are taken with the lamp off.
         assert_eq!(raw.lines().any(|l| l.contains(",dark,")), !radiometer, "{rig}");
-        // β of the white-lit silk is a radiance factor of order one near the specular.
+        // β of the white-lit silk is a radiance factor, a fraction of the white's, at the specular.
         let spec = rows.iter().find(|r| r.contains(",45.000,45.000,")).unwrap();
         let beta_560: f64 = spec.split(',').nth(20 + 18).unwrap().parse().unwrap();
-        assert!(beta_560 > 0.3 && beta_560 < 20.0, "{rig}: {spec}");
+        assert!(beta_560 > 0.05 && beta_560 < 2.0, "{rig}: {spec}");
         crate::common::assert_replays(&s, &tmp.path().join(format!("{rig}.replay")));
     }
 }
@@ -85,16 +85,37 @@ fn faults_at_2_percent_on_every_port_measure_what_a_clean_run_does() {
     let tmp = tempfile::tempdir().unwrap();
     let faults = tmp.path().join("faults.toml");
     std::fs::write(&faults, "[faults]\ntimeout = 0.02\ngarble = 0.02\n").unwrap();
+    // Whites are rechecked by the clock on the wall, as a drifting lamp needs, and
+    // retries take time; with the recheck beyond the sweep both runs take the same whites.
+    let plan = tmp.path().join("plan.toml");
+    std::fs::write(&plan, "[references]\nwhite_recheck_s = 86400.0\n").unwrap();
+    let plan = plan.to_str().unwrap();
     for rig in RIGS {
         let clean = tmp.path().join(format!("{rig}.clean"));
         let faulty = tmp.path().join(format!("{rig}.faulty"));
-        sweep(rig, &clean, &[]);
-        sweep(rig, &faulty, &["--sim-config", faults.to_str().unwrap()]);
+        sweep(rig, &clean, &["--config", plan]);
+        sweep(
+            rig,
+            &faulty,
+            &["--config", plan, "--sim-config", faults.to_str().unwrap()],
+        );
         let transcript = std::fs::read_to_string(faulty.join("transcript.log")).unwrap();
         let (a, b) = (rows(&clean), rows(&faulty));
         assert_eq!(a.len(), b.len(), "{rig}");
         for (x, y) in a.iter().zip(&b) {
-            assert_eq!(measured(x), measured(y), "{rig}");
+            let (x, y) = (measured(x), measured(y));
+            for (p, q) in x.iter().zip(&y) {
+                // A device that recovers from a fault is busy a little longer, and the lamp
+                // drifts on (0.2 %/h): over the sweep a few seconds' drift may turn the last
+                // of the PR-655's four significant digits, 1e-4 of a channel averaged from them.
+                // Values near zero (a*, b*) carry it as a few units of their last printed digit.
+                let last_digit = p.split_once('.').map_or(1.0, |(_, d)| 10f64.powi(-(d.len() as i32)));
+                let same = match (p.parse::<f64>(), q.parse::<f64>()) {
+                    (Ok(u), Ok(v)) if u.is_finite() => (u - v).abs() <= 3e-4 * u.abs() + 5.0 * last_digit,
+                    _ => p == q,
+                };
+                assert!(same, "{rig}: {p} vs {q} in\n{x:?}\n{y:?}");
+            }
         }
         assert!(transcript.len() > std::fs::read_to_string(clean.join("transcript.log")).unwrap().len());
         crate::common::assert_replays(&faulty, &tmp.path().join(format!("{rig}.replay")));

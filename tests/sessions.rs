@@ -155,7 +155,7 @@ fn a_resume_uses_the_recorded_kind_of_link_and_measures_rows_deleted_from_a_comp
 fn a_simulated_resume_keeps_the_recorded_simulator_and_repairs_a_torn_transcript() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("sim.toml");
-    std::fs::write(&cfg, "seed = 5\n[sample]\nk = 0.93\n").unwrap();
+    std::fs::write(&cfg, "seed = 5\n[sample]\nmodel = \"silk-ward\"\nk = 0.93\n").unwrap();
     let s = tmp.path().join("s");
     let o = sweep(&["--sim-config", cfg.to_str().unwrap(), "--out", s.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));

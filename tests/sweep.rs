@@ -3,10 +3,11 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use gonio::brdf::cloth::{Fabric, preset_albedo_spectra};
 use gonio::brdf::{Brdf, SilkWard, WardAniso};
 use gonio::driver::Driver;
 use gonio::sim::SimConfig;
-use gonio::sim::config::FaultConfig;
+use gonio::sim::config::{FaultConfig, SampleConfig};
 use gonio::sweep::event::{Collect, Measurement, RawScan, Sink, SinkError, SweepEvent};
 use gonio::sweep::plan::{AngleSet, SweepConfig};
 use gonio::sweep::runner::{Progress, RunError, Runner};
@@ -65,7 +66,10 @@ fn rho_d_at(table: &[[f64; 2]], nm: f64) -> f64 {
 
 #[tokio::test(start_paused = true)]
 async fn a_lambertian_sample_of_known_albedo_is_measured_at_that_albedo() {
-    let mut sim = SimConfig::default();
+    let mut sim = SimConfig {
+        sample: SampleConfig::silk_ward(),
+        ..SimConfig::default()
+    };
     sim.sample.k = 1.0;
     sim.sample.c_r = 0.0;
     sim.sample.rho_s = 0.0;
@@ -87,9 +91,17 @@ async fn a_lambertian_sample_of_known_albedo_is_measured_at_that_albedo() {
     }
 }
 
-#[tokio::test(start_paused = true)]
-async fn a_noise_free_run_recovers_the_simulated_brdf() {
-    let mut sim = SimConfig::default();
+/// The detector's electronic offset, counts: with no dark current, all a scan holds beyond the signal.
+fn sim_offset() -> f64 {
+    SimConfig::default().detector.offset
+}
+
+/// The simulator with every source of noise and blur off: only the rounding of counts remains.
+fn noise_free(sample: SampleConfig) -> SimConfig {
+    let mut sim = SimConfig {
+        sample,
+        ..SimConfig::default()
+    };
     sim.detector.read_noise = 0.0;
     sim.detector.electrons_per_count = 1e15;
     sim.detector.dark_rate = 0.0;
@@ -99,6 +111,14 @@ async fn a_noise_free_run_recovers_the_simulated_brdf() {
     sim.lamp.drift_per_hour = 0.0;
     sim.lamp.warmup_depth = 0.0;
     sim.motion.readback_sigma_deg = 0.0;
+    sim.detector.aperture_deg = 0.0;
+    sim.lamp.divergence_deg = 0.0;
+    sim
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_noise_free_run_recovers_the_simulated_brdf() {
+    let sim = noise_free(SampleConfig::silk_ward());
     let events = sweep(sim.clone(), &small_plan()).await;
     let s = &sim.sample;
     for (_, m) in points(&events) {
@@ -130,6 +150,94 @@ async fn a_noise_free_run_recovers_the_simulated_brdf() {
             );
         }
     }
+}
+
+/// The default sample, crêpe de chine, noise- and aperture-free: β at every channel is
+/// π f_r of `docs/cloth.md` with the threads' spectral albedos, and f_r of Y is
+/// `gonio eval --model sadeghi` of the preset (its monochrome albedos are the Y-weighted means).
+#[tokio::test(start_paused = true)]
+async fn a_noise_free_run_of_the_crepe_de_chine_reproduces_the_fabric_model() {
+    let sim = noise_free(SampleConfig::default());
+    let fabric = Fabric::preset("silk-crepe-de-chine").unwrap();
+    let sampled = fabric.sampled();
+    let spectra = preset_albedo_spectra("silk-crepe-de-chine").unwrap();
+    let events = sweep(sim, &small_plan()).await;
+    let pts = points(&events);
+    assert_eq!(pts.len(), 24);
+    for (raw, m) in pts {
+        let p = m.pose;
+        let (l, v) = sample_directions(p.inc, p.rcv, p.tilt, p.rot);
+        let parts = sampled.parts(l, v);
+        for (i, b) in m.beta.iter().enumerate() {
+            let nm = 380.0 + 10.0 * i as f64;
+            let truth = std::f64::consts::PI * parts.with_albedos([0, 1].map(|j| rho_d_at(&spectra[j], nm)));
+            // Counts are whole numbers: the sample's half-count rounding over its signal
+            // (the yellow silk's blue channels have few), and the white's.
+            let signal = raw.counts[i] - sim_offset();
+            let tol = 1e-3 + 1.0 / signal;
+            assert!(
+                ((b - truth) / truth).abs() < tol,
+                "seq {} at {nm} nm: β {b} vs true {truth}",
+                m.seq
+            );
+        }
+        let want = fabric.eval(l, v);
+        assert!(
+            ((m.brdf_y - want) / want).abs() < 1e-3,
+            "seq {}: f_r {} vs eval {want}",
+            m.seq,
+            m.brdf_y
+        );
+    }
+}
+
+/// The three orientations of crêpe de chine measure differently (its warp and weft
+/// differ), and its strongest feature — the backscatter of the warp's tilted
+/// sections, on the source side at ψ = 0° — is where the model puts it.
+#[tokio::test(start_paused = true)]
+async fn crepe_de_chine_is_anisotropic_and_backscatters_where_the_model_says() {
+    let mut cfg = small_plan();
+    cfg.geometry.incidence_deg = AngleSet::List(vec![30.0]);
+    cfg.geometry.view_deg = AngleSet::List((-16..=16).map(|k| 5.0 * f64::from(k)).collect());
+    cfg.geometry.orientation_deg = AngleSet::List(vec![0.0, 45.0, 90.0]);
+    let events = sweep(SimConfig::default(), &cfg).await;
+    let pts = points(&events);
+    let curve = |o: f64| -> Vec<(f64, f64)> {
+        pts.iter()
+            .filter(|(_, m)| m.orientation == o)
+            .map(|(_, m)| (m.pose.rcv, m.brdf_y))
+            .collect()
+    };
+    let fabric = Fabric::preset("silk-crepe-de-chine").unwrap();
+    for o in [0.0, 45.0, 90.0] {
+        let c = curve(o);
+        assert!(c.len() > 25, "ψ {o}°: {} points", c.len());
+        // Measured and modelled curves peak at the same view (5° grid), within the blur of the aperture.
+        let peak = |xs: &[(f64, f64)]| xs.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0;
+        let model: Vec<(f64, f64)> = c
+            .iter()
+            .map(|&(rcv, _)| {
+                let (l, v) = sample_directions(30.0, rcv, 0.0, o);
+                (rcv, fabric.eval(l, v))
+            })
+            .collect();
+        assert_eq!(peak(&c), peak(&model), "ψ {o}°: measured {c:?}");
+        for ((_, got), (_, want)) in c.iter().zip(&model) {
+            assert!(((got - want) / want).abs() < 0.05, "ψ {o}°: {got} vs {want}");
+        }
+    }
+    // Warp along the plane of incidence: the backscatter peak, on the source side.
+    let c0 = curve(0.0);
+    let peak0 = c0.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+    assert!(peak0.0 < -20.0, "{peak0:?}");
+    // The orientations differ by far more than the noise.
+    let (c0, c90) = (curve(0.0), curve(90.0));
+    let differ = c0
+        .iter()
+        .zip(&c90)
+        .filter(|(a, b)| ((a.1 - b.1) / b.1).abs() > 0.2)
+        .count();
+    assert!(differ > 5, "{c0:?} vs {c90:?}");
 }
 
 #[tokio::test(start_paused = true)]

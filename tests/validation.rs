@@ -120,7 +120,12 @@ fn simulator_fault_rates_outside_0_1_are_refused_before_serving() {
         ("[faults]\ngarble = 1.5\n", "faults.garble"),
         ("[faults]\nlamp = -0.2\n", "faults.lamp"),
         ("[motion]\narm_speed_dps = nan\n", "motion.arm_speed_dps"),
-        ("[sample]\nalpha_x = 0.0\n", "sample.alpha_x"),
+        ("[sample]\nalpha_x = 0.0\nmodel = \"silk-ward\"\n", "sample.alpha_x"),
+        // A silk-ward parameter given to the default fabric would be silently ignored.
+        ("[sample]\nk = 0.9\n", "sample.k"),
+        ("[sample]\nmodel = \"velvet\"\n", "sample.model"),
+        ("[detector]\naperture_deg = 9.0\n", "detector.aperture_deg"),
+        ("[lamp]\ndivergence_deg = -1.0\n", "lamp.divergence_deg"),
     ] {
         let p = write(tmp.path(), "sim.toml", text);
         let out = gonio()

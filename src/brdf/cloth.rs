@@ -162,100 +162,175 @@ impl Fabric {
     /// f_r(L, V) in sr⁻¹ for sample-frame unit vectors (ωi = L, ωr = V); 0
     /// below the horizon. Not reciprocal: the normalisation depends on V alone.
     pub fn eval(&self, l: Vec3, v: Vec3) -> f64 {
-        Sampled::new(self).eval(l, v)
+        SampledFabric::new(self).eval(l, v)
     }
 
-    /// [`Fabric::eval`] with the thread curves sampled once, for many geometries.
-    pub fn evaluator(&self) -> impl Fn(Vec3, Vec3) -> f64 + Send + Sync + 'static {
-        let sampled = Sampled::new(self);
-        move |l, v| sampled.eval(l, v)
+    /// The fabric with its thread curves sampled once, for many geometries.
+    pub fn sampled(&self) -> SampledFabric {
+        SampledFabric::new(self)
+    }
+}
+
+/// A preset's thread albedos A_1(λ), A_2(λ) (`docs/cloth.md` §3), as `[nm, A]`
+/// points to interpolate linearly: (380, B), (450, B), (550, G), (610, R), (780, R)
+/// times the set's scale, from its (R, G, B) of Sadeghi et al.'s Table II.
+pub fn preset_albedo_spectra(name: &str) -> Option<[[[f64; 2]; 5]; 2]> {
+    let (a, b) = match name {
+        "silk-crepe-de-chine" => (([1.0, 0.95, 0.05], 0.12), ([1.0, 0.95, 0.05], 0.16)),
+        "silk-shot" => (([0.1, 1.0, 0.4], 0.2), ([1.0, 0.0, 0.1], 0.6)),
+        "linen-plain" => (([0.2, 0.8, 1.0], 0.3), ([0.2, 0.8, 1.0], 0.3)),
+        "polyester-satin-charmeuse" => (([1.0, 0.37, 0.3], 0.035), ([1.0, 0.37, 0.3], 0.2)),
+        _ => return None,
+    };
+    let spectrum = |(rgb, scale): ([f64; 3], f64)| {
+        let [r, g, b] = rgb.map(|c| c * scale);
+        [[380.0, b], [450.0, b], [550.0, g], [610.0, r], [780.0, r]]
+    };
+    Some([spectrum(a), spectrum(b)])
+}
+
+/// f_r split by what colours it: f_r = `surface` + Σ_j A_j · `volume[j]`. For a
+/// fabric the surface reflection is uncoloured and each set's volume scattering
+/// linear in its albedo A_j; a spectral sample evaluates the geometry once and
+/// colours it per wavelength. (Any BRDF linear in at most two albedos splits so:
+/// `silk-ward` is its lobe plus ρd times its shaped diffuse term.)
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Parts {
+    /// The surface term's f_r, sr⁻¹.
+    pub surface: f64,
+    /// Each set's volume f_r per unit albedo, sr⁻¹.
+    pub volume: [f64; 2],
+}
+
+impl Parts {
+    /// f_r with the sets' albedos `a`.
+    pub fn with_albedos(&self, a: [f64; 2]) -> f64 {
+        self.surface + a[0] * self.volume[0] + a[1] * self.volume[1]
     }
 }
 
 /// A fabric with its curves sampled: what an evaluation needs, built once.
-struct Sampled {
+/// Sections at the same tangent offset (a curve's flat stretches) are evaluated
+/// once and counted as many times as they occur.
+#[derive(Debug, Clone)]
+pub struct SampledFabric {
     eta: f64,
     sets: [(SetTerms, Vec<Frame>); 2],
     gap: f64,
 }
 
 /// The parameter-only terms of one thread set.
+#[derive(Debug, Clone)]
 struct SetTerms {
     /// a_j / N_j.
     weight: f64,
     albedo: f64,
     kd: f64,
-    gamma_s: f64,
-    gamma_v: f64,
+    /// 1/(2γs²), 1/(2γv²) and the Gaussians' normalisations 1/(γ√(2π)).
+    inv2_s: f64,
+    inv2_v: f64,
+    norm_s: f64,
+    norm_v: f64,
 }
 
-/// One sampled thread section: tangent t and normal n in the sample frame.
+/// One distinct sampled thread section: tangent t, normal n and binormal b in
+/// the sample frame, and how many samples of the curve share it.
+#[derive(Debug, Clone)]
 struct Frame {
     t: Vec3,
     n: Vec3,
     b: Vec3,
+    count: f64,
 }
 
-impl Sampled {
-    fn new(f: &Fabric) -> Sampled {
+/// 1/(2σ²) of the shadowing–masking blend.
+const INV2_SIGMA: f64 = 1.0 / (2.0 * SIGMA * SIGMA);
+
+impl SampledFabric {
+    fn new(f: &Fabric) -> SampledFabric {
         let (s, c) = f.phi0_deg.to_radians().sin_cos();
         let dirs = [Vec3::new(c, s, 0.0), Vec3::new(-s, c, 0.0)];
         let z = Vec3::new(0.0, 0.0, 1.0);
         let sets = [0, 1].map(|j| {
             let ts = &f.sets[j];
             let u = dirs[j];
-            let frames: Vec<Frame> = ts
-                .samples()
-                .into_iter()
-                .map(|psi| {
-                    let (sp, cp) = psi.sin_cos();
-                    let t = u.scale(cp).plus(z.scale(sp));
-                    let n = u.scale(-sp).plus(z.scale(cp));
-                    Frame { t, n, b: t.cross(n) }
-                })
-                .collect();
+            let offsets = ts.samples();
+            let mut frames: Vec<(f64, Frame)> = Vec::new();
+            for psi in &offsets {
+                if let Some((_, fr)) = frames.iter_mut().find(|(o, _)| o == psi) {
+                    fr.count += 1.0;
+                    continue;
+                }
+                let (sp, cp) = psi.sin_cos();
+                let t = u.scale(cp).plus(z.scale(sp));
+                let n = u.scale(-sp).plus(z.scale(cp));
+                frames.push((
+                    *psi,
+                    Frame {
+                        t,
+                        n,
+                        b: t.cross(n),
+                        count: 1.0,
+                    },
+                ));
+            }
+            let (gs, gv) = (ts.gamma_s_deg.to_radians(), ts.gamma_v_deg.to_radians());
+            let root = (2.0 * PI).sqrt();
             let terms = SetTerms {
-                weight: if frames.is_empty() {
+                weight: if offsets.is_empty() {
                     0.0
                 } else {
-                    ts.coverage / frames.len() as f64
+                    ts.coverage / offsets.len() as f64
                 },
                 albedo: ts.albedo,
                 kd: ts.kd,
-                gamma_s: ts.gamma_s_deg.to_radians(),
-                gamma_v: ts.gamma_v_deg.to_radians(),
+                inv2_s: 1.0 / (2.0 * gs * gs),
+                inv2_v: 1.0 / (2.0 * gv * gv),
+                norm_s: 1.0 / (gs * root),
+                norm_v: 1.0 / (gv * root),
             };
-            (terms, frames)
+            (terms, frames.into_iter().map(|(_, f)| f).collect())
         });
-        Sampled {
+        SampledFabric {
             eta: f.eta,
             gap: 1.0 - f.sets[0].coverage - f.sets[1].coverage,
             sets,
         }
     }
 
-    fn eval(&self, l: Vec3, v: Vec3) -> f64 {
+    /// f_r(L, V), sr⁻¹, with the fabric's own albedos.
+    pub fn eval(&self, l: Vec3, v: Vec3) -> f64 {
+        self.parts(l, v)
+            .with_albedos([self.sets[0].0.albedo, self.sets[1].0.albedo])
+    }
+
+    /// f_r(L, V) split into its surface term and each set's volume term per unit albedo.
+    pub fn parts(&self, l: Vec3, v: Vec3) -> Parts {
         if l.z <= 0.0 || v.z <= 0.0 {
-            return 0.0;
+            return Parts::default();
         }
-        let (mut s, mut q) = (0.0, self.gap * v.z);
-        for (terms, frames) in &self.sets {
-            let (mut sum_s, mut sum_q) = (0.0, 0.0);
+        let (mut surface, mut volume, mut q) = (0.0, [0.0; 2], self.gap * v.z);
+        for (j, (terms, frames)) in self.sets.iter().enumerate() {
+            let (mut sum_s, mut sum_v, mut sum_q) = (0.0, 0.0, 0.0);
             for fr in frames {
-                let (ps, pq) = thread(self.eta, terms, fr, l, v);
-                sum_s += ps;
-                sum_q += pq;
+                let (s, vol, pq) = thread(self.eta, terms, fr, l, v);
+                sum_s += fr.count * s;
+                sum_v += fr.count * vol;
+                sum_q += fr.count * pq;
             }
-            s += terms.weight * sum_s;
+            surface += terms.weight * sum_s;
+            volume[j] = terms.weight * sum_v;
             q += terms.weight * sum_q;
         }
-        if q <= 0.0 { 0.0 } else { s / (q * l.z) }
+        if q <= 0.0 {
+            return Parts::default();
+        }
+        let k = 1.0 / (q * l.z);
+        Parts {
+            surface: surface * k,
+            volume: volume.map(|x| x * k),
+        }
     }
-}
-
-/// g(γ, x): the normalised Gaussian.
-fn gauss(gamma: f64, x: f64) -> f64 {
-    (-x * x / (2.0 * gamma * gamma)).exp() / (gamma * (2.0 * PI).sqrt())
 }
 
 /// Unpolarised dielectric Fresnel reflectance at incidence cosine `c` ≥ 0.
@@ -270,44 +345,60 @@ pub fn fresnel(eta: f64, c: f64) -> f64 {
     0.5 * a * a * (1.0 + b * b)
 }
 
-/// The blend of two shadowing or masking factors: their product far apart, their minimum together.
+/// The blend of two shadowing or masking factors a, b ≥ 0 at angle x apart:
+/// their product far apart, their minimum together.
 fn blend(x: f64, a: f64, b: f64) -> f64 {
-    let u = (-x * x / (2.0 * SIGMA * SIGMA)).exp();
+    let u = (-x * x * INV2_SIGMA).exp();
     (1.0 - u) * a * b + u * a.min(b)
 }
 
-/// One section's contribution to the numerator, f_t · M · P · cos θi(t), and to Q, P(ωr).
-fn thread(eta: f64, st: &SetTerms, fr: &Frame, wi: Vec3, wr: Vec3) -> (f64, f64) {
+/// cos of a direction's angle from n in a plane, from its two coordinates
+/// (along n, across): atan2(across, along) would give the angle, and cos(atan2(0, 0)) = 1.
+fn cos_from(along: f64, across: f64) -> f64 {
+    // Not `hypot`: its care for overflow costs more than the rest of the term; these are unit-scale.
+    let r = (along * along + across * across).sqrt();
+    if r == 0.0 { 1.0 } else { along / r }
+}
+
+/// One section's contribution to the numerator, split into the surface term
+/// f_s · M · P · cos θi(t) / cos² θd and the volume term per unit albedo, and to Q, P(ωr).
+///
+/// The angles of `docs/cloth.md` §1 enter only through differences, sums and
+/// cosines, so each difference is one `atan2` of the two directions' coordinates
+/// (a rotation's angle), and cosines of single angles are ratios of coordinates.
+fn thread(eta: f64, st: &SetTerms, fr: &Frame, wi: Vec3, wr: Vec3) -> (f64, f64, f64) {
     let (ti, tr) = (wi.dot(fr.t), wr.dot(fr.t));
     let (ni, nr) = (wi.dot(fr.n), wr.dot(fr.n));
-    // ψ(ω) = atan2(ω·t, ω·n): the direction's angle from n in the (t, n) plane.
-    let (psi_i, psi_r) = (ti.atan2(ni), tr.atan2(nr));
-    let (p_i, p_r) = (psi_i.cos().max(0.0), psi_r.cos().max(0.0));
-    let p = blend(psi_i - psi_r, p_i, p_r);
-    if p == 0.0 {
-        return (0.0, p_r);
+    // P(ω) = max(cos ψ, 0), ψ = atan2(ω·t, ω·n).
+    let (p_i, p_r) = (cos_from(ni, ti).max(0.0), cos_from(nr, tr).max(0.0));
+    // Where either factor is 0 the blend is 0 (its product and its minimum both are).
+    if p_i == 0.0 || p_r == 0.0 {
+        return (0.0, 0.0, p_r);
     }
-    let (theta_i, theta_r) = (ti.clamp(-1.0, 1.0).asin(), tr.clamp(-1.0, 1.0).asin());
-    let (phi_i, phi_r) = (wi.dot(fr.b).atan2(ni), wr.dot(fr.b).atan2(nr));
-    let mut phi_d = phi_i - phi_r;
-    // Wrapped to (−π, π].
-    if phi_d > PI {
-        phi_d -= 2.0 * PI;
-    } else if phi_d <= -PI {
-        phi_d += 2.0 * PI;
-    }
-    let m = blend(phi_d, phi_i.cos().max(0.0), phi_r.cos().max(0.0));
-    let (theta_h, theta_d) = (0.5 * (theta_i + theta_r), 0.5 * (theta_i - theta_r));
-    let cos2_d = theta_d.cos().powi(2);
+    // ψd = ψi − ψr, both in [−π/2, π/2]: the angle of (ti, ni) rotated back by (tr, nr).
+    let psi_d = (ti * nr - ni * tr).atan2(ni * nr + ti * tr);
+    let p = blend(psi_d, p_i, p_r);
+    // θ = asin(ω·t), cos θ = √(1 − (ω·t)²) ≥ 0.
     let (cos_i, cos_r) = ((1.0 - ti * ti).max(0.0).sqrt(), (1.0 - tr * tr).max(0.0).sqrt());
+    // cos² θd = (1 + cos(θi − θr)) / 2.
+    let cos2_d = 0.5 * (1.0 + cos_i * cos_r + ti * tr);
     if cos2_d < 1e-12 || cos_i + cos_r < 1e-12 {
-        return (0.0, p_r);
+        return (0.0, 0.0, p_r);
     }
+    let theta_h = 0.5 * (ti * cos_r + cos_i * tr).atan2(cos_i * cos_r - ti * tr);
+    // φ = atan2(ω·b, ω·n); φd = φi − φr wrapped to (−π, π] is the angle between
+    // the two projections. f_r depends on φd only through φd² and cos(φd/2), so
+    // the sign at exactly ±π does not matter.
+    let (bi, br) = (wi.dot(fr.b), wr.dot(fr.b));
+    let phi_d = (bi * nr - ni * br).atan2(ni * nr + bi * br);
+    let m = blend(phi_d, cos_from(ni, bi).max(0.0), cos_from(nr, br).max(0.0));
     let half_phi = (0.5 * phi_d).cos();
-    let f = fresnel(eta, theta_d.cos() * half_phi);
-    let f_s = f * half_phi * gauss(st.gamma_s, theta_h);
-    let f_v = (1.0 - f).powi(2) * ((1.0 - st.kd) * gauss(st.gamma_v, theta_h) + st.kd) / (cos_i + cos_r) * st.albedo;
-    ((f_s + f_v) / cos2_d * m * p * cos_i, p_r)
+    let f = fresnel(eta, cos2_d.sqrt() * half_phi);
+    let h2 = theta_h * theta_h;
+    let f_s = f * half_phi * st.norm_s * (-h2 * st.inv2_s).exp();
+    let f_v = (1.0 - f).powi(2) * ((1.0 - st.kd) * st.norm_v * (-h2 * st.inv2_v).exp() + st.kd) / (cos_i + cos_r);
+    let w = m * p * cos_i / cos2_d;
+    (f_s * w, f_v * w, p_r)
 }
 
 /// `microcylinder`: a two-set fabric of `docs/cloth.md` §5 with η = 1.345, a2 = 1 − a1, kd and
@@ -369,7 +460,7 @@ impl Model for Microcylinder {
     }
     fn eval_batch(&self, p: &[f64], g: &[super::Geom], out: &mut [f64]) {
         // The curves depend on the parameters: sample them once per call, not per geometry.
-        let f = Sampled::new(&Microcylinder::fabric(p));
+        let f = SampledFabric::new(&Microcylinder::fabric(p));
         for (o, g) in out.iter_mut().zip(g) {
             *o = f.eval(g.l, g.v);
         }

@@ -130,8 +130,8 @@ pub fn run(args: EvalArgs) -> Result<()> {
         return Ok(());
     }
     let fr: Box<dyn Fn([f64; 4]) -> f64> = if args.model.eq_ignore_ascii_case("sadeghi") {
-        let f = fabric(&args.params)?.evaluator();
-        Box::new(move |g| f(Vec3::from_polar_deg(g[0], g[1]), Vec3::from_polar_deg(g[2], g[3])))
+        let f = fabric(&args.params)?.sampled();
+        Box::new(move |g| f.eval(Vec3::from_polar_deg(g[0], g[1]), Vec3::from_polar_deg(g[2], g[3])))
     } else {
         let m = models::any_model(&args.model).map_err(|e| UsageError(format!("{e}, sadeghi")))?;
         let p = parameters(m, &args.params)?;

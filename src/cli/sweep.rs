@@ -271,10 +271,10 @@ async fn open(link: &LinkArgs, sim: SimConfig) -> Result<Source> {
             sim.seed
         );
     }
-    let seed = sim.seed;
+    let (seed, sample) = (sim.seed, sim.sample.model.name());
     let table = toml::Table::try_from(&sim).ok();
     let (host, _task) = crate::sim::spawn_in_memory(sim);
-    let link = format!("built-in simulator, seed {seed}");
+    let link = format!("built-in simulator, seed {seed}, sample {sample}");
     Ok(Source {
         wire: Wire::gsp(Box::new(host)),
         link,
@@ -858,6 +858,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     }
     let cfg = SweepConfig::default();
     let sim = sim_config(args.sim_config.as_deref(), args.seed)?;
+    let sample = sim.sample.model.name();
     let dir = match args.out.clone() {
         Some(d) => d,
         None => default_dir(&cfg.output.dir, "demo")?,
@@ -901,7 +902,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
         })
         .collect();
     let instrument_s = points.last().map_or(0.0, |m| m.t_s);
-    outln!("gonio demo: the default plan on the built-in simulator (plain-weave silk)");
+    outln!("gonio demo: the default plan on the built-in simulator (sample: {sample}, docs/cloth.md)");
     outln!(
         "measured {n} points in {:.0} min of instrument time ({:.2} s wall)",
         instrument_s / 60.0,
@@ -910,6 +911,11 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     outln!();
     outln!("Y (D65/10°) at θi = 45°, by sample orientation ψ and viewing angle θv:");
     let views = [-60.0, -30.0, 0.0, 20.0, 44.0, 60.0, 80.0];
+    let at_45 = |o: f64| {
+        points
+            .iter()
+            .filter(move |m| m.orientation == o && (m.pose.inc - 45.0).abs() < 0.5)
+    };
     out!("{:>10}", "ψ \\ θv");
     for v in views {
         out!("{v:>8.0}°");
@@ -918,9 +924,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     for o in [0.0, 45.0, 90.0] {
         out!("{o:>9.0}°");
         for v in views {
-            let y = points
-                .iter()
-                .filter(|m| m.orientation == o && (m.pose.inc - 45.0).abs() < 0.5)
+            let y = at_45(o)
                 .min_by(|a, b| (a.pose.rcv - v).abs().total_cmp(&(b.pose.rcv - v).abs()))
                 .map_or(f64::NAN, |m| m.xyz.y);
             out!("{y:>9.1}");
@@ -928,7 +932,20 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
         outln!();
     }
     outln!();
-    outln!("retro-reflection near θv = −45°, the specular sheen near +45°, and the warp's anisotropy across ψ.");
+    // Where the sample is brightest, as measured: the sentence follows the data, whatever the sample.
+    let brightest: Vec<String> = [0.0, 45.0, 90.0]
+        .into_iter()
+        .filter_map(|o| {
+            let m = at_45(o).max_by(|a, b| a.xyz.y.total_cmp(&b.xyz.y))?;
+            let side = if m.pose.rcv < 0.0 {
+                "source side"
+            } else {
+                "specular side"
+            };
+            Some(format!("ψ {o:.0}° at θv = {:+.0}° ({side})", m.pose.rcv))
+        })
+        .collect();
+    outln!("brightest at θi = 45°: {}", brightest.join(", "));
     if !args.models.eq_ignore_ascii_case("none") {
         fit_session(&dir, &args.models)?;
     }

@@ -119,6 +119,8 @@ pub struct LampConfig {
     pub flicker: f64,
     /// Colour temperature of the halogen filament, K.
     pub color_temp_k: f64,
+    /// Half-angle of the beam's divergence, degrees (0: a collimated beam).
+    pub divergence_deg: f64,
 }
 
 impl Default for LampConfig {
@@ -130,6 +132,7 @@ impl Default for LampConfig {
             drift_per_hour: -0.002,
             flicker: 0.0005,
             color_temp_k: 3000.0,
+            divergence_deg: 0.5,
         }
     }
 }
@@ -162,6 +165,8 @@ pub struct DetectorConfig {
     pub temp_rise_c: f64,
     /// Darks older than this (instrument seconds) are flagged `WD`.
     pub dark_max_age_s: f64,
+    /// Half-angle of the detector's acceptance cone, degrees (0: a point).
+    pub aperture_deg: f64,
 }
 
 impl Default for DetectorConfig {
@@ -179,36 +184,88 @@ impl Default for DetectorConfig {
             temp_start_c: 25.0,
             temp_rise_c: 1.2,
             dark_max_age_s: 1800.0,
+            aperture_deg: 1.0,
         }
     }
 }
 
-/// The sample: `silk-ward` parameters and a spectral diffuse albedo.
+/// What the simulated sample is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SampleModel {
+    /// Silk crêpe de chine, the Sadeghi microcylinder fabric of `docs/cloth.md`.
+    #[default]
+    SilkCrepeDeChine,
+    /// Silk shot, the same model with its measured parameters.
+    SilkShot,
+    /// Linen plain weave.
+    LinenPlain,
+    /// Polyester satin charmeuse.
+    PolyesterSatinCharmeuse,
+    /// `silk-ward` (`docs/models.md` §5) with the `[sample]` parameters: one of the
+    /// fitted models, so a fit of it can be checked against the truth.
+    SilkWard,
+}
+
+impl SampleModel {
+    /// The name a configuration gives it (a fabric's is its preset's).
+    pub fn name(self) -> &'static str {
+        match self {
+            SampleModel::SilkCrepeDeChine => "silk-crepe-de-chine",
+            SampleModel::SilkShot => "silk-shot",
+            SampleModel::LinenPlain => "linen-plain",
+            SampleModel::PolyesterSatinCharmeuse => "polyester-satin-charmeuse",
+            SampleModel::SilkWard => "silk-ward",
+        }
+    }
+
+    /// Whether it is a woven fabric (a Sadeghi preset) rather than `silk-ward`.
+    pub fn is_fabric(self) -> bool {
+        self != SampleModel::SilkWard
+    }
+}
+
+/// The sample: a woven fabric of `docs/cloth.md` (the default, crêpe de chine,
+/// with its spectral albedos), or `silk-ward` with its parameters and a spectral diffuse albedo.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SampleConfig {
-    /// Minnaert exponent k.
+    /// Which sample.
+    pub model: SampleModel,
+    /// `silk-ward`: Minnaert exponent k.
     pub k: f64,
-    /// Retro-reflection strength.
+    /// `silk-ward`: retro-reflection strength.
     pub c_r: f64,
-    /// Retro-reflection width.
+    /// `silk-ward`: retro-reflection width.
     pub w_r: f64,
-    /// Specular albedo (spectrally flat: silk's sheen is uncoloured).
+    /// `silk-ward`: specular albedo (spectrally flat: silk's sheen is uncoloured).
     pub rho_s: f64,
-    /// Lobe width along the warp.
+    /// `silk-ward`: lobe width along the warp.
     pub alpha_x: f64,
-    /// Lobe width across the warp.
+    /// `silk-ward`: lobe width across the warp.
     pub alpha_y: f64,
-    /// Yarn-axis offset from the warp, degrees.
+    /// `silk-ward`: yarn-axis offset from the warp, degrees.
     pub phi0_deg: f64,
-    /// Diffuse albedo ρd(λ) as `[nm, value]` points, linearly interpolated.
+    /// `silk-ward`: diffuse albedo ρd(λ) as `[nm, value]` points, linearly interpolated.
     pub rho_d: Vec<[f64; 2]>,
+}
+
+impl SampleConfig {
+    /// `silk-ward` with the default parameters: the sample whose truth a fit can be checked against.
+    pub fn silk_ward() -> SampleConfig {
+        SampleConfig {
+            model: SampleModel::SilkWard,
+            ..SampleConfig::default()
+        }
+    }
 }
 
 impl Default for SampleConfig {
     fn default() -> Self {
-        // A dusty-rose dyed silk whose luminance-weighted ρd is close to the reference 0.5.
+        // silk-ward's parameters are a dusty-rose dyed silk whose luminance-weighted ρd
+        // is close to the reference 0.5.
         SampleConfig {
+            model: SampleModel::default(),
             k: 0.8,
             c_r: 1.5,
             w_r: 0.3,
@@ -391,6 +448,8 @@ impl Validate for SimConfig {
         Interval::closed(-0.1, 0.1).check("lamp.drift_per_hour", l.drift_per_hour)?;
         Interval::PROBABILITY.check("lamp.flicker", l.flicker)?;
         Interval::closed(1000.0, 10_000.0).check("lamp.color_temp_k", l.color_temp_k)?;
+        // A few degrees at most: a wider cone would blur the 3°-wide retro peak away.
+        Interval::closed(0.0, 5.0).check("lamp.divergence_deg", l.divergence_deg)?;
         let d = &self.detector;
         Interval::above(0.0, 1e6).check("detector.electrons_per_count", d.electrons_per_count)?;
         let scale = f64::from(super::optics::FULL_SCALE);
@@ -406,6 +465,7 @@ impl Validate for SimConfig {
         Interval::closed(-40.0, 80.0).check("detector.temp_start_c", d.temp_start_c)?;
         Interval::closed(-40.0, 40.0).check("detector.temp_rise_c", d.temp_rise_c)?;
         AGE_S.check("detector.dark_max_age_s", d.dark_max_age_s)?;
+        Interval::closed(0.0, 5.0).check("detector.aperture_deg", d.aperture_deg)?;
         self.sample.validate()?;
         self.faults.validate()
     }
@@ -413,8 +473,34 @@ impl Validate for SimConfig {
 
 impl SampleConfig {
     /// The `silk-ward` parameters within the model's bounds; ρd(λ) a reflectance at
-    /// ascending wavelengths of the visible range.
+    /// ascending wavelengths of the visible range; and with a fabric, no `silk-ward`
+    /// parameter changed (it would be silently ignored).
     fn validate(&self) -> Result<(), OutOfDomain> {
+        if self.model.is_fabric() {
+            let d = SampleConfig {
+                model: self.model,
+                ..SampleConfig::default()
+            };
+            let changed = [
+                ("k", self.k != d.k),
+                ("c_r", self.c_r != d.c_r),
+                ("w_r", self.w_r != d.w_r),
+                ("rho_s", self.rho_s != d.rho_s),
+                ("alpha_x", self.alpha_x != d.alpha_x),
+                ("alpha_y", self.alpha_y != d.alpha_y),
+                ("phi0_deg", self.phi0_deg != d.phi0_deg),
+                ("rho_d", self.rho_d != d.rho_d),
+            ];
+            if let Some((name, _)) = changed.iter().find(|c| c.1) {
+                return Err(OutOfDomain::new(
+                    format!("sample.{name}"),
+                    format!(
+                        "is a silk-ward parameter, and the sample is the fabric {:?}: set model = \"silk-ward\" to use it",
+                        self.model.name()
+                    ),
+                ));
+            }
+        }
         let given = [
             ("k", self.k),
             ("c_r", self.c_r),

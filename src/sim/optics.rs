@@ -6,14 +6,22 @@
 //! detector's 1 % full-scale non-linearity. Each scan draws exactly 42
 //! normals (flicker plus one per channel) whatever happens, so the physics
 //! stream stays aligned run to run.
+//!
+//! The sample's f_r is not taken at one pair of directions: the detector
+//! averages it over its acceptance cone (`detector.aperture_deg`) and the beam
+//! arrives over a cone of directions (`lamp.divergence_deg`), both integrated by
+//! a fixed 7-point disc quadrature each (`docs/cloth.md` §4), so measured curves
+//! are slightly smoother than the model, as a real instrument's are. The white
+//! standard is nearly Lambertian, so its β is taken at the nominal pose.
 
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::config::{DetectorConfig, LampConfig, SampleConfig};
+use crate::brdf::cloth::{Fabric, Parts, SampledFabric, preset_albedo_spectra};
 use crate::brdf::{Brdf, PtfeWhite, SilkWard, WardAniso};
 use crate::protocol::command::HolderSlot;
-use crate::units::sample_directions;
+use crate::units::{Vec3, sample_directions};
 
 /// First channel, nm.
 pub const WL_FIRST: f64 = 380.0;
@@ -69,10 +77,126 @@ pub struct Spectrum {
 pub struct Optics {
     lamp: LampConfig,
     det: DetectorConfig,
-    sample: SilkWard,
-    rho_d: Vec<[f64; 2]>,
+    sample: Sample,
+    /// Source and detector directions of the quadrature around a nominal pair, with weights.
+    quadrature: Quadrature,
     white: PtfeWhite,
     response: [f64; CHANNELS],
+}
+
+/// The sample's reflectance model: f_r split into an uncoloured part and parts
+/// linear in two spectral albedos ([`Parts`]), and those albedos' spectra.
+#[derive(Debug, Clone)]
+enum Sample {
+    /// `silk-ward`: its lobe uncoloured, its shaped diffuse term times ρd(λ).
+    SilkWard { model: SilkWard, rho_d: Vec<[f64; 2]> },
+    /// A woven fabric: surface reflection uncoloured, each thread set's volume term times A_j(λ).
+    Fabric {
+        fabric: Box<SampledFabric>,
+        albedo: [Vec<[f64; 2]>; 2],
+    },
+}
+
+impl Sample {
+    fn parts(&self, l: Vec3, v: Vec3) -> Parts {
+        match self {
+            Sample::SilkWard { model, .. } => Parts {
+                surface: model.eval(l, v),
+                volume: [model.diffuse(1.0, l, v), 0.0],
+            },
+            Sample::Fabric { fabric, .. } => fabric.parts(l, v),
+        }
+    }
+
+    fn albedos(&self, nm: f64) -> [f64; 2] {
+        match self {
+            Sample::SilkWard { rho_d, .. } => [interpolate(rho_d, nm), 0.0],
+            Sample::Fabric { albedo, .. } => [interpolate(&albedo[0], nm), interpolate(&albedo[1], nm)],
+        }
+    }
+}
+
+/// The 7-point rule for the mean over a disc (degree 3 exact): the centre with
+/// weight 1/4 and six points at √(2/3) of the radius with weight 1/8.
+const DISC: [(f64, f64, f64); 7] = {
+    const R: f64 = 0.816_496_580_927_726; // √(2/3)
+    const C: f64 = 0.5; // cos 60°
+    const S: f64 = 0.866_025_403_784_438_6; // sin 60°
+    [
+        (0.0, 0.0, 0.25),
+        (R, 0.0, 0.125),
+        (R * C, R * S, 0.125),
+        (-R * C, R * S, 0.125),
+        (-R, 0.0, 0.125),
+        (-R * C, -R * S, 0.125),
+        (R * C, -R * S, 0.125),
+    ]
+};
+
+/// The cones the source and the detector see, as quadrature offsets.
+#[derive(Debug, Clone)]
+struct Quadrature {
+    /// Source offsets: (angle from the nominal direction, radians, its azimuth's cos and sin, weight).
+    source: Vec<(f64, f64, f64, f64)>,
+    /// Detector offsets, alike.
+    detector: Vec<(f64, f64, f64, f64)>,
+}
+
+impl Quadrature {
+    fn new(divergence_deg: f64, aperture_deg: f64) -> Quadrature {
+        let cone = |half: f64| -> Vec<(f64, f64, f64, f64)> {
+            if half <= 0.0 {
+                return vec![(0.0, 1.0, 0.0, 1.0)];
+            }
+            DISC.iter()
+                .map(|&(x, y, w)| {
+                    let r = x.hypot(y);
+                    let (c, s) = if r == 0.0 { (1.0, 0.0) } else { (x / r, y / r) };
+                    (r * half.to_radians(), c, s, w)
+                })
+                .collect()
+        };
+        Quadrature {
+            source: cone(divergence_deg),
+            detector: cone(aperture_deg),
+        }
+    }
+
+    /// The directions around `d`, with their weights.
+    fn around(offsets: &[(f64, f64, f64, f64)], d: Vec3) -> impl Iterator<Item = (Vec3, f64)> + '_ {
+        // Two unit vectors across d: along the azimuth and along the polar angle.
+        let across = Vec3::new(-d.y, d.x, 0.0);
+        let e1 = if across.norm() < 1e-12 {
+            Vec3::new(0.0, 1.0, 0.0)
+        } else {
+            across.scale(1.0 / across.norm())
+        };
+        let e2 = d.cross(e1);
+        offsets.iter().map(move |&(a, c, s, w)| {
+            let (sa, ca) = a.sin_cos();
+            (d.scale(ca).plus(e1.scale(sa * c)).plus(e2.scale(sa * s)), w)
+        })
+    }
+}
+
+/// β of what is in the beam at one pose, to be read at any wavelength: the
+/// geometry (and its quadrature) is evaluated once.
+#[derive(Debug, Clone)]
+pub struct BeamBeta<'a> {
+    optics: &'a Optics,
+    holder: HolderSlot,
+    pose: [f64; 4],
+    parts: Parts,
+}
+
+impl BeamBeta<'_> {
+    /// Radiance factor β at `nm`.
+    pub fn at(&self, nm: f64) -> f64 {
+        match self.holder {
+            HolderSlot::White => self.optics.white.beta(nm, self.pose[0], self.pose[1]),
+            HolderSlot::Sample => std::f64::consts::PI * self.parts.with_albedos(self.optics.sample.albedos(nm)),
+        }
+    }
 }
 
 /// Planck's law at `nm` and temperature `t` (K), in relative units.
@@ -106,23 +230,35 @@ impl Optics {
         for r in &mut response {
             *r /= peak;
         }
+        let name = sample.model.name();
+        let fabric = Fabric::preset(name).zip(preset_albedo_spectra(name));
+        let sample = match fabric {
+            Some((fabric, spectra)) => Sample::Fabric {
+                fabric: Box::new(fabric.sampled()),
+                albedo: spectra.map(|s| s.to_vec()),
+            },
+            None => Sample::SilkWard {
+                model: SilkWard {
+                    rho_d: 0.0,
+                    k: sample.k,
+                    c_r: sample.c_r,
+                    w_r: sample.w_r,
+                    lobe: WardAniso {
+                        rho_d: 0.0,
+                        rho_s: sample.rho_s,
+                        alpha_x: sample.alpha_x,
+                        alpha_y: sample.alpha_y,
+                        phi0_deg: sample.phi0_deg,
+                    },
+                },
+                rho_d: sample.rho_d.clone(),
+            },
+        };
         Optics {
             lamp: lamp.clone(),
             det: det.clone(),
-            sample: SilkWard {
-                rho_d: 0.0,
-                k: sample.k,
-                c_r: sample.c_r,
-                w_r: sample.w_r,
-                lobe: WardAniso {
-                    rho_d: 0.0,
-                    rho_s: sample.rho_s,
-                    alpha_x: sample.alpha_x,
-                    alpha_y: sample.alpha_y,
-                    phi0_deg: sample.phi0_deg,
-                },
-            },
-            rho_d: sample.rho_d.clone(),
+            sample,
+            quadrature: Quadrature::new(lamp.divergence_deg, det.aperture_deg),
             white: PtfeWhite::DEFAULT,
             response,
         }
@@ -146,21 +282,38 @@ impl Optics {
 
     /// Radiance factor β of what is in the beam, at channel `i`.
     pub fn beta(&self, holder: HolderSlot, i: usize, pose: [f64; 4]) -> f64 {
-        self.beta_nm(holder, wavelength(i), pose)
+        self.beam(holder, pose).at(wavelength(i))
     }
 
     /// Radiance factor β of what is in the beam, at `nm` (any wavelength).
     pub fn beta_nm(&self, holder: HolderSlot, nm: f64, pose: [f64; 4]) -> f64 {
-        match holder {
-            HolderSlot::White => self.white.beta(nm, pose[0], pose[1]),
+        self.beam(holder, pose).at(nm)
+    }
+
+    /// What is in the beam at `pose`, its geometry evaluated once for a whole spectrum.
+    pub fn beam(&self, holder: HolderSlot, pose: [f64; 4]) -> BeamBeta<'_> {
+        let parts = match holder {
+            HolderSlot::White => Parts::default(),
             HolderSlot::Sample => {
                 let (l, v) = sample_directions(pose[0], pose[1], pose[2], pose[3]);
-                let m = SilkWard {
-                    rho_d: interpolate(&self.rho_d, nm),
-                    ..self.sample
-                };
-                std::f64::consts::PI * m.eval(l, v)
+                let mut sum = Parts::default();
+                for (li, wi) in Quadrature::around(&self.quadrature.source, l) {
+                    for (vj, wj) in Quadrature::around(&self.quadrature.detector, v) {
+                        let p = self.sample.parts(li, vj);
+                        let w = wi * wj;
+                        sum.surface += w * p.surface;
+                        sum.volume[0] += w * p.volume[0];
+                        sum.volume[1] += w * p.volume[1];
+                    }
+                }
+                sum
             }
+        };
+        BeamBeta {
+            optics: self,
+            holder,
+            pose,
+            parts,
         }
     }
 
@@ -179,10 +332,11 @@ impl Optics {
         let dark = self.det.dark_rate * 2f64.powf((e.temp_c - 25.0) / self.det.dark_doubling_c) * t_s;
         let mut counts = Vec::with_capacity(CHANNELS);
         let mut saturated = 0;
+        let beam = self.beam(e.holder, e.pose);
         for i in 0..CHANNELS {
             let z: f64 = StandardNormal.sample(rng);
             let r = self.response[i];
-            let signal = k * r * self.beta(e.holder, i, e.pose);
+            let signal = k * r * beam.at(wavelength(i));
             let stray = self.det.stray * k * r * self.white.beta(wavelength(i), 0.0, 0.0);
             let c = signal + stray + dark;
             let c = c * (1.0 - self.det.nonlinearity * c / f64::from(FULL_SCALE));

@@ -197,9 +197,19 @@ impl Bench {
     /// Spectral radiance toward the detector at `nm`, W·sr⁻¹·m⁻²·nm⁻¹, noise-free:
     /// β E / π of what is in the beam (nothing between holder positions).
     pub fn radiance(&self, nm: f64) -> f64 {
+        self.radiance_at(&[nm])[0]
+    }
+
+    /// [`Bench::radiance`] at each of `nms`, the beam's geometry evaluated once.
+    pub fn radiance_at(&self, nms: &[f64]) -> Vec<f64> {
         match self.holder {
-            Some(slot) => self.optics.beta_nm(slot, nm, self.pose) * self.irradiance(nm) / std::f64::consts::PI,
-            None => 0.0,
+            Some(slot) => {
+                let beam = self.optics.beam(slot, self.pose);
+                nms.iter()
+                    .map(|&nm| beam.at(nm) * self.irradiance(nm) / std::f64::consts::PI)
+                    .collect()
+            }
+            None => vec![0.0; nms.len()],
         }
     }
 

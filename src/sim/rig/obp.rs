@@ -332,9 +332,10 @@ impl Sts {
         b.set_busy(at - t, self.id, true);
         b.set_busy(at, self.id, false);
         let mut data = Vec::with_capacity(2 * PIXELS);
-        for px in 0..PIXELS {
-            let nm = pixel_nm(px);
-            let signal = response(nm) * b.radiance(nm) * t;
+        let nms: Vec<f64> = (0..PIXELS).map(pixel_nm).collect();
+        let radiance = b.radiance_at(&nms);
+        for (&nm, &l) in nms.iter().zip(&radiance) {
+            let signal = response(nm) * l * t;
             let dark = DARK_RATE * t;
             let sigma = ((signal + dark) / ELECTRONS_PER_COUNT + READ_NOISE * READ_NOISE).sqrt();
             let z: f64 = StandardNormal.sample(b.rng());

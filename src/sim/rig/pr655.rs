@@ -246,7 +246,8 @@ impl Pr655 {
     fn start_measuring(&mut self, now: f64, send_spectrum: bool) {
         let mut b = lock(&self.bench);
         b.set_busy(now, self.id, true);
-        let radiance: Vec<f64> = (0..RANGE.points).map(|i| b.radiance(RANGE.nm(i))).collect();
+        let nms: Vec<f64> = (0..RANGE.points).map(|i| RANGE.nm(i)).collect();
+        let radiance = b.radiance_at(&nms);
         let z: Vec<f64> = (0..RANGE.points).map(|_| StandardNormal.sample(b.rng())).collect();
         drop(b);
         let peak = radiance.iter().cloned().fold(0.0, f64::max);
