@@ -112,3 +112,27 @@ fn gonio_eval_evaluates_a_fabric_preset_and_refuses_an_unknown_one() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("silk-crepe-de-chine"));
 }
+
+/// `docs/cloth.md` §3: each preset's monochrome albedo is the D65/10° Y-weighted
+/// mean of its spectral one, which the simulator uses channel by channel.
+#[test]
+fn the_presets_monochrome_albedos_are_the_y_weighted_means_of_their_spectra() {
+    use gonio::brdf::cloth::preset_albedo_spectra;
+    use gonio::color::{Colorimetry, Weights};
+    let w = Weights::new(Colorimetry::default());
+    for name in PRESETS {
+        let f = Fabric::preset(name).unwrap();
+        let spectra = preset_albedo_spectra(name).unwrap();
+        for (j, spectrum) in spectra.iter().enumerate() {
+            let at = |nm: f64| {
+                let k = spectrum.partition_point(|p| p[0] < nm).clamp(1, spectrum.len() - 1);
+                let (a, b) = (spectrum[k - 1], spectrum[k]);
+                a[1] + (b[1] - a[1]) * (nm - a[0]) / (b[0] - a[0])
+            };
+            let channels: Vec<f64> = (0..41).map(|i| at(380.0 + 10.0 * f64::from(i))).collect();
+            let mean = w.xyz(&channels).y / 100.0;
+            let mono = f.sets[j].albedo;
+            assert!((mean - mono).abs() < 1e-6, "{name} set {}: {mean} vs {mono}", j + 1);
+        }
+    }
+}

@@ -306,34 +306,170 @@ impl SampledFabric {
 
     /// f_r(L, V) split into its surface term and each set's volume term per unit albedo.
     pub fn parts(&self, l: Vec3, v: Vec3) -> Parts {
-        if l.z <= 0.0 || v.z <= 0.0 {
-            return Parts::default();
-        }
-        let (mut surface, mut volume, mut q) = (0.0, [0.0; 2], self.gap * v.z);
-        for (j, (terms, frames)) in self.sets.iter().enumerate() {
-            let (mut sum_s, mut sum_v, mut sum_q) = (0.0, 0.0, 0.0);
+        let mut out = [Parts::default()];
+        self.parts_batch(&[l], &[v], &mut out);
+        out[0]
+    }
+
+    /// [`SampledFabric::parts`] at every pair (`l[k]`, `v[k]`).
+    ///
+    /// Sections outer, geometries inner, the directions as columns and the
+    /// section term free of branches and calls, so the compiler vectorises the
+    /// inner loop; this is the one implementation, used one geometry at a time too.
+    pub fn parts_batch(&self, l: &[Vec3], v: &[Vec3], out: &mut [Parts]) {
+        let n = l.len().min(v.len()).min(out.len());
+        let col = |d: &[Vec3], f: fn(&Vec3) -> f64| -> Vec<f64> { d[..n].iter().map(f).collect() };
+        let dirs = Columns {
+            lx: col(l, |d| d.x),
+            ly: col(l, |d| d.y),
+            lz: col(l, |d| d.z),
+            vx: col(v, |d| d.x),
+            vy: col(v, |d| d.y),
+            vz: col(v, |d| d.z),
+        };
+        let mut sums = [
+            [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
+            [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
+        ];
+        for ((terms, frames), acc) in self.sets.iter().zip(&mut sums) {
             for fr in frames {
-                let (s, vol, pq) = thread(self.eta, terms, fr, l, v);
-                sum_s += fr.count * s;
-                sum_v += fr.count * vol;
-                sum_q += fr.count * pq;
+                let [s, vol, q] = acc;
+                sections(self.eta, terms, fr, &dirs, s, vol, q);
             }
-            surface += terms.weight * sum_s;
-            volume[j] = terms.weight * sum_v;
-            q += terms.weight * sum_q;
         }
-        if q <= 0.0 {
-            return Parts::default();
-        }
-        let k = 1.0 / (q * l.z);
-        Parts {
-            surface: surface * k,
-            volume: volume.map(|x| x * k),
+        for (k, o) in out[..n].iter_mut().enumerate() {
+            let (lz, vz) = (dirs.lz[k], dirs.vz[k]);
+            let (w1, w2) = (self.sets[0].0.weight, self.sets[1].0.weight);
+            let q = self.gap * vz + w1 * sums[0][2][k] + w2 * sums[1][2][k];
+            *o = if lz <= 0.0 || vz <= 0.0 || q <= 0.0 {
+                Parts::default()
+            } else {
+                let c = 1.0 / (q * lz);
+                Parts {
+                    surface: (w1 * sums[0][0][k] + w2 * sums[1][0][k]) * c,
+                    volume: [w1 * sums[0][1][k] * c, w2 * sums[1][1][k] * c],
+                }
+            };
         }
     }
 }
 
+/// Many pairs of directions, one column per coordinate.
+struct Columns {
+    lx: Vec<f64>,
+    ly: Vec<f64>,
+    lz: Vec<f64>,
+    vx: Vec<f64>,
+    vy: Vec<f64>,
+    vz: Vec<f64>,
+}
+
+/// Adds one section's terms at every geometry, `count` times: to `surface`
+/// f_s · M · P · cos θi(t) / cos² θd, to `volume` the same of f_v per unit
+/// albedo, and to `q` P(ωr).
+///
+/// The angles of `docs/cloth.md` §1 enter only through differences, sums and
+/// cosines, so each difference is one `atan2` of the two directions'
+/// coordinates (a rotation's angle) and cosines of single angles are ratios of
+/// coordinates. Where the spec sets a term to zero (P = 0, cos² θd or
+/// cos θi + cos θr below 1e-12) the term is computed anyway and masked, so the
+/// loop has no branch.
+fn sections(eta: f64, st: &SetTerms, fr: &Frame, d: &Columns, surface: &mut [f64], volume: &mut [f64], q: &mut [f64]) {
+    let (t, nv, b) = (fr.t, fr.n, fr.b);
+    let n = surface.len();
+    // Every column cut to one length up front, so the loop carries no bounds checks
+    // (which would keep it from being vectorised).
+    let (volume, q) = (&mut volume[..n], &mut q[..n]);
+    let (cx, cy, cz) = (&d.lx[..n], &d.ly[..n], &d.lz[..n]);
+    let (wx, wy, wz) = (&d.vx[..n], &d.vy[..n], &d.vz[..n]);
+    for k in 0..n {
+        let (lx, ly, lz) = (cx[k], cy[k], cz[k]);
+        let (vx, vy, vz) = (wx[k], wy[k], wz[k]);
+        let (ti, tr) = (lx * t.x + ly * t.y + lz * t.z, vx * t.x + vy * t.y + vz * t.z);
+        let (ni, nr) = (lx * nv.x + ly * nv.y + lz * nv.z, vx * nv.x + vy * nv.y + vz * nv.z);
+        let (bi, br) = (lx * b.x + ly * b.y + lz * b.z, vx * b.x + vy * b.y + vz * b.z);
+        // P(ω) = max(cos ψ, 0), ψ = atan2(ω·t, ω·n).
+        let p_i = unit(ni, ti).0.max(0.0);
+        let p_r = unit(nr, tr).0.max(0.0);
+        // ψd = ψi − ψr, both in [−π/2, π/2] where P ≠ 0: the angle of (ti, ni) turned back by (tr, nr).
+        let psi_d = atan2(ti * nr - ni * tr, ni * nr + ti * tr);
+        let p = blend(psi_d, p_i, p_r);
+        // θ = asin(ω·t), cos θ = √(1 − (ω·t)²) ≥ 0; cos² θd = (1 + cos(θi − θr)) / 2.
+        let cos_i = (1.0 - ti * ti).max(0.0).sqrt();
+        let cos_r = (1.0 - tr * tr).max(0.0).sqrt();
+        let cos2_d = 0.5 * (1.0 + cos_i * cos_r + ti * tr);
+        let theta_h = 0.5 * atan2(ti * cos_r + cos_i * tr, cos_i * cos_r - ti * tr);
+        // φ = atan2(ω·b, ω·n), in the plane across t where ω's projection has length cos θ.
+        // φd = φi − φr wrapped to (−π, π] enters only as φd² and cos(φd/2), so its sign at ±π does not matter.
+        let (ui, ur) = (unit(ni, bi), unit(nr, br));
+        let phi_d = atan2(bi * nr - ni * br, ni * nr + bi * br);
+        let m = blend(phi_d, ui.0.max(0.0), ur.0.max(0.0));
+        // cos(φd/2) = |u_i + u_r| / 2 for the unit projections u: accurate even near φd = ±π.
+        let (sx, sy) = (ui.0 + ur.0, ui.1 + ur.1);
+        let half_phi = (0.5 * (sx * sx + sy * sy).sqrt()).min(1.0);
+        let f = fresnel(eta, cos2_d.max(0.0).sqrt() * half_phi);
+        let h2 = theta_h * theta_h;
+        let f_s = f * half_phi * st.norm_s * exp(-h2 * st.inv2_s);
+        let sum_cos = cos_i + cos_r;
+        let f_v =
+            (1.0 - f) * (1.0 - f) * ((1.0 - st.kd) * st.norm_v * exp(-h2 * st.inv2_v) + st.kd) / sum_cos.max(1e-300);
+        let keep = p > 0.0 && cos2_d >= 1e-12 && sum_cos >= 1e-12;
+        let w = if keep {
+            fr.count * m * p * cos_i / cos2_d.max(1e-300)
+        } else {
+            0.0
+        };
+        surface[k] += f_s * w;
+        volume[k] += f_v * w;
+        q[k] += fr.count * p_r;
+    }
+}
+
+/// The unit vector along (along, across), the direction at angle
+/// atan2(across, along); (1, 0) for the zero vector, as atan2(0, 0) = 0.
+#[inline(always)]
+fn unit(along: f64, across: f64) -> (f64, f64) {
+    let r = (along * along + across * across).sqrt();
+    if r == 0.0 { (1.0, 0.0) } else { (along / r, across / r) }
+}
+
+/// e^x for any x ≤ 709, to within a few units in the last place, inlined and
+/// branch-free (libm's `exp` is a call the loop cannot vectorise): x = n ln 2 + r,
+/// |r| ≤ ln 2 / 2, e^r by its Taylor series to r¹², 2ⁿ built in the exponent bits.
+/// Below −708 it returns e^−708 ≈ 3e-308 instead of the subnormal or zero.
+#[inline(always)]
+fn exp(x: f64) -> f64 {
+    // 1.5 · 2⁵²: adding it rounds to an integer, left in the low bits.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    let x = x.clamp(-708.0, 709.0);
+    let t = x * std::f64::consts::LOG2_E + SHIFT;
+    let n = t - SHIFT;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let mut p = 1.0 / 479_001_600.0; // 1/12!
+    for c in [
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = p * r + c;
+    }
+    let k = t.to_bits().wrapping_sub(SHIFT.to_bits()) as i64;
+    p * f64::from_bits(((k + 1023) as u64) << 52)
+}
+
 /// Unpolarised dielectric Fresnel reflectance at incidence cosine `c` ≥ 0.
+#[inline(always)]
 pub fn fresnel(eta: f64, c: f64) -> f64 {
     let s = eta * eta - 1.0 + c * c;
     if s < 0.0 {
@@ -347,58 +483,79 @@ pub fn fresnel(eta: f64, c: f64) -> f64 {
 
 /// The blend of two shadowing or masking factors a, b ≥ 0 at angle x apart:
 /// their product far apart, their minimum together.
+#[inline(always)]
 fn blend(x: f64, a: f64, b: f64) -> f64 {
-    let u = (-x * x * INV2_SIGMA).exp();
+    let u = exp(-x * x * INV2_SIGMA);
     (1.0 - u) * a * b + u * a.min(b)
 }
 
-/// cos of a direction's angle from n in a plane, from its two coordinates
-/// (along n, across): atan2(across, along) would give the angle, and cos(atan2(0, 0)) = 1.
-fn cos_from(along: f64, across: f64) -> f64 {
-    // Not `hypot`: its care for overflow costs more than the rest of the term; these are unit-scale.
-    let r = (along * along + across * across).sqrt();
-    if r == 0.0 { 1.0 } else { along / r }
+/// atan(x) for x ≥ 0 to within a few units in the last place: Cephes' `atan`
+/// (S. Moshier), its argument reduced to |x| ≤ 0.66 and a rational
+/// approximation there. Inlined and branch-free (both reductions computed, one
+/// chosen), unlike libm's `atan2`, which took 40 % of the fabric's evaluation.
+#[inline(always)]
+fn atan_pos(x: f64) -> f64 {
+    const P: [f64; 5] = [
+        -8.750_608_600_031_904e-1,
+        -1.615_753_718_733_365e1,
+        -7.500_855_792_314_705e1,
+        -1.228_866_684_490_136e2,
+        -6.485_021_904_942_025e1,
+    ];
+    const Q: [f64; 5] = [
+        2.485_846_490_142_306e1,
+        1.650_270_098_316_988_6e2,
+        4.328_810_604_912_903e2,
+        4.853_903_996_359_137e2,
+        1.945_506_571_482_614e2,
+    ];
+    // tan(3π/8), and the low bits of π/2 the reduction adds back.
+    const T3P8: f64 = 2.414_213_562_373_095;
+    const MOREBITS: f64 = 6.123_233_995_736_766e-17;
+    let (big, mid) = (x > T3P8, x > 0.66);
+    let (inv, shifted) = (-1.0 / x, (x - 1.0) / (x + 1.0));
+    let x = if big {
+        inv
+    } else if mid {
+        shifted
+    } else {
+        x
+    };
+    let y0 = if big {
+        std::f64::consts::FRAC_PI_2
+    } else if mid {
+        std::f64::consts::FRAC_PI_4
+    } else {
+        0.0
+    };
+    let extra = if big {
+        MOREBITS
+    } else if mid {
+        0.5 * MOREBITS
+    } else {
+        0.0
+    };
+    let z = x * x;
+    let p = (((P[0] * z + P[1]) * z + P[2]) * z + P[3]) * z + P[4];
+    let q = ((((z + Q[0]) * z + Q[1]) * z + Q[2]) * z + Q[3]) * z + Q[4];
+    y0 + (x * (z * p / q) + extra) + x
 }
 
-/// One section's contribution to the numerator, split into the surface term
-/// f_s · M · P · cos θi(t) / cos² θd and the volume term per unit albedo, and to Q, P(ωr).
-///
-/// The angles of `docs/cloth.md` §1 enter only through differences, sums and
-/// cosines, so each difference is one `atan2` of the two directions' coordinates
-/// (a rotation's angle), and cosines of single angles are ratios of coordinates.
-fn thread(eta: f64, st: &SetTerms, fr: &Frame, wi: Vec3, wr: Vec3) -> (f64, f64, f64) {
-    let (ti, tr) = (wi.dot(fr.t), wr.dot(fr.t));
-    let (ni, nr) = (wi.dot(fr.n), wr.dot(fr.n));
-    // P(ω) = max(cos ψ, 0), ψ = atan2(ω·t, ω·n).
-    let (p_i, p_r) = (cos_from(ni, ti).max(0.0), cos_from(nr, tr).max(0.0));
-    // Where either factor is 0 the blend is 0 (its product and its minimum both are).
-    if p_i == 0.0 || p_r == 0.0 {
-        return (0.0, 0.0, p_r);
-    }
-    // ψd = ψi − ψr, both in [−π/2, π/2]: the angle of (ti, ni) rotated back by (tr, nr).
-    let psi_d = (ti * nr - ni * tr).atan2(ni * nr + ti * tr);
-    let p = blend(psi_d, p_i, p_r);
-    // θ = asin(ω·t), cos θ = √(1 − (ω·t)²) ≥ 0.
-    let (cos_i, cos_r) = ((1.0 - ti * ti).max(0.0).sqrt(), (1.0 - tr * tr).max(0.0).sqrt());
-    // cos² θd = (1 + cos(θi − θr)) / 2.
-    let cos2_d = 0.5 * (1.0 + cos_i * cos_r + ti * tr);
-    if cos2_d < 1e-12 || cos_i + cos_r < 1e-12 {
-        return (0.0, 0.0, p_r);
-    }
-    let theta_h = 0.5 * (ti * cos_r + cos_i * tr).atan2(cos_i * cos_r - ti * tr);
-    // φ = atan2(ω·b, ω·n); φd = φi − φr wrapped to (−π, π] is the angle between
-    // the two projections. f_r depends on φd only through φd² and cos(φd/2), so
-    // the sign at exactly ±π does not matter.
-    let (bi, br) = (wi.dot(fr.b), wr.dot(fr.b));
-    let phi_d = (bi * nr - ni * br).atan2(ni * nr + bi * br);
-    let m = blend(phi_d, cos_from(ni, bi).max(0.0), cos_from(nr, br).max(0.0));
-    let half_phi = (0.5 * phi_d).cos();
-    let f = fresnel(eta, cos2_d.sqrt() * half_phi);
-    let h2 = theta_h * theta_h;
-    let f_s = f * half_phi * st.norm_s * (-h2 * st.inv2_s).exp();
-    let f_v = (1.0 - f).powi(2) * ((1.0 - st.kd) * st.norm_v * (-h2 * st.inv2_v).exp() + st.kd) / (cos_i + cos_r);
-    let w = m * p * cos_i / cos2_d;
-    (f_s * w, f_v * w, p_r)
+/// atan2(y, x) in [−π, π], as `f64::atan2` to within a few units in the last
+/// place, branch-free; atan2(0, 0) = 0, and at exactly ±π the sign of a zero y
+/// is not kept (callers use only the square or the cosine there).
+#[inline(always)]
+fn atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::PI;
+    // x = 0 gives ±∞ and atan_pos(∞) = π/2; 0/0 would be NaN.
+    let ratio = if y == 0.0 { 0.0 } else { (y / x).abs() };
+    let a = atan_pos(ratio);
+    let a = if x > 0.0 || (x == 0.0 && y == 0.0 && x.is_sign_positive()) {
+        a
+    } else {
+        PI - a
+    };
+    if y < 0.0 { -a } else { a }
 }
 
 /// `microcylinder`: a two-set fabric of `docs/cloth.md` §5 with η = 1.345, a2 = 1 − a1, kd and
@@ -461,8 +618,12 @@ impl Model for Microcylinder {
     fn eval_batch(&self, p: &[f64], g: &[super::Geom], out: &mut [f64]) {
         // The curves depend on the parameters: sample them once per call, not per geometry.
         let f = SampledFabric::new(&Microcylinder::fabric(p));
-        for (o, g) in out.iter_mut().zip(g) {
-            *o = f.eval(g.l, g.v);
+        let (l, v): (Vec<Vec3>, Vec<Vec3>) = g.iter().map(|g| (g.l, g.v)).unzip();
+        let mut parts = vec![Parts::default(); g.len()];
+        f.parts_batch(&l, &v, &mut parts);
+        let a = [p[1], p[2]];
+        for (o, q) in out.iter_mut().zip(&parts) {
+            *o = q.with_albedos(a);
         }
     }
     fn reciprocal(&self) -> bool {
@@ -611,6 +772,41 @@ mod tests {
             let (a, b) = (Microcylinder.eval(&p, l, v), Microcylinder.eval(&q, l, v));
             assert!((a - b).abs() <= 1e-12 * a.abs(), "{a} vs {b}");
         }
+    }
+
+    #[test]
+    fn the_inlined_atan2_agrees_with_libm() {
+        let mut worst: f64 = 0.0;
+        for i in 0..200_000 {
+            // Angles all round the circle, radii over many orders of magnitude.
+            let a = -PI + 2.0 * PI * (f64::from(i) + 0.37) / 200_000.0;
+            let r = 10f64.powi(i % 13 - 6);
+            let (y, x) = (r * a.sin(), r * a.cos());
+            let (got, want) = (atan2(y, x), y.atan2(x));
+            worst = worst.max((got - want).abs() / want.abs().max(1e-300));
+        }
+        assert!(worst < 4e-16, "{worst}");
+        for (y, x) in [
+            (0.0, 1.0),
+            (0.0, -1.0),
+            (1.0, 0.0),
+            (-1.0, 0.0),
+            (0.0, 0.0),
+            (1e-300, -1.0),
+        ] {
+            assert!((atan2(y, x) - f64::atan2(y, x)).abs() <= 1e-15, "atan2({y}, {x})");
+        }
+    }
+
+    #[test]
+    fn the_inlined_exp_agrees_with_libm() {
+        let mut worst: f64 = 0.0;
+        for i in 0..200_000 {
+            let x = -700.0 + 705.0 * f64::from(i) / 200_000.0;
+            worst = worst.max((exp(x) - x.exp()).abs() / x.exp());
+        }
+        assert!(worst < 1e-15, "{worst}");
+        assert_eq!(exp(0.0), 1.0);
     }
 
     #[test]
