@@ -328,25 +328,35 @@ pub struct Fit {
     pub xyz: Option<XyzFit>,
 }
 
-/// Puts (αx, αy, φ0) in the form with φ0 in [−45°, 45°): (αx, αy, φ0) and (αy, αx, φ0 ± 90°) are one BRDF.
+/// Puts a model with a yarn axis φ0 in the form with φ0 in [−45°, 45°). A
+/// quarter turn of the axis is the same BRDF with the two directions' roles
+/// exchanged: (αx, αy, φ0) and (αy, αx, φ0 ± 90°) for the anisotropic Ward
+/// models; (a1, A1, A2, ψ1, ψ2, φ0) and (1 − a1, A2, A1, ψ2, ψ1, φ0 ± 90°) for
+/// `microcylinder`, whose two thread sets trade places.
 pub fn canonical(m: &dyn Model, p: &mut [f64]) {
     let names: Vec<&str> = m.params().iter().map(|q| q.name).collect();
-    let (Some(ax), Some(ay), Some(ph)) = (
-        names.iter().position(|n| *n == "alpha_x"),
-        names.iter().position(|n| *n == "alpha_y"),
-        names.iter().position(|n| *n == "phi0_deg"),
-    ) else {
+    let at = |name: &str| names.iter().position(|n| *n == name);
+    let Some(ph) = at("phi0_deg") else {
         return;
     };
     let mut phi = (p[ph] + 90.0).rem_euclid(180.0) - 90.0;
+    let quarter = !(-45.0..45.0).contains(&phi);
     if phi >= 45.0 {
         phi -= 90.0;
-        p.swap(ax, ay);
     } else if phi < -45.0 {
         phi += 90.0;
-        p.swap(ax, ay);
     }
     p[ph] = phi;
+    if quarter {
+        for (a, b) in [("alpha_x", "alpha_y"), ("A1", "A2"), ("psi1_deg", "psi2_deg")] {
+            if let (Some(i), Some(j)) = (at(a), at(b)) {
+                p.swap(i, j);
+            }
+        }
+        if let Some(i) = at("a1") {
+            p[i] = 1.0 - p[i];
+        }
+    }
 }
 
 /// Fits `spec` to `data`: `cfg.restarts` GA runs, each polished, from one seeded generator.
@@ -506,6 +516,19 @@ mod tests {
         assert_eq!(p, vec![0.1, 0.3, 0.3, 0.1, -10.0]);
         let after = m.eval(&p, Vec3::from_polar_deg(40.0, 10.0), Vec3::from_polar_deg(30.0, 200.0));
         assert!((before - after).abs() < 1e-12 * before);
+    }
+
+    #[test]
+    fn canonical_form_of_microcylinder_trades_the_thread_sets_and_keeps_the_brdf() {
+        let m: &dyn Model = &crate::brdf::cloth::Microcylinder;
+        let mut p = vec![0.6, 0.15, 0.3, 0.25, 6.0, 14.0, 30.0, 10.0, 80.0];
+        let (l, v) = (Vec3::from_polar_deg(40.0, 10.0), Vec3::from_polar_deg(30.0, 200.0));
+        let before = m.eval(&p, l, v);
+        canonical(m, &mut p);
+        let want = [0.4, 0.3, 0.15, 0.25, 6.0, 14.0, 10.0, 30.0, -10.0];
+        assert!(p.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12), "{p:?}");
+        let after = m.eval(&p, l, v);
+        assert!((before - after).abs() < 1e-12 * before, "{before} vs {after}");
     }
 
     #[test]
