@@ -290,14 +290,15 @@ fn colour_difference(m: &dyn Model, f: &Fit, samples: &[Sample], white: [f64; 3]
     })
 }
 
-/// The models a list names (`all`, or comma-separated names).
+/// The models a list names (`all`, or comma-separated names). `all` is the
+/// fitted set; the cloth models (`microcylinder`, `sheen`) are fitted when named.
 pub fn chosen(models: &str) -> Result<Vec<&'static dyn Model>> {
     if models.trim().eq_ignore_ascii_case("all") {
         return Ok(models::MODELS.to_vec());
     }
     models
         .split(',')
-        .map(|n| models::model(n.trim()).map_err(|e| UsageError(e.to_string()).into()))
+        .map(|n| models::any_model(n.trim()).map_err(|e| UsageError(e.to_string()).into()))
         .collect()
 }
 
