@@ -17,7 +17,8 @@ use std::process::{Command, Stdio};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use gonio::brdf::models::{CLOTH_MODELS, MODELS, model};
-use gonio::cli::fit::{Mode, fit_all_with, read_dataset};
+use gonio::dataset::read_dataset;
+use gonio::fit::run::{Mode, fit_all_with};
 use gonio::fit::{Dataset, FitConfig, Prepared, Spec, Tie, fit};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;

@@ -55,7 +55,7 @@ fn session() -> Vec<Sample> {
     let out = dir.to_string_lossy().to_string();
     let cli = gonio::cli::Cli::parse_from(["gonio", "sweep", "--seed", "2", "--out", &out]);
     gonio::cli::run(cli).expect("the simulated sweep runs");
-    let data = gonio::cli::fit::read_dataset(&dir.join("measurements.csv"), 80.0).expect("the session reads back");
+    let data = gonio::dataset::read_dataset(&dir.join("measurements.csv"), 80.0).expect("the session reads back");
     let _ = std::fs::remove_dir_all(&dir);
     data.samples
 }

@@ -143,7 +143,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         ));
     };
     let text = super::read_input(&path)?;
-    let csv = super::table::Csv::parse(&path, &text)?;
+    let csv = crate::dataset::table::Csv::parse(&path, &text)?;
     let [a, b, c, d] = csv.geometry()?;
     // Every row is read before any is printed: a bad row gives an error, not half a table.
     let mut out = format!("{},f_r\n", csv.header);

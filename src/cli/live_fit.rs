@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 
-use super::fit::{Fitted, Mode, fit_all};
+use crate::fit::run::{Fitted, Mode, fit_all};
 use crate::fit::{Dataset, Row};
 use crate::sweep::event::{Sink, SinkError, SweepEvent};
 
@@ -54,7 +54,7 @@ impl LiveFit {
     /// Starts the worker for `models` (checked now); `report` is called with each interim result.
     pub fn start(models: &str, report: impl Fn(&Interim) + Send + 'static) -> Result<LiveFit> {
         // Fail on a bad model list before the sweep starts, not at its first orientation.
-        super::fit::chosen(models)?;
+        crate::fit::run::chosen(models)?;
         let models = models.to_string();
         let (tx, rx) = mpsc::channel::<Row>();
         let worker = std::thread::spawn(move || {
@@ -110,7 +110,7 @@ impl LiveFit {
 
 impl Sink for LiveFit {
     fn emit(&mut self, event: &SweepEvent) -> Result<(), SinkError> {
-        if let (Some(row), Some(tx)) = (super::fit::row_of(event), &self.tx) {
+        if let (Some(row), Some(tx)) = (crate::dataset::row_of(event), &self.tx) {
             // A worker that has gone (it only stops with the stream) loses nothing of the sweep.
             let _ = tx.send(row);
         }

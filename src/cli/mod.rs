@@ -37,7 +37,6 @@ mod replay;
 mod reprocess;
 mod rig;
 mod sweep;
-mod table;
 
 use crate::config::{self, ConfigError};
 use crate::driver::Driver;
@@ -231,20 +230,8 @@ pub fn describe(e: &anyhow::Error) -> String {
 #[error("cannot write to standard output: {0}")]
 pub struct StdoutError(pub std::io::Error);
 
-/// The text of an input file named on the command line: one that cannot be
-/// read is the caller's mistake (exit 2), and bytes that are not UTF-8 make it
-/// corrupt at their line.
-pub(crate) fn read_input(path: &Path) -> Result<String> {
-    crate::session::read_text(path).map_err(|e| match e {
-        crate::session::SessionError::Io { .. } => UsageError(e.to_string()).into(),
-        other => other.into(),
-    })
-}
-
-/// A request the command line cannot carry out as given.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct UsageError(pub String);
+pub(crate) use crate::dataset::read_input;
+pub use crate::error::UsageError;
 
 fn sim_config(path: Option<&Path>, seed: Option<u64>) -> Result<SimConfig> {
     let mut cfg = match path {

@@ -540,12 +540,12 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
     if let Some(models) = &args.fit {
         outln!("{} orientations fitted while the replay ran", interim.len());
         // The final fit takes the very events the replayed sweep emitted, as it would a live sweep's.
-        let mut data = super::fit::dataset_from_events(&collect.0, 80.0);
+        let mut data = crate::dataset::dataset_from_events(&collect.0, 80.0);
         let white = crate::color::Weights::new(manifest.config.colorimetry).white;
         data.white = Some([white.x, white.y, white.z]);
-        let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1)?;
-        super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;
-        out!("{}", super::fit::ranking_table(&fits));
+        let fits = crate::fit::run::fit_all(&data, models, crate::fit::run::Mode::Joint, 1)?;
+        crate::fit::results::write_results(&dir.join("fit"), &data, &fits, 1)?;
+        out!("{}", crate::fit::results::ranking_table(&fits));
         outln!("fit results in {}", dir.join("fit").display());
     }
     Ok(())

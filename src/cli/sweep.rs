@@ -834,18 +834,18 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
 
 /// Fits `models` jointly to the session in `dir` right after acquisition, prints the ranking and writes `fit/`.
 fn fit_session(dir: &Path, models: &str) -> Result<()> {
-    let data = super::fit::read_dataset(&dir.join(crate::session::MEASUREMENTS), 80.0)?;
+    let data = crate::dataset::read_dataset(&dir.join(crate::session::MEASUREMENTS), 80.0)?;
     let start = std::time::Instant::now();
-    let fits = super::fit::fit_all(&data, models, super::fit::Mode::Joint, 1)?;
+    let fits = crate::fit::run::fit_all(&data, models, crate::fit::run::Mode::Joint, 1)?;
     // The files first: a reader that stops early (`| head`) must not cost the results.
-    super::fit::write_results(&dir.join("fit"), &data, &fits, 1)?;
+    crate::fit::results::write_results(&dir.join("fit"), &data, &fits, 1)?;
     outln!();
     outln!(
         "joint fit of {} samples (θ ≤ 80°) over every orientation, {:.1} s:",
         data.samples.len(),
         start.elapsed().as_secs_f64()
     );
-    out!("{}", super::fit::ranking_table(&fits));
+    out!("{}", crate::fit::results::ranking_table(&fits));
     outln!("fit results in {}", dir.join("fit").display());
     Ok(())
 }
@@ -854,7 +854,7 @@ fn fit_session(dir: &Path, models: &str) -> Result<()> {
 pub fn run_demo(args: DemoArgs) -> Result<()> {
     // The models before the sweep, so a mistyped name costs nothing.
     if !args.models.eq_ignore_ascii_case("none") {
-        super::fit::chosen(&args.models)?;
+        crate::fit::run::chosen(&args.models)?;
     }
     let cfg = SweepConfig::default();
     let sim = sim_config(args.sim_config.as_deref(), args.seed)?;

@@ -3,10 +3,15 @@
 //! Layer 1, pure: no tokio, files or ports, so it is benchable and
 //! deterministic. One pinned generator (ChaCha8) seeded explicitly drives
 //! every random choice on one thread; costs are evaluated in parallel.
+//! Two submodules sit above the rest: [`run`] (layer 2: a set of models over a
+//! data set's groups, with colour differences from `color`) and [`results`]
+//! (layer 3: the ranking and the files of `fit/`).
 
 pub mod channels;
 pub mod ga;
 pub mod polish;
+pub mod results;
+pub mod run;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -56,7 +56,7 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
     let data = SessionData::load(session)?;
     let dir = out.map_or_else(|| session.join("report"), Path::to_path_buf);
     std::fs::create_dir_all(&dir)
-        .map_err(|e| crate::cli::UsageError(format!("cannot create the output directory {}: {e}", dir.display())))?;
+        .map_err(|e| crate::error::UsageError(format!("cannot create the output directory {}: {e}", dir.display())))?;
     let mut figs: Vec<Figure> = Vec::new();
     let models = shown(&data);
     for o in data.orientations() {

@@ -17,7 +17,7 @@ use anyhow::{Result, anyhow, bail};
 use serde::Serialize;
 
 use super::data::{FitRecord, SessionData};
-use crate::cli::UsageError;
+use crate::error::UsageError;
 
 /// The formats, by name.
 pub const FORMATS: &[&str] = &["toml", "json", "merl", "explorer", "astm"];

@@ -6,8 +6,8 @@ use std::path::Path;
 
 use anyhow::Result;
 
-use super::UsageError;
 use crate::domain::Interval;
+use crate::error::UsageError;
 
 /// The geometry columns, degrees.
 pub const GEOMETRY: [&str; 4] = ["theta_i_deg", "phi_i_deg", "theta_o_deg", "phi_o_deg"];

@@ -1,0 +1,245 @@
+//! Writing a set of fits: the ranking table `gonio fit` prints, and `fit/`
+//! (`summary.toml`, `ranking.csv`, `predictions.csv`, `convergence.csv`).
+//!
+//! Layer 3: writes files (through `session`'s error for a failed write).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Result;
+use serde::Serialize;
+
+use super::run::Fitted;
+use crate::brdf::models;
+use crate::error::UsageError;
+use crate::fit::Dataset;
+
+fn group(f: &Fitted) -> String {
+    f.orientation.map_or("joint".to_string(), |o| format!("ψ {o:.0}°"))
+}
+
+/// The ranking table, best first within each group.
+pub fn ranking_table(fits: &[Fitted]) -> String {
+    let mut s = String::new();
+    let mut groups: Vec<String> = fits.iter().map(group).collect();
+    groups.dedup();
+    for g in groups {
+        let mut rows: Vec<&Fitted> = fits.iter().filter(|f| group(f) == g).collect();
+        rows.sort_by(|a, b| crate::fit::ga::order(a.fit.metrics.log, b.fit.metrics.log));
+        let _ = writeln!(s, "{g}");
+        let _ = writeln!(
+            s,
+            "  {:<3} {:<14} {:>10} {:>10} {:>9} {:>9} {:>6}  parameters (± bootstrap sd, else restart spread)",
+            "#", "model", "log", "rms_cos", "rms_cbrt", "max_err", "ΔE00"
+        );
+        for (k, f) in rows.iter().enumerate() {
+            let m = models::model(f.fit.model).ok();
+            let names: Vec<&str> = m
+                .map(|m| m.params().iter().map(|p| p.name).collect())
+                .unwrap_or_default();
+            // The bootstrap's spread when there is one, else the restarts'.
+            let sd = if f.fit.bootstrap_sd.is_empty() {
+                &f.fit.spread
+            } else {
+                &f.fit.bootstrap_sd
+            };
+            let ps: Vec<String> = names
+                .iter()
+                .zip(f.fit.params.iter().zip(sd))
+                .map(|(n, (v, sd))| {
+                    let mark = if f.fit.unidentified.contains(n) { "?" } else { "" };
+                    format!("{n}={v:.4}±{sd:.1e}{mark}")
+                })
+                .collect();
+            let de = f.de00.map_or("-".to_string(), |d| format!("{:.2}", d.0));
+            let _ = writeln!(
+                s,
+                "  {:<3} {:<14} {:>10.3e} {:>10.3e} {:>9.4} {:>9.4} {:>6}  {}",
+                k + 1,
+                f.fit.model,
+                f.fit.metrics.log,
+                f.fit.metrics.rms_cos,
+                f.fit.metrics.rms_cbrt,
+                f.fit.metrics.max_err,
+                de,
+                ps.join(" ")
+            );
+            if let Some(x) = &f.fit.xyz {
+                let per: Vec<String> = names
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, n)| crate::fit::channels::ALBEDOS.contains(n))
+                    .map(|(i, n)| {
+                        format!(
+                            "{n} X/Y/Z={:.4}/{:.4}/{:.4}",
+                            x.params[0][i], x.params[1][i], x.params[2][i]
+                        )
+                    })
+                    .collect();
+                let _ = writeln!(s, "      channels {}", per.join("  "));
+            }
+            let al: Vec<String> = f.albedo.iter().map(|(i, a)| format!("{i:.0}°:{a:.3}")).collect();
+            let _ = writeln!(s, "      albedo (Y) {}", al.join(" "));
+        }
+    }
+    s.push_str("(? marks a parameter the restarts did not agree on: not identifiable from these data)\n");
+    s
+}
+
+#[derive(Serialize)]
+struct SummaryFit<'a> {
+    model: &'a str,
+    group: String,
+    params: toml::Table,
+    spread: toml::Table,
+    bootstrap_sd: toml::Table,
+    unidentified: Vec<&'a str>,
+    log: f64,
+    rms_cos: f64,
+    rms_cbrt: f64,
+    max_err: f64,
+    de00_mean: Option<f64>,
+    de00_max: Option<f64>,
+    params_x: Option<toml::Table>,
+    params_z: Option<toml::Table>,
+    stops: Vec<String>,
+    evaluations: usize,
+    albedo: toml::Table,
+}
+
+/// Writes `summary.toml`, `ranking.csv`, `predictions.csv` and `convergence.csv` into `dir`.
+pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| UsageError(format!("cannot create {}: {e}", dir.display())))?;
+    let mut summary = toml::Table::new();
+    summary.insert("seed".into(), toml::Value::Integer(seed as i64));
+    summary.insert("samples".into(), toml::Value::Integer(data.samples.len() as i64));
+    summary.insert(
+        "excluded_invalid".into(),
+        toml::Value::Integer(data.excluded_invalid as i64),
+    );
+    summary.insert(
+        "excluded_grazing".into(),
+        toml::Value::Integer(data.excluded_grazing as i64),
+    );
+    let mut list = Vec::new();
+    let mut ranking = String::from("group,rank,model,log,rms_cos,rms_cbrt,max_err,de00_mean,de00_max,params\n");
+    let mut ranked: Vec<&Fitted> = fits.iter().collect();
+    ranked.sort_by(|a, b| {
+        let ga = fits.iter().position(|f| group(f) == group(a));
+        let gb = fits.iter().position(|f| group(f) == group(b));
+        ga.cmp(&gb)
+            .then(crate::fit::ga::order(a.fit.metrics.log, b.fit.metrics.log))
+    });
+    let mut last = String::new();
+    let mut rank = 0;
+    for f in &ranked {
+        if group(f) != last {
+            last = group(f);
+            rank = 0;
+        }
+        rank += 1;
+        let names: Vec<&str> = models::model(f.fit.model)?.params().iter().map(|p| p.name).collect();
+        let ps: Vec<String> = names
+            .iter()
+            .zip(&f.fit.params)
+            .map(|(n, v)| format!("{n}={v}"))
+            .collect();
+        let m = &f.fit.metrics;
+        let (de_mean, de_max) = f
+            .de00
+            .map_or((String::new(), String::new()), |d| (d.0.to_string(), d.1.to_string()));
+        let line = format!(
+            "{},{rank},{},{},{},{},{},{de_mean},{de_max},{}",
+            group(f),
+            f.fit.model,
+            m.log,
+            m.rms_cos,
+            m.rms_cbrt,
+            m.max_err,
+            ps.join(";")
+        );
+        ranking.push_str(&line);
+        ranking.push('\n');
+    }
+    let mut conv = String::from("group,model,generation,best,mean,diversity\n");
+    for f in fits {
+        let m = models::model(f.fit.model)?;
+        let names: Vec<&str> = m.params().iter().map(|p| p.name).collect();
+        let table = |v: &[f64]| {
+            names
+                .iter()
+                .zip(v)
+                .map(|(n, x)| (n.to_string(), toml::Value::Float(*x)))
+                .collect::<toml::Table>()
+        };
+        let sf = SummaryFit {
+            model: f.fit.model,
+            group: group(f),
+            params: table(&f.fit.params),
+            spread: table(&f.fit.spread),
+            bootstrap_sd: table(&f.fit.bootstrap_sd),
+            unidentified: f.fit.unidentified.clone(),
+            log: f.fit.metrics.log,
+            rms_cos: f.fit.metrics.rms_cos,
+            rms_cbrt: f.fit.metrics.rms_cbrt,
+            max_err: f.fit.metrics.max_err,
+            de00_mean: f.de00.map(|d| d.0),
+            de00_max: f.de00.map(|d| d.1),
+            params_x: f.fit.xyz.as_ref().map(|x| table(&x.params[0])),
+            params_z: f.fit.xyz.as_ref().map(|x| table(&x.params[2])),
+            stops: f.fit.runs.iter().map(|r| r.stop.word().to_string()).collect(),
+            evaluations: f.fit.evaluations,
+            albedo: f
+                .albedo
+                .iter()
+                .map(|(i, a)| (format!("{i:.0}"), toml::Value::Float(*a)))
+                .collect(),
+        };
+        list.push(toml::Value::try_from(sf)?);
+        for g in &f.fit.convergence {
+            let _ = writeln!(
+                conv,
+                "{},{},{},{},{},{}",
+                group(f),
+                f.fit.model,
+                g.n,
+                g.best,
+                g.mean,
+                g.diversity
+            );
+        }
+    }
+    summary.insert("fits".into(), toml::Value::Array(list));
+    let mut pred = String::from("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,orientation_deg,measured");
+    let joint: Vec<&Fitted> = fits.iter().filter(|f| f.orientation.is_none()).collect();
+    let shown: Vec<&Fitted> = if joint.is_empty() { fits.iter().collect() } else { joint };
+    for f in &shown {
+        let _ = write!(pred, ",{}@{}", f.fit.model, group(f).replace(' ', ""));
+    }
+    pred.push('\n');
+    for s in &data.samples {
+        let (ti, pi) = s.l.to_polar_deg();
+        let (to, po) = s.v.to_polar_deg();
+        let _ = write!(pred, "{ti:.4},{pi:.4},{to:.4},{po:.4},{},{}", s.orientation, s.y);
+        for f in &shown {
+            let v = if f.orientation.is_none_or(|o| o == s.orientation) {
+                models::model(f.fit.model)
+                    .map(|m| m.eval(&f.fit.params, s.l, s.v))
+                    .unwrap_or(f64::NAN)
+            } else {
+                f64::NAN
+            };
+            let _ = write!(pred, ",{v}");
+        }
+        pred.push('\n');
+    }
+    let write = |name: &str, text: &str| -> Result<()> {
+        let p = dir.join(name);
+        Ok(std::fs::write(&p, text).map_err(crate::session::io_err(&p))?)
+    };
+    write("summary.toml", &toml::to_string(&summary)?)?;
+    write("ranking.csv", &ranking)?;
+    write("predictions.csv", &pred)?;
+    write("convergence.csv", &conv)?;
+    Ok(())
+}

@@ -1,0 +1,163 @@
+//! Running a set of models over a data set's groups: each orientation alone
+//! (isotropic variants), all jointly (anisotropic variants), or both; with each
+//! fit's albedo at the measured incidences and its colour difference.
+//!
+//! Layer 2: the pure fitter ([`crate::fit::fit`]) over groups, with CIELAB from
+//! `color`; no files.
+
+use anyhow::{Result, bail};
+use serde::Serialize;
+
+use crate::brdf::models::{self, AlbedoGrid, Model};
+use crate::color::{Colorimetry, Lab, Weights, Xyz, delta_e00, lab};
+use crate::error::UsageError;
+use crate::fit::{Channel, Dataset, Fit, FitConfig, Sample, Spec, Tie, fit, isotropic_ties};
+
+/// Which fits to make.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// Each orientation alone, isotropic variants (the thesis's way).
+    PerOrientation,
+    /// All orientations together, anisotropic variants with φ0.
+    Joint,
+    /// Both.
+    Both,
+}
+
+/// One fit with what it was fitted to.
+pub struct Fitted {
+    /// Per orientation (with the orientation) or joint (None).
+    pub orientation: Option<f64>,
+    /// The fit.
+    pub fit: Fit,
+    /// Directional albedo at each measured incidence.
+    pub albedo: Vec<(f64, f64)>,
+    /// Mean and largest ΔE00 between measured and predicted colour over the samples
+    /// with tristimulus values (a Y fit predicts the measured chromaticity).
+    pub de00: Option<(f64, f64)>,
+}
+
+/// Mean and largest ΔE00 of fit `f` on `samples`: the predicted XYZ is each channel's
+/// model for an XYZ fit, and the measured XYZ scaled by predicted/measured Y for a Y fit.
+fn colour_difference(m: &dyn Model, f: &Fit, samples: &[Sample], white: [f64; 3]) -> Option<(f64, f64)> {
+    let white = Xyz {
+        x: white[0],
+        y: white[1],
+        z: white[2],
+    };
+    let to_xyz = |v: [f64; 3]| {
+        let k = 100.0 * std::f64::consts::PI;
+        Xyz {
+            x: v[0] * k,
+            y: v[1] * k,
+            z: v[2] * k,
+        }
+    };
+    let des: Vec<f64> = samples
+        .iter()
+        .filter_map(|s| {
+            let measured = s.xyz?;
+            let predicted = match &f.xyz {
+                Some(x) => x.params.clone().map(|p| m.eval(&p, s.l, s.v)),
+                None if s.y > 0.0 => measured.map(|c| c * m.eval(&f.params, s.l, s.v) / s.y),
+                None => return None,
+            };
+            let (a, b): (Lab, Lab) = (lab(to_xyz(measured), white), lab(to_xyz(predicted), white));
+            Some(delta_e00(a, b))
+        })
+        .collect();
+    (!des.is_empty()).then(|| {
+        (
+            des.iter().sum::<f64>() / des.len() as f64,
+            des.iter().copied().fold(0.0, f64::max),
+        )
+    })
+}
+
+/// The models a list names (`all`, or comma-separated names).
+pub fn chosen(models: &str) -> Result<Vec<&'static dyn Model>> {
+    if models.trim().eq_ignore_ascii_case("all") {
+        return Ok(models::MODELS.to_vec());
+    }
+    models
+        .split(',')
+        .map(|n| models::model(n.trim()).map_err(|e| UsageError(e.to_string()).into()))
+        .collect()
+}
+
+/// Fits every chosen model in every chosen mode with the default settings.
+pub fn fit_all(data: &Dataset, names: &str, mode: Mode, seed: u64) -> Result<Vec<Fitted>> {
+    fit_all_with(data, names, mode, seed, &FitConfig::default())
+}
+
+/// Fits every chosen model in every chosen mode.
+pub fn fit_all_with(data: &Dataset, names: &str, mode: Mode, seed: u64, cfg: &FitConfig) -> Result<Vec<Fitted>> {
+    let ms = chosen(names)?;
+    if data.samples.is_empty() {
+        bail!(UsageError("no usable samples to fit".into()));
+    }
+    let xyz_only;
+    let data = if cfg.channel == Channel::Xyz {
+        // An XYZ fit uses the samples that have all three channels.
+        xyz_only = Dataset {
+            samples: data.samples.iter().filter(|s| s.xyz.is_some()).copied().collect(),
+            ..data.clone()
+        };
+        if xyz_only.samples.is_empty() {
+            bail!(UsageError(
+                "an XYZ fit needs X, Y and Z columns with valid values; the input has none".into()
+            ));
+        }
+        &xyz_only
+    } else {
+        data
+    };
+    let white = data.white.unwrap_or_else(|| {
+        let w = Weights::new(Colorimetry::default()).white;
+        [w.x, w.y, w.z]
+    });
+    let mut orientations: Vec<f64> = data.samples.iter().map(|s| s.orientation).collect();
+    orientations.sort_by(f64::total_cmp);
+    orientations.dedup();
+    let mut incidences: Vec<f64> = data
+        .samples
+        .iter()
+        .map(|s| (s.l.z.acos().to_degrees() * 10.0).round() / 10.0)
+        .collect();
+    incidences.sort_by(f64::total_cmp);
+    incidences.dedup();
+    let grids: Vec<(f64, AlbedoGrid)> = incidences.iter().map(|i| (*i, AlbedoGrid::new(*i))).collect();
+    let mut out = Vec::new();
+    let mut groups: Vec<(Option<f64>, Vec<Sample>)> = Vec::new();
+    if mode != Mode::Joint {
+        for o in &orientations {
+            groups.push((
+                Some(*o),
+                data.samples.iter().filter(|s| s.orientation == *o).copied().collect(),
+            ));
+        }
+    }
+    if mode != Mode::PerOrientation {
+        groups.push((None, data.samples.clone()));
+    }
+    for (orientation, samples) in &groups {
+        for m in &ms {
+            let ties = if orientation.is_some() {
+                isotropic_ties(*m)
+            } else {
+                vec![Tie::Free; m.params().len()]
+            };
+            let f = fit(Spec { model: *m, ties: &ties }, samples, cfg, seed, &mut |_| {});
+            let albedo = grids.iter().map(|(i, g)| (*i, g.albedo(*m, &f.params))).collect();
+            let de00 = colour_difference(*m, &f, samples, white);
+            out.push(Fitted {
+                orientation: *orientation,
+                fit: f,
+                albedo,
+                de00,
+            });
+        }
+    }
+    Ok(out)
+}
