@@ -25,13 +25,17 @@ pub enum Mode {
     Both,
 }
 
+/// The most incidences whose albedo is reported; beyond them (a data set of scattered
+/// geometries, such as a MERL table) it is reported every 10° over the measured range.
+pub const MAX_ALBEDO_INCIDENCES: usize = 12;
+
 /// One fit with what it was fitted to.
 pub struct Fitted {
     /// Per orientation (with the orientation) or joint (None).
     pub orientation: Option<f64>,
     /// The fit.
     pub fit: Fit,
-    /// Directional albedo at each measured incidence.
+    /// Directional albedo at each measured incidence (every 10° beyond [`MAX_ALBEDO_INCIDENCES`]).
     pub albedo: Vec<(f64, f64)>,
     /// Mean and largest ΔE00 between measured and predicted colour over the samples
     /// with tristimulus values (a Y fit predicts the measured chromaticity).
@@ -127,6 +131,17 @@ pub fn fit_all_with(data: &Dataset, names: &str, mode: Mode, seed: u64, cfg: &Fi
         .collect();
     incidences.sort_by(f64::total_cmp);
     incidences.dedup();
+    if incidences.len() > MAX_ALBEDO_INCIDENCES {
+        // Scattered geometry (a MERL table): every 10° over the range measured.
+        let (lo, hi) = (incidences[0], incidences[incidences.len() - 1]);
+        incidences = (0..=9)
+            .map(|k| f64::from(k) * 10.0)
+            .filter(|i| (lo..=hi).contains(i))
+            .collect();
+        if incidences.is_empty() {
+            incidences = vec![lo, hi];
+        }
+    }
     let grids: Vec<(f64, AlbedoGrid)> = incidences.iter().map(|i| (*i, AlbedoGrid::new(*i))).collect();
     let mut out = Vec::new();
     let mut groups: Vec<(Option<f64>, Vec<Sample>)> = Vec::new();
