@@ -192,9 +192,49 @@ pub fn delta_e00(a: Lab, b: Lab) -> f64 {
     f64::from(*deltae::DeltaE::new(lab(a), lab(b), deltae::DEMethod::DE2000).value())
 }
 
+/// The matrix of [`linear_srgb`]: XYZ (D65, white Y = 1) to linear sRGB, IEC 61966-2-1
+/// as rounded to four decimals.
+const XYZ_TO_SRGB: [[f64; 3]; 3] = [
+    [3.2406, -1.5372, -0.4986],
+    [-0.9689, 1.8758, 0.0415],
+    [0.0557, -0.2040, 1.0570],
+];
+
+/// Linear sRGB of XYZ (D65, white Y = 1), IEC 61966-2-1.
+pub fn linear_srgb(xyz: [f64; 3]) -> [f64; 3] {
+    XYZ_TO_SRGB.map(|row| row[0] * xyz[0] + row[1] * xyz[1] + row[2] * xyz[2])
+}
+
+/// The inverse of [`linear_srgb`]: linear sRGB to XYZ (D65, white Y = 1), the exact
+/// inverse of its rounded matrix, so XYZ → sRGB → XYZ gives back what it was given.
+pub fn srgb_to_xyz() -> [[f64; 3]; 3] {
+    let m = XYZ_TO_SRGB;
+    let c = |r: usize, k: usize| {
+        let (r1, r2) = ((r + 1) % 3, (r + 2) % 3);
+        let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
+        m[r1][k1] * m[r2][k2] - m[r1][k2] * m[r2][k1]
+    };
+    let det = m[0][0] * c(0, 0) + m[0][1] * c(0, 1) + m[0][2] * c(0, 2);
+    // The inverse is the transposed cofactor matrix over the determinant.
+    [0, 1, 2].map(|i| [0, 1, 2].map(|j| c(j, i) / det))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn srgb_to_xyz_inverts_linear_srgb_and_maps_white_to_d65() {
+        let m = srgb_to_xyz();
+        let xyz = [0.3, 0.5, 0.2];
+        let rgb = linear_srgb(xyz);
+        let back = m.map(|r| r[0] * rgb[0] + r[1] * rgb[1] + r[2] * rgb[2]);
+        for (a, b) in back.iter().zip(xyz) {
+            assert!((a - b).abs() < 1e-14, "{back:?}");
+        }
+        let white = m.map(|r| r[0] + r[1] + r[2]);
+        assert!((white[0] - 0.9505).abs() < 1e-3 && (white[1] - 1.0).abs() < 1e-3 && (white[2] - 1.089).abs() < 1e-3);
+    }
 
     #[test]
     fn colorimetry_reads_back_what_it_writes() {

@@ -3,6 +3,7 @@
 //!
 //! - [`gsp`]: a session's `measurements.csv` (gsp-csv), or any CSV with its
 //!   geometry columns and `brdf_Y_sr` or `Y`;
+//! - [`merl`]: the MERL binary format's geometry (the export writes it);
 //! - [`events`]: the points a sweep (live or replayed) emits;
 //! - [`table`]: the CSV splitting and cell checks the CSV readers (and `gonio eval`) share.
 //!
@@ -12,6 +13,7 @@
 
 pub mod events;
 pub mod gsp;
+pub mod merl;
 pub mod table;
 
 use std::path::Path;

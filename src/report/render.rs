@@ -42,14 +42,7 @@ pub fn shade(fr: f64, l: Vec3) -> f64 {
     std::f64::consts::PI * fr * l.z.max(0.0)
 }
 
-/// Linear sRGB of XYZ (D65, white Y = 1), IEC 61966-2-1.
-pub fn linear_srgb([x, y, z]: [f64; 3]) -> [f64; 3] {
-    [
-        3.2406 * x - 1.5372 * y - 0.4986 * z,
-        -0.9689 * x + 1.8758 * y + 0.0415 * z,
-        0.0557 * x - 0.2040 * y + 1.0570 * z,
-    ]
-}
+pub use crate::color::linear_srgb;
 
 /// sRGB (0–255) of luminance factor `y` (1 = white) with chromaticity ratios X/Y and Z/Y.
 pub fn srgb(y: f64, x_over_y: f64, z_over_y: f64) -> [u8; 3] {
