@@ -81,6 +81,15 @@ fn case(cause: &str, tmp: &Path) -> i32 {
             let b = code(gonio().arg("replay").arg(&s).arg("--out").arg(tmp.join("r2")));
             if a == b { a } else { -a }
         }
+        "an input to `gonio fit` that does not parse as its format (named by file and line; a MERL table by header field or byte offset)" =>
+        {
+            let alta = tmp.join("bad.dat");
+            std::fs::write(&alta, "#DIM 3 1\n#PARAM_IN ISOTROPIC_TL_TV_PROJ_DPHI\n0.2 0.1\n").unwrap();
+            let merl = tmp.join("bad.binary");
+            std::fs::write(&merl, [0u8; 12]).unwrap();
+            let (a, b) = (code(gonio().arg("fit").arg(&alta)), code(gonio().arg("fit").arg(&merl)));
+            if a == b { a } else { -a }
+        }
         "a session in use by another gonio process" => {
             let s = tmp.join("busy");
             std::fs::create_dir_all(&s).unwrap();

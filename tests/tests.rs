@@ -4,6 +4,7 @@ mod cli;
 mod cloth;
 mod cloth_spec;
 mod common;
+mod datasets;
 mod driver_robust;
 mod driver_sim;
 mod exit_codes;

@@ -9,6 +9,7 @@ use clap::builder::PossibleValue;
 use clap::{Args, ValueEnum};
 
 use super::UsageError;
+use crate::dataset::Input;
 use crate::domain::{AGE_S, Interval};
 use crate::fit::ga;
 use crate::fit::results::{ranking_table, write_results};
@@ -169,16 +170,16 @@ pub fn crossover(text: &str) -> Result<Crossover, String> {
 
 /// `gonio fit`.
 pub fn run(args: FitArgs) -> Result<()> {
-    let (csv, default_out) = if args.input.is_dir() {
-        (args.input.join(crate::session::MEASUREMENTS), args.input.join("fit"))
+    let default_out = if args.input.is_dir() {
+        args.input.join("fit")
     } else {
-        (args.input.clone(), args.input.with_extension("fit"))
+        args.input.with_extension("fit")
     };
     // The output directory and the models before any work, so a mistyped one costs nothing.
     let out = args.out.clone().unwrap_or(default_out);
     std::fs::create_dir_all(&out).map_err(|e| UsageError(format!("--out {}: {e}", out.display())))?;
     chosen(&args.models)?;
-    let data = read_dataset(&csv, args.max_theta)?;
+    let Input { data, source } = crate::dataset::read(&args.input, args.max_theta)?;
     let d = FitConfig::default();
     let cfg = FitConfig {
         restarts: args.restarts.unwrap_or(d.restarts),
@@ -196,7 +197,10 @@ pub fn run(args: FitArgs) -> Result<()> {
     };
     let fits = fit_all_with(&data, &args.models, args.mode, args.seed, &cfg)?;
     // The files first: a reader that stops early (`| head`) must not cost the results.
-    write_results(&out, &data, &fits, args.seed)?;
+    write_results(&out, &data, &fits, args.seed, Some(&source))?;
+    outln!("input: {} ({} rows)", source.format, source.rows);
+    outln!("channel: {}", source.channel);
+    outln!("units: {}", source.units);
     outln!(
         "fitted {} samples ({} left out as invalid, {} beyond {}°), seed {}",
         data.samples.len(),

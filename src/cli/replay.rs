@@ -544,7 +544,14 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
         let white = crate::color::Weights::new(manifest.config.colorimetry).white;
         data.white = Some([white.x, white.y, white.z]);
         let fits = crate::fit::run::fit_all(&data, models, crate::fit::run::Mode::Joint, 1)?;
-        crate::fit::results::write_results(&dir.join("fit"), &data, &fits, 1)?;
+        let source = crate::dataset::Source {
+            path: session.display().to_string(),
+            format: "the points the replayed sweep emitted".into(),
+            channel: format!("Y, {}", manifest.config.colorimetry),
+            units: "f_r = Y/100/π, sr⁻¹, no cosine factor".into(),
+            rows: collect.0.iter().filter_map(crate::dataset::row_of).count(),
+        };
+        crate::fit::results::write_results(&dir.join("fit"), &data, &fits, 1, Some(&source))?;
         out!("{}", crate::fit::results::ranking_table(&fits));
         outln!("fit results in {}", dir.join("fit").display());
     }

@@ -834,11 +834,12 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
 
 /// Fits `models` jointly to the session in `dir` right after acquisition, prints the ranking and writes `fit/`.
 fn fit_session(dir: &Path, models: &str) -> Result<()> {
-    let data = crate::dataset::read_dataset(&dir.join(crate::session::MEASUREMENTS), 80.0)?;
+    let input = crate::dataset::gsp::read(&dir.join(crate::session::MEASUREMENTS), 80.0)?;
+    let data = input.data;
     let start = std::time::Instant::now();
     let fits = crate::fit::run::fit_all(&data, models, crate::fit::run::Mode::Joint, 1)?;
     // The files first: a reader that stops early (`| head`) must not cost the results.
-    crate::fit::results::write_results(&dir.join("fit"), &data, &fits, 1)?;
+    crate::fit::results::write_results(&dir.join("fit"), &data, &fits, 1, Some(&input.source))?;
     outln!();
     outln!(
         "joint fit of {} samples (θ ≤ 80°) over every orientation, {:.1} s:",

@@ -1,4 +1,4 @@
-//! The MERL BRDF database's binary format (Matusik et al. 2003): its geometry.
+//! The MERL BRDF database's binary format (Matusik et al. 2003), read as samples.
 //!
 //! Three little-endian int32 dimensions (90, 90, 180), then 3 × 90 × 90 × 180
 //! little-endian float64 values: the red block, the green block, the blue block.
@@ -8,9 +8,29 @@
 //! φd into [0, π)). Stored values are divided by the standard scales 1/1500,
 //! 1.15/1500 and 1.66/1500, so a reader multiplies them back; a negative value is
 //! an invalid cell.
+//!
+//! Each cell becomes one sample at the angles its lookup maps exactly to (the
+//! cell's lower edges, [`cell_angles`]), with φh = 0 (the table is isotropic); L
+//! is the difference vector turned into the half vector's frame, V its mirror
+//! image ([`directions`]). Invalid cells, and cells whose directions lie below
+//! the surface, are left out as invalid. The channels are linear sRGB (what
+//! `gonio export --format merl` writes), converted to XYZ by the inverse of
+//! [`crate::color::linear_srgb`]: Y is the f_r a `--channel Y` fit takes, and X,
+//! Y, Z the channels of a `--channel XYZ` fit, with D65 as the white.
+//!
+//! A full table has about 1.5 million valid cells. The three blocks are read side
+//! by side through three buffered readers, so nothing is held but the samples.
 
 use std::f64::consts::PI;
+use std::fs::File;
+use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::Path;
 
+use anyhow::Result;
+
+use super::{Input, Source, UsageError};
+use crate::color::srgb_to_xyz;
+use crate::fit::{Dataset, Row};
 use crate::units::Vec3;
 
 /// Grid dimensions: θh, θd, φd.
@@ -70,6 +90,127 @@ pub fn check_header(bytes: [u8; 12]) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// The error of a MERL file at `path`.
+fn bad(path: &Path, what: impl std::fmt::Display) -> anyhow::Error {
+    UsageError(format!("{}: {what}", path.display())).into()
+}
+
+/// Reads the MERL table at `path`; samples beyond `max_theta` are left out.
+pub fn read(path: &Path, max_theta: f64) -> Result<Input> {
+    let open = || File::open(path).map_err(|e| bad(path, format!("cannot read: {e}")));
+    let mut file = open()?;
+    let len = file
+        .metadata()
+        .map_err(|e| bad(path, format!("cannot read: {e}")))?
+        .len();
+    let block = (CELLS * 8) as u64;
+    let want = HEADER_BYTES + 3 * block;
+    let mut header = [0u8; 12];
+    if len < HEADER_BYTES {
+        return Err(bad(
+            path,
+            format!("{len} bytes: a MERL table starts with three int32 dimensions (12 bytes)"),
+        ));
+    }
+    file.read_exact(&mut header).map_err(|e| bad(path, e))?;
+    check_header(header).map_err(|e| bad(path, e))?;
+    if len != want {
+        let at = if len < want {
+            let off = len - HEADER_BYTES;
+            let ch = ["red", "green", "blue"][(off / block) as usize];
+            format!(
+                "it ends at offset {len}, in the {ch} block at cell {}",
+                (off % block) / 8
+            )
+        } else {
+            format!("it has {} bytes after the blue block", len - want)
+        };
+        return Err(bad(
+            path,
+            format!(
+                "{len} bytes; a {} × {} × {} table needs {want}: {at}",
+                DIMS[0], DIMS[1], DIMS[2]
+            ),
+        ));
+    }
+    let mut blocks = Vec::with_capacity(3);
+    for c in 0..3u64 {
+        let mut f = open()?;
+        f.seek(SeekFrom::Start(HEADER_BYTES + c * block))
+            .map_err(|e| bad(path, e))?;
+        blocks.push(BufReader::with_capacity(1 << 16, f));
+    }
+    let m = srgb_to_xyz();
+    let mut failure: Option<anyhow::Error> = None;
+    let mut cell = 0;
+    let rows = std::iter::from_fn(|| {
+        if cell == CELLS || failure.is_some() {
+            return None;
+        }
+        let mut rgb = [0.0; 3];
+        for (c, r) in blocks.iter_mut().enumerate() {
+            let mut b = [0u8; 8];
+            let offset = HEADER_BYTES + c as u64 * block + cell as u64 * 8;
+            if let Err(e) = r.read_exact(&mut b) {
+                failure = Some(bad(path, format!("offset {offset}: {e}")));
+                return None;
+            }
+            let v = f64::from_le_bytes(b);
+            if !v.is_finite() {
+                let (i, j, k) = (cell / (DIMS[1] * DIMS[2]), cell / DIMS[2] % DIMS[1], cell % DIMS[2]);
+                failure = Some(bad(
+                    path,
+                    format!(
+                        "offset {offset} (cell ({i}, {j}, {k}) of the {} block): {v} is not a value",
+                        ["red", "green", "blue"][c]
+                    ),
+                ));
+                return None;
+            }
+            rgb[c] = v * SCALE[c];
+        }
+        let row = cell_row(cell, rgb, &m);
+        cell += 1;
+        Some(row)
+    });
+    let data = Dataset::from_rows(rows, max_theta);
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let mut data = data;
+    data.white = Some(m.map(|r| 100.0 * (r[0] + r[1] + r[2])));
+    Ok(Input {
+        data,
+        source: Source {
+            path: path.display().to_string(),
+            format: format!(
+                "MERL binary table ({} × {} × {} cells, half/difference angles)",
+                DIMS[0], DIMS[1], DIMS[2]
+            ),
+            channel: "Y from RGB (linear sRGB, D65)".into(),
+            units: "f_r, sr⁻¹ (the standard scales applied), no cosine factor".into(),
+            rows: CELLS,
+        },
+    })
+}
+
+/// The sample of cell number `cell` with channel values `rgb` (f_r, sr⁻¹): NaN
+/// (left out) for an invalid cell or one below the surface.
+fn cell_row(cell: usize, rgb: [f64; 3], srgb_to_xyz: &[[f64; 3]; 3]) -> Row {
+    let (th, td, pd) = cell_angles(cell / (DIMS[1] * DIMS[2]), cell / DIMS[2] % DIMS[1], cell % DIMS[2]);
+    let (l, v) = directions(th, 0.0, td, pd);
+    let (ti, pi) = l.to_polar_deg();
+    let (to, po) = v.to_polar_deg();
+    let valid = rgb.iter().all(|c| *c >= 0.0) && l.z > 0.0 && v.z > 0.0;
+    let xyz = srgb_to_xyz.map(|r| r[0] * rgb[0] + r[1] * rgb[1] + r[2] * rgb[2]);
+    Row {
+        geometry: [ti, pi, to, po],
+        fr: if valid { xyz[1] } else { f64::NAN },
+        orientation: 0.0,
+        xyz: valid.then_some(xyz),
+    }
 }
 
 #[cfg(test)]

@@ -5,7 +5,7 @@
 //! every random choice on one thread; costs are evaluated in parallel.
 //! Two submodules sit above the rest: [`run`] (layer 2: a set of models over a
 //! data set's groups, with colour differences from `color`) and [`results`]
-//! (layer 3: the ranking and the files of `fit/`).
+//! (layer 4: the ranking and the files of `fit/`).
 
 pub mod channels;
 pub mod ga;

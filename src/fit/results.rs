@@ -1,7 +1,8 @@
 //! Writing a set of fits: the ranking table `gonio fit` prints, and `fit/`
 //! (`summary.toml`, `ranking.csv`, `predictions.csv`, `convergence.csv`).
 //!
-//! Layer 3: writes files (through `session`'s error for a failed write).
+//! Layer 4: writes files (through `session`'s error for a failed write), with what
+//! `dataset` says of the input.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -11,6 +12,7 @@ use serde::Serialize;
 
 use super::run::Fitted;
 use crate::brdf::models;
+use crate::dataset::Source;
 use crate::error::UsageError;
 use crate::fit::Dataset;
 
@@ -107,8 +109,9 @@ struct SummaryFit<'a> {
     albedo: toml::Table,
 }
 
-/// Writes `summary.toml`, `ranking.csv`, `predictions.csv` and `convergence.csv` into `dir`.
-pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64) -> Result<()> {
+/// Writes `summary.toml`, `ranking.csv`, `predictions.csv` and `convergence.csv` into `dir`;
+/// the summary says what the input was (`[input]`, from `source`).
+pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64, source: Option<&Source>) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| UsageError(format!("cannot create {}: {e}", dir.display())))?;
     let mut summary = toml::Table::new();
     summary.insert("seed".into(), toml::Value::Integer(seed as i64));
@@ -208,6 +211,9 @@ pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64) -> 
                 g.diversity
             );
         }
+    }
+    if let Some(source) = source {
+        summary.insert("input".into(), toml::Value::try_from(source)?);
     }
     summary.insert("fits".into(), toml::Value::Array(list));
     let mut pred = String::from("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,orientation_deg,measured");
