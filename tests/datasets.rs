@@ -1,6 +1,6 @@
 //! Real data in: `gonio fit` reads ALTA text data, MERL tables, ASTM E1392 tables and
 //! plain CSV; each reader's rows, its round trip through `gonio export`, its malformed
-//! files refused at file and line, and the real tape fitted.
+//! files refused at file and line, and the real tape fitted with its peaks located.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -70,7 +70,7 @@ fn the_tape_is_read_with_alta_s_geometry_and_its_cosine_factor_removed() {
 }
 
 #[test]
-fn the_tape_is_fitted_and_the_fit_says_what_it_read() {
+fn the_tape_is_fitted_and_its_retro_peak_and_specular_lobe_located_per_incidence() {
     let tmp = tempfile::tempdir().unwrap();
     let text = ok(gonio()
         .arg("fit")
@@ -100,6 +100,7 @@ fn the_tape_is_fitted_and_the_fit_says_what_it_read() {
         text.contains("fitted 7061 samples (86 left out as invalid, 258 beyond 80°)"),
         "{text}"
     );
+    assert_eq!(text.matches("retro peak at").count(), 3, "{text}");
     let summary: toml::Table = std::fs::read_to_string(tmp.path().join("summary.toml"))
         .unwrap()
         .parse()
@@ -110,6 +111,26 @@ fn the_tape_is_fitted_and_the_fit_says_what_it_read() {
             .unwrap()
             .starts_with("ALTA text data")
     );
+    let features = summary["features"].as_array().unwrap();
+    let incidences: Vec<f64> = features
+        .iter()
+        .map(|f| f["theta_i_deg"].as_float().unwrap().round())
+        .collect();
+    assert_eq!(incidences, [15.0, 30.0, 60.0]);
+    let num = |t: &toml::Value, k: &str| t[k].as_float().unwrap();
+    for f in features {
+        assert!(f["out_of_plane"].as_integer().unwrap() > 1000, "{f:?}");
+        // The retro peak: on the source, sharp, about 3° wide, far above its background.
+        let r = &f["retro"];
+        assert!(num(r, "offset_deg") <= 1.5, "{r:?}");
+        assert!((2.0..=4.0).contains(&num(r, "fwhm_deg")), "{r:?}");
+        assert!(num(r, "fr") > 20.0 * num(r, "background"), "{r:?}");
+        // The specular lobe: at the mirror direction, broad.
+        let s = &f["specular"];
+        assert!(num(s, "offset_deg") <= 3.0, "{s:?}");
+        assert!((10.0..=30.0).contains(&num(s, "fwhm_deg")), "{s:?}");
+        assert!(num(r, "fwhm_deg") < num(s, "fwhm_deg") / 3.0);
+    }
 }
 
 /// (θh, θd, φd) of a pair of directions, MERL's way (without folding φd).

@@ -10,6 +10,7 @@ use clap::{Args, ValueEnum};
 
 use super::UsageError;
 use crate::dataset::Input;
+use crate::dataset::features::features;
 use crate::domain::{AGE_S, Interval};
 use crate::fit::ga;
 use crate::fit::results::{ranking_table, write_results};
@@ -196,8 +197,9 @@ pub fn run(args: FitArgs) -> Result<()> {
         ..d.clone()
     };
     let fits = fit_all_with(&data, &args.models, args.mode, args.seed, &cfg)?;
+    let found = features(&data);
     // The files first: a reader that stops early (`| head`) must not cost the results.
-    write_results(&out, &data, &fits, args.seed, Some(&source))?;
+    write_results(&out, &data, &fits, args.seed, Some(&source), &found)?;
     outln!("input: {} ({} rows)", source.format, source.rows);
     outln!("channel: {}", source.channel);
     outln!("units: {}", source.units);
@@ -210,6 +212,12 @@ pub fn run(args: FitArgs) -> Result<()> {
         args.seed
     );
     out!("{}", ranking_table(&fits));
+    if !found.is_empty() {
+        outln!("features of the measured f_r, per incidence:");
+        for f in &found {
+            outln!("  {}", f.line());
+        }
+    }
     outln!("results in {}", out.display());
     Ok(())
 }

@@ -551,7 +551,8 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             units: "f_r = Y/100/π, sr⁻¹, no cosine factor".into(),
             rows: collect.0.iter().filter_map(crate::dataset::row_of).count(),
         };
-        crate::fit::results::write_results(&dir.join("fit"), &data, &fits, 1, Some(&source))?;
+        let found = crate::dataset::features::features(&data);
+        crate::fit::results::write_results(&dir.join("fit"), &data, &fits, 1, Some(&source), &found)?;
         out!("{}", crate::fit::results::ranking_table(&fits));
         outln!("fit results in {}", dir.join("fit").display());
     }

@@ -839,7 +839,8 @@ fn fit_session(dir: &Path, models: &str) -> Result<()> {
     let start = std::time::Instant::now();
     let fits = crate::fit::run::fit_all(&data, models, crate::fit::run::Mode::Joint, 1)?;
     // The files first: a reader that stops early (`| head`) must not cost the results.
-    crate::fit::results::write_results(&dir.join("fit"), &data, &fits, 1, Some(&input.source))?;
+    let found = crate::dataset::features::features(&data);
+    crate::fit::results::write_results(&dir.join("fit"), &data, &fits, 1, Some(&input.source), &found)?;
     outln!();
     outln!(
         "joint fit of {} samples (θ ≤ 80°) over every orientation, {:.1} s:",

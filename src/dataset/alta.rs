@@ -56,7 +56,7 @@
 //! Which side is specular needs no rule: ALTA's convention puts L at φ = 0 and V
 //! at the azimuth of (x, y), and the tape's data agree — the sharp peak (3° wide)
 //! lies at x = +θl, y = 0, on the source, and the broad lobe around x = −θl, the
-//! mirror direction (see the test that reads the tape).
+//! mirror direction (see [`super::features`], and the test that fits the tape).
 
 use std::path::Path;
 

@@ -8,7 +8,8 @@
 //! - [`alta`]: ALTA text data (`.dat`);
 //! - [`merl`]: the MERL binary format (`.binary`);
 //! - [`events`]: the points a sweep (live or replayed) emits;
-//! - [`table`]: the CSV splitting and cell checks the CSV readers (and `gonio eval`) share.
+//! - [`table`]: the CSV splitting and cell checks the CSV readers (and `gonio eval`) share;
+//! - [`features`]: the retro-reflection peak and the specular lobe of each incidence.
 //!
 //! Layer 3: reads files (through `session`'s text reader) and sweep events; never a port.
 //! Every error names the file and line (a MERL file: the header field or the byte
@@ -18,6 +19,7 @@
 pub mod alta;
 pub mod astm;
 pub mod events;
+pub mod features;
 pub mod gsp;
 pub mod merl;
 pub mod table;

@@ -13,6 +13,7 @@ use serde::Serialize;
 use super::run::Fitted;
 use crate::brdf::models;
 use crate::dataset::Source;
+use crate::dataset::features::Features;
 use crate::error::UsageError;
 use crate::fit::Dataset;
 
@@ -110,8 +111,16 @@ struct SummaryFit<'a> {
 }
 
 /// Writes `summary.toml`, `ranking.csv`, `predictions.csv` and `convergence.csv` into `dir`;
-/// the summary says what the input was (`[input]`, from `source`).
-pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64, source: Option<&Source>) -> Result<()> {
+/// the summary says what the input was (`[input]`, from `source`) and what each incidence
+/// shows (`[[features]]`).
+pub fn write_results(
+    dir: &Path,
+    data: &Dataset,
+    fits: &[Fitted],
+    seed: u64,
+    source: Option<&Source>,
+    features: &[Features],
+) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| UsageError(format!("cannot create {}: {e}", dir.display())))?;
     let mut summary = toml::Table::new();
     summary.insert("seed".into(), toml::Value::Integer(seed as i64));
@@ -214,6 +223,9 @@ pub fn write_results(dir: &Path, data: &Dataset, fits: &[Fitted], seed: u64, sou
     }
     if let Some(source) = source {
         summary.insert("input".into(), toml::Value::try_from(source)?);
+    }
+    if !features.is_empty() {
+        summary.insert("features".into(), toml::Value::try_from(features)?);
     }
     summary.insert("fits".into(), toml::Value::Array(list));
     let mut pred = String::from("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,orientation_deg,measured");
