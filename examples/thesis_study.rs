@@ -16,9 +16,10 @@ use std::fmt::Write as _;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-use gonio::cli::fit::{Fitted, Mode, dataset_from_events, fit_all_with};
+use gonio::dataset::events::dataset_from_events;
 use gonio::driver::Driver;
 use gonio::fit::FitConfig;
+use gonio::fit::run::{Fitted, Mode, fit_all_with};
 use gonio::sim::SimConfig;
 use gonio::sim::config::SampleModel;
 use gonio::sweep::event::Collect;

@@ -153,12 +153,12 @@ mod tests {
     }
 
     #[test]
-    fn a_wrong_type_is_named_with_its_key() {
+    fn a_wrong_type_is_named_with_its_dotted_key() {
         let text = "[lamp]\nwarmup_s = \"long\"\n";
         let e = parse::<SimConfig>(Path::new("sim.toml"), text).unwrap_err();
         let s = e.to_string();
         assert!(s.starts_with("sim.toml:2:"), "{s}");
-        assert!(s.contains("key `warmup_s`"), "{s}");
+        assert!(s.contains("key `lamp.warmup_s`"), "{s}");
     }
 
     #[test]
