@@ -282,3 +282,51 @@ fn a_time_limit_ends_each_ga_and_the_summary_says_so() {
         "{summary}"
     );
 }
+
+/// A parameter the data push against a bound of its range is flagged, on the
+/// command line and in `summary.toml`; one well inside is not.
+#[test]
+fn parameters_at_a_bound_are_flagged_in_the_output_and_the_summary() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = fit_clean(&["--models", "cook-torrance,lambert", "--mode", "joint"], tmp.path());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let summary: toml::Table = std::fs::read_to_string(tmp.path().join("summary.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let fits = summary["fits"].as_array().unwrap();
+    for f in fits {
+        let pinned: Vec<&str> = f["pinned"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_str().unwrap())
+            .collect();
+        let params = f["params"].as_table().unwrap();
+        let model = gonio::brdf::models::model(f["model"].as_str().unwrap()).unwrap();
+        for p in model.params() {
+            let v = params[p.name].as_float().unwrap();
+            let at = (v - p.lo).abs() <= 1e-4 * (p.hi - p.lo) || (v - p.hi).abs() <= 1e-4 * (p.hi - p.lo);
+            assert_eq!(pinned.contains(&p.name), at, "{}: {} = {v}", f["model"], p.name);
+            if at {
+                assert!(
+                    text.contains(&format!("{}={v:.4}", p.name)) && text.contains("! marks"),
+                    "{text}"
+                );
+            }
+        }
+    }
+    // The Fresnel term's F0 ends at its upper bound on this silk (0.2, docs/models.md §2).
+    let ct = fits
+        .iter()
+        .find(|f| f["model"].as_str() == Some("cook-torrance"))
+        .unwrap();
+    assert!(
+        ct["pinned"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|v| v.as_str() == Some("f0")),
+        "{ct:?}"
+    );
+}

@@ -321,6 +321,10 @@ pub struct Fit {
     pub bootstrap_sd: Vec<f64>,
     /// Parameters the data do not pin down (spread above 5 % of the range).
     pub unidentified: Vec<&'static str>,
+    /// Free parameters at a bound of their search range (within 1e-4 of its
+    /// width, or of its log-width for log-scaled ones): the data would take them
+    /// beyond what the model allows, so their value and spread are the bound's.
+    pub pinned: Vec<&'static str>,
     /// Metrics of the best parameters.
     pub metrics: Metrics,
     /// Every restart.
@@ -361,6 +365,22 @@ pub fn canonical(m: &dyn Model, p: &mut [f64]) {
         if let Some(i) = at("a1") {
             p[i] = 1.0 - p[i];
         }
+    }
+}
+
+/// Whether `v` lies at a bound of `q`'s range: within 1e-4 of its width (of its
+/// width in ln for a log-scaled parameter). A periodic angle (φ0) has no bound.
+fn at_bound(q: &crate::brdf::models::Param, v: f64) -> bool {
+    if q.name == "phi0_deg" {
+        return false;
+    }
+    let near = |a: f64, b: f64, w: f64| (a - b).abs() <= 1e-4 * w;
+    if q.log && q.lo > 0.0 && v > 0.0 {
+        let w = (q.hi / q.lo).ln();
+        near(v.ln(), q.lo.ln(), w) || near(v.ln(), q.hi.ln(), w)
+    } else {
+        let w = q.hi - q.lo;
+        near(v, q.lo, w) || near(v, q.hi, w)
     }
 }
 
@@ -452,6 +472,13 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         .filter(|((q, s), t)| **t == Tie::Free && **s > 0.05 * (q.hi - q.lo))
         .map(|((q, _), _)| q.name)
         .collect();
+    let pinned = ps
+        .iter()
+        .zip(&params)
+        .zip(spec.ties)
+        .filter(|((q, v), t)| **t == Tie::Free && at_bound(q, **v))
+        .map(|((q, _), _)| q.name)
+        .collect();
     let xyz = problem.xyz_params(&best_genes).map(|mut params| {
         for p in &mut params {
             canonical(m, p);
@@ -475,6 +502,7 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         spread,
         bootstrap_sd,
         unidentified,
+        pinned,
         runs,
         convergence,
         evaluations,

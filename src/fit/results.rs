@@ -51,7 +51,8 @@ pub fn ranking_table(fits: &[Fitted]) -> String {
                 .zip(f.fit.params.iter().zip(sd))
                 .map(|(n, (v, sd))| {
                     let mark = if f.fit.unidentified.contains(n) { "?" } else { "" };
-                    format!("{n}={v:.4}±{sd:.1e}{mark}")
+                    let bound = if f.fit.pinned.contains(n) { "!" } else { "" };
+                    format!("{n}={v:.4}±{sd:.1e}{mark}{bound}")
                 })
                 .collect();
             let de = f.de00.map_or("-".to_string(), |d| format!("{:.2}", d.0));
@@ -86,6 +87,11 @@ pub fn ranking_table(fits: &[Fitted]) -> String {
         }
     }
     s.push_str("(? marks a parameter the restarts did not agree on: not identifiable from these data)\n");
+    if fits.iter().any(|f| !f.fit.pinned.is_empty()) {
+        s.push_str(
+            "(! marks a parameter at a bound of its range: the data would take it further than the model allows)\n",
+        );
+    }
     s
 }
 
@@ -97,6 +103,8 @@ struct SummaryFit<'a> {
     spread: toml::Table,
     bootstrap_sd: toml::Table,
     unidentified: Vec<&'a str>,
+    /// Free parameters at a bound of their range.
+    pinned: Vec<&'a str>,
     log: f64,
     rms_cos: f64,
     rms_cbrt: f64,
@@ -191,6 +199,7 @@ pub fn write_results(
             spread: table(&f.fit.spread),
             bootstrap_sd: table(&f.fit.bootstrap_sd),
             unidentified: f.fit.unidentified.clone(),
+            pinned: f.fit.pinned.clone(),
             log: f.fit.metrics.log,
             rms_cos: f.fit.metrics.rms_cos,
             rms_cbrt: f.fit.metrics.rms_cbrt,
