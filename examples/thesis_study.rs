@@ -19,6 +19,7 @@ use std::sync::atomic::AtomicBool;
 use gonio::dataset::events::dataset_from_events;
 use gonio::driver::Driver;
 use gonio::fit::FitConfig;
+use gonio::fit::results;
 use gonio::fit::run::{Fitted, Mode, fit_all_with};
 use gonio::sim::SimConfig;
 use gonio::sim::config::SampleModel;
@@ -71,7 +72,7 @@ fn tables() -> String {
         let (fits, data) = study(sample);
         let _ = writeln!(out, "\n### {}\n", sample.name());
         for group in ["ψ 0°", "ψ 45°", "ψ 90°", "joint"] {
-            let mut rows: Vec<&Fitted> = fits.iter().filter(|f| label(f) == group).collect();
+            let mut rows: Vec<&Fitted> = fits.iter().filter(|f| results::group(f) == group).collect();
             // Per orientation the isotropic Ward stands for Ward; jointly the anisotropic one.
             rows.retain(|f| !(group == "joint" && f.fit.model == "ward-iso"));
             rows.retain(|f| !(group != "joint" && f.fit.model == "ward-aniso"));
@@ -125,10 +126,6 @@ fn short(v: f64) -> String {
     } else {
         format!("{v:.4}")
     }
-}
-
-fn label(f: &Fitted) -> String {
-    f.orientation.map_or("joint".to_string(), |o| format!("ψ {o:.0}°"))
 }
 
 /// The default plan measured on the simulator holding `sample`, then every model fitted both ways.

@@ -124,12 +124,9 @@ fn the_presets_monochrome_albedos_are_the_y_weighted_means_of_their_spectra() {
         let f = Fabric::preset(name).unwrap();
         let spectra = preset_albedo_spectra(name).unwrap();
         for (j, spectrum) in spectra.iter().enumerate() {
-            let at = |nm: f64| {
-                let k = spectrum.partition_point(|p| p[0] < nm).clamp(1, spectrum.len() - 1);
-                let (a, b) = (spectrum[k - 1], spectrum[k]);
-                a[1] + (b[1] - a[1]) * (nm - a[0]) / (b[0] - a[0])
-            };
-            let channels: Vec<f64> = (0..41).map(|i| at(380.0 + 10.0 * f64::from(i))).collect();
+            let channels: Vec<f64> = (0..41)
+                .map(|i| crate::common::interpolate(spectrum, 380.0 + 10.0 * f64::from(i)))
+                .collect();
             let mean = w.xyz(&channels).y / 100.0;
             let mono = f.sets[j].albedo;
             assert!((mean - mono).abs() < 1e-6, "{name} set {}: {mean} vs {mono}", j + 1);

@@ -8,6 +8,14 @@ use gonio::sim::SimConfig;
 use gonio::sim::config::{FaultConfig, FaultKind, ScheduledFault};
 use gonio::transport::Transport;
 
+/// `[nm, value]` points interpolated linearly at `nm`, the ends held beyond the
+/// table, as the simulator reads its spectra.
+pub fn interpolate(table: &[[f64; 2]], nm: f64) -> f64 {
+    let i = table.partition_point(|p| p[0] < nm).clamp(1, table.len() - 1);
+    let (a, b) = (table[i - 1], table[i]);
+    a[1] + (b[1] - a[1]) * ((nm - a[0]) / (b[0] - a[0])).clamp(0.0, 1.0)
+}
+
 /// A driver on a fresh in-process simulator.
 pub fn simulated(cfg: SimConfig) -> Driver<tokio::io::DuplexStream> {
     let (host, _task) = gonio::sim::spawn_in_memory(cfg);

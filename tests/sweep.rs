@@ -13,6 +13,8 @@ use gonio::sweep::plan::{AngleSet, SweepConfig};
 use gonio::sweep::runner::{Progress, RunError, Runner};
 use gonio::units::sample_directions;
 
+use crate::common::interpolate;
+
 fn small_plan() -> SweepConfig {
     let mut c = SweepConfig::default();
     c.geometry.incidence_deg = AngleSet::List(vec![15.0, 45.0]);
@@ -58,12 +60,6 @@ fn points(events: &[SweepEvent]) -> Vec<(&RawScan, &Measurement)> {
         .collect()
 }
 
-fn rho_d_at(table: &[[f64; 2]], nm: f64) -> f64 {
-    let i = table.partition_point(|p| p[0] < nm).clamp(1, table.len() - 1);
-    let (a, b) = (table[i - 1], table[i]);
-    a[1] + (b[1] - a[1]) * ((nm - a[0]) / (b[0] - a[0])).clamp(0.0, 1.0)
-}
-
 #[tokio::test(start_paused = true)]
 async fn a_lambertian_sample_of_known_albedo_is_measured_at_that_albedo() {
     let mut sim = SimConfig {
@@ -79,7 +75,7 @@ async fn a_lambertian_sample_of_known_albedo_is_measured_at_that_albedo() {
     assert_eq!(pts.len(), 24);
     for (_, m) in pts {
         for (i, b) in m.beta.iter().enumerate().skip(4) {
-            let want = rho_d_at(&sim.sample.rho_d, 380.0 + 10.0 * i as f64);
+            let want = interpolate(&sim.sample.rho_d, 380.0 + 10.0 * i as f64);
             // Counting noise, plus up to ~1 % from the detector's non-linearity and stray light.
             assert!(
                 (b - want).abs() < want * (0.012 + 5.0 * m.u_beta_rel),
@@ -127,7 +123,7 @@ async fn a_noise_free_run_recovers_the_simulated_brdf() {
         for (i, b) in m.beta.iter().enumerate() {
             let nm = 380.0 + 10.0 * i as f64;
             let truth = SilkWard {
-                rho_d: rho_d_at(&s.rho_d, nm),
+                rho_d: interpolate(&s.rho_d, nm),
                 k: s.k,
                 c_r: s.c_r,
                 w_r: s.w_r,
@@ -170,7 +166,7 @@ async fn a_noise_free_run_of_the_crepe_de_chine_reproduces_the_fabric_model() {
         let parts = sampled.parts(l, v);
         for (i, b) in m.beta.iter().enumerate() {
             let nm = 380.0 + 10.0 * i as f64;
-            let truth = std::f64::consts::PI * parts.with_albedos([0, 1].map(|j| rho_d_at(&spectra[j], nm)));
+            let truth = std::f64::consts::PI * parts.with_albedos([0, 1].map(|j| interpolate(&spectra[j], nm)));
             // Counts are whole numbers: the sample's half-count rounding over its signal
             // (the yellow silk's blue channels have few), and the white's.
             let signal = raw.counts[i] - sim_offset();

@@ -306,27 +306,27 @@ impl SampledFabric {
 
     /// f_r(L, V) split into its surface term and each set's volume term per unit albedo.
     pub fn parts(&self, l: Vec3, v: Vec3) -> Parts {
-        let mut out = [Parts::default()];
-        self.parts_batch(&[l], &[v], &mut out);
-        out[0]
+        self.parts_of(std::iter::once((l, v)))[0]
     }
 
-    /// [`SampledFabric::parts`] at every pair (`l[k]`, `v[k]`).
+    /// [`SampledFabric::parts`] at every pair (L, V) of `pairs`.
     ///
     /// Sections outer, geometries inner, the directions as columns and the
-    /// section term free of branches and calls, so the compiler vectorises the
-    /// inner loop; this is the one implementation, used one geometry at a time too.
-    pub fn parts_batch(&self, l: &[Vec3], v: &[Vec3], out: &mut [Parts]) {
-        let n = l.len().min(v.len()).min(out.len());
-        let col = |d: &[Vec3], f: fn(&Vec3) -> f64| -> Vec<f64> { d[..n].iter().map(f).collect() };
-        let dirs = Columns {
-            lx: col(l, |d| d.x),
-            ly: col(l, |d| d.y),
-            lz: col(l, |d| d.z),
-            vx: col(v, |d| d.x),
-            vy: col(v, |d| d.y),
-            vz: col(v, |d| d.z),
-        };
+    /// section term free of branches and calls, a loop a compiler can
+    /// vectorise (the baseline x86-64 build keeps it mostly scalar: the gain
+    /// measured is from the inlined atan2 and exp); this is the one
+    /// implementation, used one geometry at a time too.
+    pub fn parts_of(&self, pairs: impl Iterator<Item = (Vec3, Vec3)>) -> Vec<Parts> {
+        let mut dirs = Columns::default();
+        for (l, v) in pairs {
+            dirs.lx.push(l.x);
+            dirs.ly.push(l.y);
+            dirs.lz.push(l.z);
+            dirs.vx.push(v.x);
+            dirs.vy.push(v.y);
+            dirs.vz.push(v.z);
+        }
+        let n = dirs.lx.len();
         let mut sums = [
             [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
             [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
@@ -337,24 +337,26 @@ impl SampledFabric {
                 sections(self.eta, terms, fr, &dirs, s, vol, q);
             }
         }
-        for (k, o) in out[..n].iter_mut().enumerate() {
-            let (lz, vz) = (dirs.lz[k], dirs.vz[k]);
-            let (w1, w2) = (self.sets[0].0.weight, self.sets[1].0.weight);
-            let q = self.gap * vz + w1 * sums[0][2][k] + w2 * sums[1][2][k];
-            *o = if lz <= 0.0 || vz <= 0.0 || q <= 0.0 {
-                Parts::default()
-            } else {
+        let (w1, w2) = (self.sets[0].0.weight, self.sets[1].0.weight);
+        (0..n)
+            .map(|k| {
+                let (lz, vz) = (dirs.lz[k], dirs.vz[k]);
+                let q = self.gap * vz + w1 * sums[0][2][k] + w2 * sums[1][2][k];
+                if lz <= 0.0 || vz <= 0.0 || q <= 0.0 {
+                    return Parts::default();
+                }
                 let c = 1.0 / (q * lz);
                 Parts {
                     surface: (w1 * sums[0][0][k] + w2 * sums[1][0][k]) * c,
                     volume: [w1 * sums[0][1][k] * c, w2 * sums[1][1][k] * c],
                 }
-            };
-        }
+            })
+            .collect()
     }
 }
 
 /// Many pairs of directions, one column per coordinate.
+#[derive(Default)]
 struct Columns {
     lx: Vec<f64>,
     ly: Vec<f64>,
@@ -618,9 +620,7 @@ impl Model for Microcylinder {
     fn eval_batch(&self, p: &[f64], g: &[super::Geom], out: &mut [f64]) {
         // The curves depend on the parameters: sample them once per call, not per geometry.
         let f = SampledFabric::new(&Microcylinder::fabric(p));
-        let (l, v): (Vec<Vec3>, Vec<Vec3>) = g.iter().map(|g| (g.l, g.v)).unzip();
-        let mut parts = vec![Parts::default(); g.len()];
-        f.parts_batch(&l, &v, &mut parts);
+        let parts = f.parts_of(g.iter().map(|g| (g.l, g.v)));
         let a = [p[1], p[2]];
         for (o, q) in out.iter_mut().zip(&parts) {
             *o = q.with_albedos(a);

@@ -17,7 +17,8 @@ use crate::dataset::features::Features;
 use crate::error::UsageError;
 use crate::fit::Dataset;
 
-fn group(f: &Fitted) -> String {
+/// The group a fit belongs to as tables name it: `ψ 0°`, …, or `joint`.
+pub fn group(f: &Fitted) -> String {
     f.orientation.map_or("joint".to_string(), |o| format!("ψ {o:.0}°"))
 }
 

@@ -476,22 +476,21 @@ impl SampleConfig {
     /// ascending wavelengths of the visible range; and with a fabric, no `silk-ward`
     /// parameter changed (it would be silently ignored).
     fn validate(&self) -> Result<(), OutOfDomain> {
+        // silk-ward's scalar parameters, with the defaults a fabric leaves them at.
+        let d = SampleConfig::default();
+        let given = [
+            ("k", self.k, d.k),
+            ("c_r", self.c_r, d.c_r),
+            ("w_r", self.w_r, d.w_r),
+            ("rho_s", self.rho_s, d.rho_s),
+            ("alpha_x", self.alpha_x, d.alpha_x),
+            ("alpha_y", self.alpha_y, d.alpha_y),
+            ("phi0_deg", self.phi0_deg, d.phi0_deg),
+        ];
         if self.model.is_fabric() {
-            let d = SampleConfig {
-                model: self.model,
-                ..SampleConfig::default()
-            };
-            let changed = [
-                ("k", self.k != d.k),
-                ("c_r", self.c_r != d.c_r),
-                ("w_r", self.w_r != d.w_r),
-                ("rho_s", self.rho_s != d.rho_s),
-                ("alpha_x", self.alpha_x != d.alpha_x),
-                ("alpha_y", self.alpha_y != d.alpha_y),
-                ("phi0_deg", self.phi0_deg != d.phi0_deg),
-                ("rho_d", self.rho_d != d.rho_d),
-            ];
-            if let Some((name, _)) = changed.iter().find(|c| c.1) {
+            let changed = given.iter().find(|g| g.1 != g.2).map(|g| g.0);
+            let changed = changed.or((self.rho_d != d.rho_d).then_some("rho_d"));
+            if let Some(name) = changed {
                 return Err(OutOfDomain::new(
                     format!("sample.{name}"),
                     format!(
@@ -501,16 +500,7 @@ impl SampleConfig {
                 ));
             }
         }
-        let given = [
-            ("k", self.k),
-            ("c_r", self.c_r),
-            ("w_r", self.w_r),
-            ("rho_s", self.rho_s),
-            ("alpha_x", self.alpha_x),
-            ("alpha_y", self.alpha_y),
-            ("phi0_deg", self.phi0_deg),
-        ];
-        for (name, v) in given {
+        for (name, v, _) in given {
             if let Some(p) = SilkWardModel.params().iter().find(|p| p.name == name) {
                 Interval::closed(p.lo, p.hi).check(&format!("sample.{name}"), v)?;
             }

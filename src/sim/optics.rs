@@ -98,13 +98,17 @@ enum Sample {
 }
 
 impl Sample {
-    fn parts(&self, l: Vec3, v: Vec3) -> Parts {
+    /// The parts of f_r at each pair of directions (the fabric's in one batch).
+    fn parts_of(&self, pairs: &[(Vec3, Vec3)]) -> Vec<Parts> {
         match self {
-            Sample::SilkWard { model, .. } => Parts {
-                surface: model.eval(l, v),
-                volume: [model.diffuse(1.0, l, v), 0.0],
-            },
-            Sample::Fabric { fabric, .. } => fabric.parts(l, v),
+            Sample::SilkWard { model, .. } => pairs
+                .iter()
+                .map(|&(l, v)| Parts {
+                    surface: model.eval(l, v),
+                    volume: [model.diffuse(1.0, l, v), 0.0],
+                })
+                .collect(),
+            Sample::Fabric { fabric, .. } => fabric.parts_of(pairs.iter().copied()),
         }
     }
 
@@ -296,15 +300,18 @@ impl Optics {
             HolderSlot::White => Parts::default(),
             HolderSlot::Sample => {
                 let (l, v) = sample_directions(pose[0], pose[1], pose[2], pose[3]);
-                let mut sum = Parts::default();
+                let (mut pairs, mut weights) = (Vec::new(), Vec::new());
                 for (li, wi) in Quadrature::around(&self.quadrature.source, l) {
                     for (vj, wj) in Quadrature::around(&self.quadrature.detector, v) {
-                        let p = self.sample.parts(li, vj);
-                        let w = wi * wj;
-                        sum.surface += w * p.surface;
-                        sum.volume[0] += w * p.volume[0];
-                        sum.volume[1] += w * p.volume[1];
+                        pairs.push((li, vj));
+                        weights.push(wi * wj);
                     }
+                }
+                let mut sum = Parts::default();
+                for (p, w) in self.sample.parts_of(&pairs).iter().zip(weights) {
+                    sum.surface += w * p.surface;
+                    sum.volume[0] += w * p.volume[0];
+                    sum.volume[1] += w * p.volume[1];
                 }
                 sum
             }
