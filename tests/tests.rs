@@ -20,4 +20,5 @@ mod sessions;
 mod sweep;
 mod sweep_cli;
 mod transcripts;
+mod uncertainty;
 mod validation;

@@ -5,6 +5,7 @@
 //! randomness, so the simulator and the fitter evaluate the same numbers.
 
 pub mod cloth;
+pub mod cone;
 pub mod geom;
 pub mod models;
 pub mod silk;

@@ -80,7 +80,12 @@ pub struct FitArgs {
     /// Channels: Y, or XYZ (one lobe shape, an albedo per channel).
     #[arg(long, default_value = "Y", value_parser = channel)]
     pub channel: Channel,
-    /// Bootstrap resamples for the parameters' uncertainty, 0–10000 (0: the spread of the restarts only).
+    /// The measurement's uncertainty budget, a TOML file of `config/budget.toml`'s keys
+    /// (default: GSP-SIM's specifications, as that file gives them).
+    #[arg(long, value_name = "FILE")]
+    pub budget: Option<PathBuf>,
+    /// Bootstrap resamples for the noise part of the uncertainty, 0–10000 (0: its
+    /// linearised estimate from the residuals).
     #[arg(long, default_value_t = 0, value_parser = whole(crate::fit::BOOTSTRAP))]
     pub bootstrap: usize,
 }
@@ -194,12 +199,16 @@ pub fn run(args: FitArgs) -> Result<()> {
             ..d.ga.clone()
         },
         channel: args.channel,
+        budget: match &args.budget {
+            Some(path) => crate::config::load(path)?,
+            None => crate::fit::budget::Budget::default(),
+        },
         ..d.clone()
     };
     let fits = fit_all_with(&data, &args.models, args.mode, args.seed, &cfg)?;
     let found = features(&data);
     // The files first: a reader that stops early (`| head`) must not cost the results.
-    write_results(&out, &data, &fits, args.seed, Some(&source), &found)?;
+    write_results(&out, &data, &fits, args.seed, Some(&source), &found, &cfg.budget)?;
     outln!("input: {} ({} rows)", source.format, source.rows);
     outln!("channel: {}", source.channel);
     outln!("units: {}", source.units);

@@ -552,7 +552,15 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             rows: collect.0.iter().filter_map(crate::dataset::row_of).count(),
         };
         let found = crate::dataset::features::features(&data);
-        crate::fit::results::write_results(&dir.join("fit"), &data, &fits, 1, Some(&source), &found)?;
+        crate::fit::results::write_results(
+            &dir.join("fit"),
+            &data,
+            &fits,
+            1,
+            Some(&source),
+            &found,
+            &crate::fit::budget::Budget::default(),
+        )?;
         out!("{}", crate::fit::results::ranking_table(&fits));
         outln!("fit results in {}", dir.join("fit").display());
     }

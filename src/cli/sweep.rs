@@ -840,7 +840,15 @@ fn fit_session(dir: &Path, models: &str) -> Result<()> {
     let fits = crate::fit::run::fit_all(&data, models, crate::fit::run::Mode::Joint, 1)?;
     // The files first: a reader that stops early (`| head`) must not cost the results.
     let found = crate::dataset::features::features(&data);
-    crate::fit::results::write_results(&dir.join("fit"), &data, &fits, 1, Some(&input.source), &found)?;
+    crate::fit::results::write_results(
+        &dir.join("fit"),
+        &data,
+        &fits,
+        1,
+        Some(&input.source),
+        &found,
+        &crate::fit::budget::Budget::default(),
+    )?;
     outln!();
     outln!(
         "joint fit of {} samples (θ ≤ 80°) over every orientation, {:.1} s:",

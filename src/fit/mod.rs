@@ -7,11 +7,13 @@
 //! data set's groups, with colour differences from `color`) and [`results`]
 //! (layer 4: the ranking and the files of `fit/`).
 
+pub mod budget;
 pub mod channels;
 pub mod ga;
 pub mod polish;
 pub mod results;
 pub mod run;
+pub mod uncertainty;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -283,6 +285,8 @@ pub struct FitConfig {
     pub bootstrap: usize,
     /// Y alone, or X, Y and Z with per-channel albedos.
     pub channel: Channel,
+    /// The measurement's systematic uncertainties, propagated to the parameters.
+    pub budget: budget::Budget,
 }
 
 impl Default for FitConfig {
@@ -293,6 +297,7 @@ impl Default for FitConfig {
             polish_evals: 1000,
             bootstrap: 0,
             channel: Channel::Y,
+            budget: budget::Budget::default(),
         }
     }
 }
@@ -319,6 +324,9 @@ pub struct Fit {
     pub spread: Vec<f64>,
     /// Bootstrap standard deviation of each parameter (empty without `bootstrap`).
     pub bootstrap_sd: Vec<f64>,
+    /// Standard uncertainty of each parameter, from the noise and the budget's
+    /// systematic sources ([`uncertainty::propagate`]).
+    pub uncertainty: Vec<uncertainty::ParamUncertainty>,
     /// Parameters the data do not pin down (spread above 5 % of the range).
     pub unidentified: Vec<&'static str>,
     /// Free parameters at a bound of their search range (within 1e-4 of its
@@ -465,19 +473,21 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
             (close.iter().map(|r| (r.params[i] - mean).powi(2)).sum::<f64>() / close.len().max(1) as f64).sqrt()
         })
         .collect();
-    let unidentified = ps
-        .iter()
-        .zip(&spread)
-        .zip(spec.ties)
-        .filter(|((q, s), t)| **t == Tie::Free && **s > 0.05 * (q.hi - q.lo))
-        .map(|((q, _), _)| q.name)
-        .collect();
-    let pinned = ps
+    let pinned: Vec<&'static str> = ps
         .iter()
         .zip(&params)
         .zip(spec.ties)
         .filter(|((q, v), t)| **t == Tie::Free && at_bound(q, **v))
         .map(|((q, _), _)| q.name)
+        .collect();
+    let uncertainty = uncertainty::propagate(spec, data, &params, &pinned, &bootstrap_sd, &cfg.budget, rng.random());
+    let unidentified = ps
+        .iter()
+        .zip(&spread)
+        .zip(spec.ties)
+        .zip(&uncertainty)
+        .filter(|(((q, s), t), u)| **t == Tie::Free && (**s > 0.05 * (q.hi - q.lo) || u.unidentified))
+        .map(|(((q, _), _), _)| q.name)
         .collect();
     let xyz = problem.xyz_params(&best_genes).map(|mut params| {
         for p in &mut params {
@@ -501,6 +511,7 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         params,
         spread,
         bootstrap_sd,
+        uncertainty,
         unidentified,
         pinned,
         runs,

@@ -33,7 +33,7 @@ pub fn ranking_table(fits: &[Fitted]) -> String {
         let _ = writeln!(s, "{g}");
         let _ = writeln!(
             s,
-            "  {:<3} {:<14} {:>10} {:>10} {:>9} {:>9} {:>6}  parameters (± bootstrap sd, else restart spread)",
+            "  {:<3} {:<14} {:>10} {:>10} {:>9} {:>9} {:>6}  parameters ± standard uncertainty (scatter and systematics)",
             "#", "model", "log", "rms_cos", "rms_cbrt", "max_err", "ΔE00"
         );
         for (k, f) in rows.iter().enumerate() {
@@ -41,20 +41,23 @@ pub fn ranking_table(fits: &[Fitted]) -> String {
             let names: Vec<&str> = m
                 .map(|m| m.params().iter().map(|p| p.name).collect())
                 .unwrap_or_default();
-            // The bootstrap's spread when there is one, else the restarts'.
-            let sd = if f.fit.bootstrap_sd.is_empty() {
-                &f.fit.spread
-            } else {
-                &f.fit.bootstrap_sd
-            };
+            let u: Vec<f64> = f.fit.uncertainty.iter().map(|u| u.u).collect();
             let ps: Vec<String> = names
                 .iter()
-                .zip(f.fit.params.iter().zip(sd))
-                .map(|(n, (v, sd))| {
+                .zip(f.fit.params.iter().zip(&u))
+                .map(|(n, (v, u))| {
                     let mark = if f.fit.unidentified.contains(n) { "?" } else { "" };
                     let bound = if f.fit.pinned.contains(n) { "!" } else { "" };
-                    format!("{n}={v:.4}±{sd:.1e}{mark}{bound}")
+                    // A parameter held at a bound, or one the data cannot see, has no uncertainty to give.
+                    let pm = if *u > 0.0 { format!("±{u:.1e}") } else { String::new() };
+                    format!("{n}={v:.4}{pm}{mark}{bound}")
                 })
+                .collect();
+            let dominant: Vec<String> = names
+                .iter()
+                .zip(&f.fit.uncertainty)
+                .filter(|(_, u)| u.u > 0.0)
+                .map(|(n, u)| format!("{n}:{}", u.dominant()))
                 .collect();
             let de = f.de00.map_or("-".to_string(), |d| format!("{:.2}", d.0));
             let _ = writeln!(
@@ -83,11 +86,14 @@ pub fn ranking_table(fits: &[Fitted]) -> String {
                     .collect();
                 let _ = writeln!(s, "      channels {}", per.join("  "));
             }
+            if !dominant.is_empty() {
+                let _ = writeln!(s, "      u mostly from {}", dominant.join(" "));
+            }
             let al: Vec<String> = f.albedo.iter().map(|(i, a)| format!("{i:.0}°:{a:.3}")).collect();
             let _ = writeln!(s, "      albedo (Y) {}", al.join(" "));
         }
     }
-    s.push_str("(? marks a parameter the restarts did not agree on: not identifiable from these data)\n");
+    s.push_str("(u: standard uncertainty, k = 1, of the points' scatter about the fit and the budget's systematic sources; ? marks a parameter these data cannot identify: the restarts disagree, or its uncertainty exceeds a quarter of its range)\n");
     if fits.iter().any(|f| !f.fit.pinned.is_empty()) {
         s.push_str(
             "(! marks a parameter at a bound of its range: the data would take it further than the model allows)\n",
@@ -103,6 +109,12 @@ struct SummaryFit<'a> {
     params: toml::Table,
     spread: toml::Table,
     bootstrap_sd: toml::Table,
+    /// Combined standard uncertainty of each parameter.
+    u: toml::Table,
+    /// The source that contributes most to it.
+    u_dominant: toml::Table,
+    /// Each source's contribution, per parameter.
+    u_sources: toml::Table,
     unidentified: Vec<&'a str>,
     /// Free parameters at a bound of their range.
     pinned: Vec<&'a str>,
@@ -121,7 +133,7 @@ struct SummaryFit<'a> {
 
 /// Writes `summary.toml`, `ranking.csv`, `predictions.csv` and `convergence.csv` into `dir`;
 /// the summary says what the input was (`[input]`, from `source`) and what each incidence
-/// shows (`[[features]]`).
+/// shows (`[[features]]`) and with which uncertainty budget (`[budget]`).
 pub fn write_results(
     dir: &Path,
     data: &Dataset,
@@ -129,6 +141,7 @@ pub fn write_results(
     seed: u64,
     source: Option<&Source>,
     features: &[Features],
+    budget: &crate::fit::budget::Budget,
 ) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| UsageError(format!("cannot create {}: {e}", dir.display())))?;
     let mut summary = toml::Table::new();
@@ -199,6 +212,25 @@ pub fn write_results(
             params: table(&f.fit.params),
             spread: table(&f.fit.spread),
             bootstrap_sd: table(&f.fit.bootstrap_sd),
+            u: table(&f.fit.uncertainty.iter().map(|u| u.u).collect::<Vec<_>>()),
+            u_dominant: names
+                .iter()
+                .zip(&f.fit.uncertainty)
+                .map(|(n, u)| (n.to_string(), toml::Value::String(u.dominant().into())))
+                .collect(),
+            u_sources: names
+                .iter()
+                .zip(&f.fit.uncertainty)
+                .map(|(n, u)| {
+                    let mut t: toml::Table = u
+                        .sources
+                        .iter()
+                        .map(|(s, v)| (s.name().to_string(), toml::Value::Float(*v)))
+                        .collect();
+                    t.insert("scatter".into(), toml::Value::Float(u.scatter));
+                    (n.to_string(), toml::Value::Table(t))
+                })
+                .collect(),
             unidentified: f.fit.unidentified.clone(),
             pinned: f.fit.pinned.clone(),
             log: f.fit.metrics.log,
@@ -234,6 +266,7 @@ pub fn write_results(
     if let Some(source) = source {
         summary.insert("input".into(), toml::Value::try_from(source)?);
     }
+    summary.insert("budget".into(), toml::Value::try_from(budget)?);
     if !features.is_empty() {
         summary.insert("features".into(), toml::Value::try_from(features)?);
     }

@@ -37,6 +37,14 @@ pub struct FitRecord {
     pub group: String,
     /// Parameters in the model's order.
     pub params: Vec<f64>,
+    /// Their standard uncertainties (NaN where the summary has none).
+    pub u: Vec<f64>,
+    /// The source each uncertainty mostly comes from.
+    pub u_dominant: Vec<String>,
+    /// Parameters the data cannot identify.
+    pub unidentified: Vec<String>,
+    /// Parameters at a bound of their range.
+    pub pinned: Vec<String>,
     /// The objective.
     pub log: f64,
     /// Ngan's cosine-weighted RMS.
@@ -207,20 +215,46 @@ fn read_fits(path: &Path) -> Result<Vec<FitRecord>> {
             continue;
         };
         let num = |k: &str| f.get(k).and_then(|v| v.as_float()).unwrap_or(f64::NAN);
-        let ps = f.get("params").and_then(|p| p.as_table());
-        let params = model
+        let per = |key: &str| -> Vec<f64> {
+            let t = f.get(key).and_then(|p| p.as_table());
+            model
+                .params()
+                .iter()
+                .map(|q| {
+                    t.and_then(|p| p.get(q.name))
+                        .and_then(|v| v.as_float())
+                        .unwrap_or(f64::NAN)
+                })
+                .collect()
+        };
+        let words = |key: &str| -> Vec<String> {
+            f.get(key)
+                .and_then(|v| v.as_array())
+                .into_iter()
+                .flatten()
+                .filter_map(|v| v.as_str().map(str::to_string))
+                .collect()
+        };
+        let dominant = f.get("u_dominant").and_then(|p| p.as_table());
+        let u_dominant = model
             .params()
             .iter()
             .map(|q| {
-                ps.and_then(|p| p.get(q.name))
-                    .and_then(|v| v.as_float())
-                    .unwrap_or(f64::NAN)
+                dominant
+                    .and_then(|t| t.get(q.name))
+                    .and_then(|v| v.as_str())
+                    .unwrap_or("")
+                    .to_string()
             })
             .collect();
         out.push(FitRecord {
             model,
             group: f.get("group").and_then(|g| g.as_str()).unwrap_or("joint").to_string(),
-            params,
+            params: per("params"),
+            u: per("u"),
+            u_dominant,
+            unidentified: words("unidentified"),
+            pinned: words("pinned"),
             log: num("log"),
             rms_cos: num("rms_cos"),
             rms_cbrt: num("rms_cbrt"),

@@ -177,7 +177,23 @@ fn ranking_table(data: &SessionData) -> String {
                 .params()
                 .iter()
                 .zip(&f.params)
-                .map(|(q, v)| format!("{}={v:.4}", q.name))
+                .enumerate()
+                .map(|(i, (q, v))| {
+                    let u = f.u.get(i).copied().filter(|u| u.is_finite() && *u > 0.0);
+                    let from = f.u_dominant.get(i).filter(|d| !d.is_empty() && *d != "none");
+                    let mut t = match (u, from) {
+                        (Some(u), Some(d)) => format!("{}={v:.4}±{u:.1e} ({d})", q.name),
+                        (Some(u), None) => format!("{}={v:.4}±{u:.1e}", q.name),
+                        _ => format!("{}={v:.4}", q.name),
+                    };
+                    if f.unidentified.iter().any(|n| n == q.name) {
+                        t.push_str(" ?unidentified");
+                    }
+                    if f.pinned.iter().any(|n| n == q.name) {
+                        t.push_str(" !at-bound");
+                    }
+                    t
+                })
                 .collect();
             let _ = writeln!(
                 h,
@@ -190,11 +206,11 @@ fn ranking_table(data: &SessionData) -> String {
                 f.rms_cbrt,
                 f.max_err,
                 f.de00.map_or("–".into(), |d| format!("{d:.2}")),
-                esc(&ps.join(" "))
+                esc(&ps.join(", "))
             );
         }
     }
-    h.push_str("</table>\n");
+    h.push_str("</table>\n<p class=\"note\">± is the standard uncertainty (k = 1) from the points' noise and the measurement's systematic sources (the budget in <code>fit/summary.toml</code>), with the source that contributes most; <em>?unidentified</em>: these data cannot pin the parameter down; <em>!at-bound</em>: it sits at a bound of its range, so its value is the bound's.</p>\n");
     h
 }
 

@@ -80,6 +80,10 @@ pub struct MotionConfig {
     pub rot_settle_ms: f64,
     /// Standard deviation of the read-back error, degrees.
     pub readback_sigma_deg: f64,
+    /// How far each axis (inc, rcv, tilt, rot) physically stands from where it
+    /// reports, degrees: the error of its home switch, the same for the whole
+    /// session. The optics see the physical pose; the wire reports the nominal one.
+    pub zero_error_deg: [f64; 4],
     /// Closest the detector may come to the source, degrees (3–10).
     pub occlusion_min_deg: f64,
     /// Where the axes are at power-on (inc, rcv, tilt, rot), degrees.
@@ -97,6 +101,7 @@ impl Default for MotionConfig {
             arm_settle_ms: n::ARM_SETTLE_MS,
             rot_settle_ms: n::ROT_SETTLE_MS,
             readback_sigma_deg: 0.007,
+            zero_error_deg: [0.0; 4],
             occlusion_min_deg: 5.0,
             power_on: [12.0, 40.0, 0.0, 123.0],
         }
@@ -167,6 +172,9 @@ pub struct DetectorConfig {
     pub dark_max_age_s: f64,
     /// Half-angle of the detector's acceptance cone, degrees (0: a point).
     pub aperture_deg: f64,
+    /// Relative error of the white standard's certificate: the simulated tile
+    /// reflects (1 + this) times the reflectance the host calibrates with.
+    pub white_error: f64,
 }
 
 impl Default for DetectorConfig {
@@ -185,6 +193,7 @@ impl Default for DetectorConfig {
             temp_rise_c: 1.2,
             dark_max_age_s: 1800.0,
             aperture_deg: 1.0,
+            white_error: 0.0,
         }
     }
 }
@@ -434,6 +443,9 @@ impl Validate for SimConfig {
             ],
         )?;
         Interval::closed(0.0, 1.0).check("motion.readback_sigma_deg", m.readback_sigma_deg)?;
+        for v in m.zero_error_deg {
+            Interval::closed(-1.0, 1.0).check("motion.zero_error_deg", v)?;
+        }
         OCCLUSION_MIN_DEG.check("motion.occlusion_min_deg", m.occlusion_min_deg)?;
         // The arms within their travel; the rotation is continuous, so one turn either way.
         for (k, v) in m.power_on.iter().enumerate() {
@@ -466,6 +478,8 @@ impl Validate for SimConfig {
         Interval::closed(-40.0, 40.0).check("detector.temp_rise_c", d.temp_rise_c)?;
         AGE_S.check("detector.dark_max_age_s", d.dark_max_age_s)?;
         Interval::closed(0.0, 5.0).check("detector.aperture_deg", d.aperture_deg)?;
+        // A certificate 10 % off would be a different standard.
+        Interval::closed(-0.1, 0.1).check("detector.white_error", d.white_error)?;
         self.sample.validate()?;
         self.faults.validate()
     }

@@ -124,6 +124,13 @@ impl Simulator {
         }
     }
 
+    /// Where the axes physically stand at `now`: the reported positions less
+    /// each axis's home error (`motion.zero_error_deg`).
+    fn physical_pose(&self, now: f64) -> [f64; 4] {
+        let p = self.gonio.positions(now);
+        std::array::from_fn(|i| p[i] - self.cfg.motion.zero_error_deg[i])
+    }
+
     /// Seconds of instrument activity so far (the clock lamp drift and warm-up follow).
     pub fn physics_time(&self) -> f64 {
         self.phys
@@ -877,7 +884,7 @@ impl Simulator {
             holder: self.holder,
             lamp,
             temp_c,
-            pose: self.gonio.positions(now),
+            pose: self.physical_pose(now),
         };
         let mut spectrum = self.optics.scan(&exposure, &mut self.physics_rng);
         if fault == Some(FaultKind::Saturation) {

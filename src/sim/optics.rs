@@ -19,6 +19,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::config::{DetectorConfig, LampConfig, SampleConfig};
 use crate::brdf::cloth::{Fabric, Parts, SampledFabric, preset_albedo_spectra};
+use crate::brdf::cone::Cones;
 use crate::brdf::{Brdf, PtfeWhite, SilkWard, WardAniso};
 use crate::protocol::command::HolderSlot;
 use crate::units::{Vec3, sample_directions};
@@ -79,7 +80,7 @@ pub struct Optics {
     det: DetectorConfig,
     sample: Sample,
     /// Source and detector directions of the quadrature around a nominal pair, with weights.
-    quadrature: Quadrature,
+    quadrature: Cones,
     white: PtfeWhite,
     response: [f64; CHANNELS],
 }
@@ -120,69 +121,6 @@ impl Sample {
     }
 }
 
-/// The 7-point rule for the mean over a disc (degree 3 exact): the centre with
-/// weight 1/4 and six points at √(2/3) of the radius with weight 1/8.
-const DISC: [(f64, f64, f64); 7] = {
-    const R: f64 = 0.816_496_580_927_726; // √(2/3)
-    const C: f64 = 0.5; // cos 60°
-    const S: f64 = 0.866_025_403_784_438_6; // sin 60°
-    [
-        (0.0, 0.0, 0.25),
-        (R, 0.0, 0.125),
-        (R * C, R * S, 0.125),
-        (-R * C, R * S, 0.125),
-        (-R, 0.0, 0.125),
-        (-R * C, -R * S, 0.125),
-        (R * C, -R * S, 0.125),
-    ]
-};
-
-/// The cones the source and the detector see, as quadrature offsets.
-#[derive(Debug, Clone)]
-struct Quadrature {
-    /// Source offsets: (angle from the nominal direction, radians, its azimuth's cos and sin, weight).
-    source: Vec<(f64, f64, f64, f64)>,
-    /// Detector offsets, alike.
-    detector: Vec<(f64, f64, f64, f64)>,
-}
-
-impl Quadrature {
-    fn new(divergence_deg: f64, aperture_deg: f64) -> Quadrature {
-        let cone = |half: f64| -> Vec<(f64, f64, f64, f64)> {
-            if half <= 0.0 {
-                return vec![(0.0, 1.0, 0.0, 1.0)];
-            }
-            DISC.iter()
-                .map(|&(x, y, w)| {
-                    let r = x.hypot(y);
-                    let (c, s) = if r == 0.0 { (1.0, 0.0) } else { (x / r, y / r) };
-                    (r * half.to_radians(), c, s, w)
-                })
-                .collect()
-        };
-        Quadrature {
-            source: cone(divergence_deg),
-            detector: cone(aperture_deg),
-        }
-    }
-
-    /// The directions around `d`, with their weights.
-    fn around(offsets: &[(f64, f64, f64, f64)], d: Vec3) -> impl Iterator<Item = (Vec3, f64)> + '_ {
-        // Two unit vectors across d: along the azimuth and along the polar angle.
-        let across = Vec3::new(-d.y, d.x, 0.0);
-        let e1 = if across.norm() < 1e-12 {
-            Vec3::new(0.0, 1.0, 0.0)
-        } else {
-            across.scale(1.0 / across.norm())
-        };
-        let e2 = d.cross(e1);
-        offsets.iter().map(move |&(a, c, s, w)| {
-            let (sa, ca) = a.sin_cos();
-            (d.scale(ca).plus(e1.scale(sa * c)).plus(e2.scale(sa * s)), w)
-        })
-    }
-}
-
 /// β of what is in the beam at one pose, to be read at any wavelength: the
 /// geometry (and its quadrature) is evaluated once.
 #[derive(Debug, Clone)]
@@ -197,7 +135,9 @@ impl BeamBeta<'_> {
     /// Radiance factor β at `nm`.
     pub fn at(&self, nm: f64) -> f64 {
         match self.holder {
-            HolderSlot::White => self.optics.white.beta(nm, self.pose[0], self.pose[1]),
+            HolderSlot::White => {
+                (1.0 + self.optics.det.white_error) * self.optics.white.beta(nm, self.pose[0], self.pose[1])
+            }
             HolderSlot::Sample => std::f64::consts::PI * self.parts.with_albedos(self.optics.sample.albedos(nm)),
         }
     }
@@ -262,7 +202,7 @@ impl Optics {
             lamp: lamp.clone(),
             det: det.clone(),
             sample,
-            quadrature: Quadrature::new(lamp.divergence_deg, det.aperture_deg),
+            quadrature: Cones::new(lamp.divergence_deg, det.aperture_deg),
             white: PtfeWhite::DEFAULT,
             response,
         }
@@ -300,13 +240,8 @@ impl Optics {
             HolderSlot::White => Parts::default(),
             HolderSlot::Sample => {
                 let (l, v) = sample_directions(pose[0], pose[1], pose[2], pose[3]);
-                let (mut pairs, mut weights) = (Vec::new(), Vec::new());
-                for (li, wi) in Quadrature::around(&self.quadrature.source, l) {
-                    for (vj, wj) in Quadrature::around(&self.quadrature.detector, v) {
-                        pairs.push((li, vj));
-                        weights.push(wi * wj);
-                    }
-                }
+                let (pairs, weights): (Vec<_>, Vec<_>) =
+                    self.quadrature.pairs(l, v).map(|(l, v, w)| ((l, v), w)).unzip();
                 let mut sum = Parts::default();
                 for (p, w) in self.sample.parts_of(&pairs).iter().zip(weights) {
                     sum.surface += w * p.surface;

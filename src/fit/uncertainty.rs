@@ -1,0 +1,242 @@
+//! Standard uncertainties of fitted parameters: the points' scatter and each
+//! systematic source of the [`Budget`], combined in quadrature.
+//!
+//! The fit is linearised at its optimum: with J the Jacobian of the residuals
+//! r_i = ln(1 + f_i cos θi) − ln(1 + y_i cos θi) in the searched (normalised)
+//! parameters, a change δr of the residuals moves the least-squares optimum by
+//! δg = −J⁺ δr. The points' scatter about the fit (their noise and the model's
+//! lack of fit) is the bootstrap's spread when the fit has one, else
+//! s²·(JᵀJ)⁻¹ with s² the residuals' variance. Each systematic source is drawn
+//! `budget.draws` times from its distribution; each draw's data (values or
+//! geometry changed as the source would change them, [`Source::perturb`]) give
+//! the residual change at the fitted parameters, exactly, and J⁺ maps it to the
+//! parameters. Parameters pinned at a bound are left out of the linearisation
+//! (their value is the bound's) and reported with no uncertainty.
+
+use nalgebra::DMatrix;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::budget::{Budget, Context, Source};
+use super::{Sample, Spec, Tie, from_gene};
+use crate::brdf::models::Param;
+
+/// One parameter's standard uncertainty and where it comes from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ParamUncertainty {
+    /// Combined standard uncertainty, in the parameter's unit.
+    pub u: f64,
+    /// The part from the points' scatter about the fit, their noise and the
+    /// model's lack of fit (the bootstrap's spread, or its linearised estimate).
+    pub scatter: f64,
+    /// The part from each systematic source, in [`Source::ALL`]'s order.
+    pub sources: Vec<(Source, f64)>,
+    /// The data cannot pin it down: it moves along a direction the residuals do
+    /// not see (a singular value below 1e-6 of the largest), or its uncertainty
+    /// exceeds a quarter of its search range.
+    pub unidentified: bool,
+}
+
+impl ParamUncertainty {
+    /// The largest contribution's name: `scatter` or a source's.
+    pub fn dominant(&self) -> &'static str {
+        let mut best = ("scatter", self.scatter);
+        for (s, u) in &self.sources {
+            if *u > best.1 {
+                best = (s.name(), *u);
+            }
+        }
+        if best.1 > 0.0 { best.0 } else { "none" }
+    }
+}
+
+/// A normalised gene of parameter `q` at value `v` (the inverse of `from_gene`).
+fn to_gene(q: &Param, v: f64) -> f64 {
+    if q.log {
+        (v / q.lo).ln() / (q.hi / q.lo).ln()
+    } else {
+        (v - q.lo) / (q.hi - q.lo)
+    }
+}
+
+/// d(parameter)/d(gene) of `q` at value `v`.
+fn slope(q: &Param, v: f64) -> f64 {
+    if q.log { v * (q.hi / q.lo).ln() } else { q.hi - q.lo }
+}
+
+/// The residuals of `data` for model parameters `p`.
+fn residuals(spec: Spec<'_>, p: &[f64], data: &[Sample]) -> Vec<f64> {
+    data.iter()
+        .map(|s| {
+            let c = s.l.z;
+            (1.0 + spec.model.eval(p, s.l, s.v) * c).ln() - (1.0 + s.y * c).ln()
+        })
+        .collect()
+}
+
+/// Standard uncertainties of `params` (a fit of `spec` to `data`, with
+/// `pinned` parameters at a bound and the bootstrap's `bootstrap_sd`, empty if
+/// none), propagated from the points' scatter and from `budget`. One entry per
+/// model parameter; fixed and pinned ones have none.
+pub fn propagate(
+    spec: Spec<'_>,
+    data: &[Sample],
+    params: &[f64],
+    pinned: &[&str],
+    bootstrap_sd: &[f64],
+    budget: &Budget,
+    seed: u64,
+) -> Vec<ParamUncertainty> {
+    let ps = spec.model.params();
+    let zero = || ParamUncertainty {
+        u: 0.0,
+        scatter: 0.0,
+        sources: Source::ALL.iter().map(|s| (*s, 0.0)).collect(),
+        unidentified: false,
+    };
+    let free: Vec<usize> = spec
+        .free()
+        .into_iter()
+        .filter(|i| !pinned.contains(&ps[*i].name))
+        .collect();
+    let (n, k) = (data.len(), free.len());
+    if k == 0 || n <= k {
+        return ps.iter().map(|_| zero()).collect();
+    }
+    let with_genes = |g: &[f64]| {
+        let mut p = params.to_vec();
+        for (j, i) in free.iter().enumerate() {
+            p[*i] = from_gene(&ps[*i], g[j]);
+        }
+        for (i, t) in spec.ties.iter().enumerate() {
+            if let Tie::Same(j) = t {
+                p[i] = p[*j];
+            }
+        }
+        p
+    };
+    let g0: Vec<f64> = free.iter().map(|i| to_gene(&ps[*i], params[*i])).collect();
+    let r0 = residuals(spec, params, data);
+    // Central differences in the genes; a step of 1e-6 of the range is well
+    // inside any unpinned parameter's distance from its bounds.
+    const H: f64 = 1e-6;
+    let columns: Vec<Vec<f64>> = (0..k)
+        .into_par_iter()
+        .map(|j| {
+            let (mut up, mut down) = (g0.clone(), g0.clone());
+            up[j] += H;
+            down[j] -= H;
+            let (a, b) = (
+                residuals(spec, &with_genes(&up), data),
+                residuals(spec, &with_genes(&down), data),
+            );
+            a.iter().zip(&b).map(|(a, b)| (a - b) / (2.0 * H)).collect()
+        })
+        .collect();
+    let jac = DMatrix::from_fn(n, k, |i, j| columns[j][i]);
+    let svd = jac.svd(true, true);
+    let tol = 1e-10 * svd.singular_values.max();
+    // How much of each gene lies in directions the data barely see.
+    let blind: Vec<f64> = match &svd.v_t {
+        Some(vt) => (0..k)
+            .map(|j| {
+                (0..vt.nrows())
+                    .filter(|m| svd.singular_values[*m] < 1e-6 * svd.singular_values.max())
+                    .map(|m| vt[(m, j)].powi(2))
+                    .sum()
+            })
+            .collect(),
+        None => vec![0.0; k],
+    };
+    let Ok(pinv) = svd.pseudo_inverse(tol) else {
+        return ps.iter().map(|_| zero()).collect();
+    };
+    // Genes to parameters.
+    let slopes: Vec<f64> = free.iter().map(|i| slope(&ps[*i], params[*i])).collect();
+    let scatter: Vec<f64> = if bootstrap_sd.len() == ps.len() {
+        free.iter().map(|i| bootstrap_sd[*i]).collect()
+    } else {
+        let s2 = r0.iter().map(|r| r * r).sum::<f64>() / (n - k) as f64;
+        (0..k)
+            .map(|j| (s2 * pinv.row(j).iter().map(|x| x * x).sum::<f64>()).sqrt() * slopes[j].abs())
+            .collect()
+    };
+    let ctx = Context::new(spec.model, params, data, budget);
+    let active: Vec<Source> = Source::ALL.iter().copied().filter(|s| s.sigma(budget) > 0.0).collect();
+    // One generator per draw, seeded in order, so the result does not depend on threads.
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let seeds: Vec<u64> = (0..budget.draws).map(|_| rand::Rng::random(&mut rng)).collect();
+    // Per draw, per source: the parameter shift (genes scaled to parameters).
+    let shifts: Vec<Vec<Vec<f64>>> = seeds
+        .par_iter()
+        .map(|seed| {
+            let mut rng = ChaCha8Rng::seed_from_u64(*seed);
+            active
+                .iter()
+                .map(|src| {
+                    let sigma = src.sigma(budget);
+                    let values = if src.per_reference() { ctx.references } else { 1 };
+                    let xi: Vec<f64> = (0..values)
+                        .map(|_| {
+                            let z: f64 = StandardNormal.sample(&mut rng);
+                            sigma * z
+                        })
+                        .collect();
+                    let at = |i: usize| {
+                        if src.per_reference() {
+                            xi[ctx.reference[i]]
+                        } else {
+                            xi[0]
+                        }
+                    };
+                    let moved: Vec<Sample> = data
+                        .iter()
+                        .enumerate()
+                        .map(|(i, s)| src.perturb(s, i, at(i), budget, &ctx))
+                        .collect();
+                    let dr: Vec<f64> = residuals(spec, params, &moved)
+                        .iter()
+                        .zip(&r0)
+                        .map(|(a, b)| a - b)
+                        .collect();
+                    (0..k)
+                        .map(|j| -pinv.row(j).iter().zip(&dr).map(|(g, d)| g * d).sum::<f64>() * slopes[j])
+                        .collect()
+                })
+                .collect()
+        })
+        .collect();
+    let draws = shifts.len().max(1) as f64;
+    let mut out: Vec<ParamUncertainty> = ps.iter().map(|_| zero()).collect();
+    for (j, i) in free.iter().enumerate() {
+        let mut sources: Vec<(Source, f64)> = Source::ALL.iter().map(|s| (*s, 0.0)).collect();
+        for (a, src) in active.iter().enumerate() {
+            let ms = shifts.iter().map(|d| d[a][j].powi(2)).sum::<f64>() / draws;
+            if let Some(e) = sources.iter_mut().find(|e| e.0 == *src) {
+                e.1 = ms.sqrt();
+            }
+        }
+        // The sources act together in each draw: their joint spread is the systematic part.
+        let joint = shifts
+            .iter()
+            .map(|d| d.iter().map(|s| s[j]).sum::<f64>().powi(2))
+            .sum::<f64>()
+            / draws;
+        let u = (scatter[j].powi(2) + joint).sqrt();
+        out[*i] = ParamUncertainty {
+            u,
+            scatter: scatter[j],
+            sources,
+            unidentified: blind[j] > 0.1 || u / slopes[j].abs() > 0.25,
+        };
+    }
+    for (i, t) in spec.ties.iter().enumerate() {
+        if let Tie::Same(j) = t {
+            out[i] = out[*j].clone();
+        }
+    }
+    out
+}
