@@ -155,6 +155,25 @@ fn a_budget_file_sets_the_sources_and_the_output_names_the_dominant_one() {
     assert!((white / (0.1 * rho) - 1.0).abs() < 0.12, "{white} vs {}", 0.1 * rho);
     assert!(u >= white, "{u} vs {white}");
     assert_eq!(lambert["u_dominant"]["rho_d"].as_str(), Some("white-calibration"));
+    // The budget propagated to the measured values: the white's 10 % is each value's 10 %.
+    let rel = lambert["u_values"]["white-calibration"].as_float().unwrap();
+    assert!((rel - 0.1).abs() < 1e-9, "{rel}");
+    assert!(
+        text.contains("systematic u of the measured f_r") && text.contains("white-calibration 10.00 %"),
+        "{text}"
+    );
+    let pred = std::fs::read_to_string(s.join("fit/predictions.csv")).unwrap();
+    let mut lines = pred.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let (col_y, col_u) = (
+        head.iter().position(|h| *h == "measured").unwrap(),
+        head.iter().position(|h| *h == "u_sys_measured").unwrap(),
+    );
+    for line in lines {
+        let cells: Vec<f64> = line.split(',').map(|c| c.parse().unwrap()).collect();
+        let (y, u) = (cells[col_y], cells[col_u]);
+        assert!(u >= 0.1 * y * (1.0 - 1e-9) && u < 0.2 * y, "{line}");
+    }
     let report = gonio().arg("report").arg(&s).output().unwrap();
     assert!(report.status.success(), "{}", String::from_utf8_lossy(&report.stderr));
     let html = std::fs::read_to_string(s.join("report/index.html")).unwrap();

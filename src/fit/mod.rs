@@ -327,6 +327,9 @@ pub struct Fit {
     /// Standard uncertainty of each parameter, from the noise and the budget's
     /// systematic sources ([`uncertainty::propagate`]).
     pub uncertainty: Vec<uncertainty::ParamUncertainty>,
+    /// Each systematic source's relative RMS effect on the measured values (to
+    /// first order, geometry sources through this fit's slopes).
+    pub value_uncertainty: Vec<(budget::Source, f64)>,
     /// Parameters the data do not pin down (spread above 5 % of the range).
     pub unidentified: Vec<&'static str>,
     /// Free parameters at a bound of their search range (within 1e-4 of its
@@ -481,6 +484,8 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         .map(|((q, _), _)| q.name)
         .collect();
     let uncertainty = uncertainty::propagate(spec, data, &params, &pinned, &bootstrap_sd, &cfg.budget, rng.random());
+    let value_uncertainty =
+        uncertainty::value_uncertainty_rms(&uncertainty::value_uncertainty(m, &params, data, &cfg.budget), data);
     let unidentified = ps
         .iter()
         .zip(&spread)
@@ -512,6 +517,7 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         spread,
         bootstrap_sd,
         uncertainty,
+        value_uncertainty,
         unidentified,
         pinned,
         runs,

@@ -92,6 +92,32 @@ pub fn ranking_table(fits: &[Fitted]) -> String {
             let al: Vec<String> = f.albedo.iter().map(|(i, a)| format!("{i:.0}°:{a:.3}")).collect();
             let _ = writeln!(s, "      albedo (Y) {}", al.join(" "));
         }
+        // A model at a bound (a needle-sharp lobe, say) has slopes the data do not
+        // show; the best one with none gives the values' sensitivity.
+        let free = rows.iter().find(|f| f.fit.pinned.is_empty()).or(rows.first());
+        if let Some(best) = free.filter(|f| !f.fit.value_uncertainty.is_empty()) {
+            let parts: Vec<String> = best
+                .fit
+                .value_uncertainty
+                .iter()
+                .filter(|(_, u)| *u > 0.0)
+                .map(|(src, u)| format!("{} {:.2} %", src.name(), 100.0 * u))
+                .collect();
+            let total = best
+                .fit
+                .value_uncertainty
+                .iter()
+                .map(|(_, u)| u * u)
+                .sum::<f64>()
+                .sqrt();
+            let _ = writeln!(
+                s,
+                "  systematic u of the measured f_r, RMS over the points ({}'s slopes for the axes and cones): {}; together {:.2} %",
+                best.fit.model,
+                parts.join(", "),
+                100.0 * total
+            );
+        }
     }
     s.push_str("(u: standard uncertainty, k = 1, of the points' scatter about the fit and the budget's systematic sources; ? marks a parameter these data cannot identify: the restarts disagree, or its uncertainty exceeds a quarter of its range)\n");
     if fits.iter().any(|f| !f.fit.pinned.is_empty()) {
@@ -115,6 +141,8 @@ struct SummaryFit<'a> {
     u_dominant: toml::Table,
     /// Each source's contribution, per parameter.
     u_sources: toml::Table,
+    /// Each source's relative RMS effect on the measured values.
+    u_values: toml::Table,
     unidentified: Vec<&'a str>,
     /// Free parameters at a bound of their range.
     pinned: Vec<&'a str>,
@@ -231,6 +259,12 @@ pub fn write_results(
                     (n.to_string(), toml::Value::Table(t))
                 })
                 .collect(),
+            u_values: f
+                .fit
+                .value_uncertainty
+                .iter()
+                .map(|(s, u)| (s.name().to_string(), toml::Value::Float(*u)))
+                .collect(),
             unidentified: f.fit.unidentified.clone(),
             pinned: f.fit.pinned.clone(),
             log: f.fit.metrics.log,
@@ -277,8 +311,9 @@ pub fn write_results(
     for f in &shown {
         let _ = write!(pred, ",{}@{}", f.fit.model, group(f).replace(' ', ""));
     }
-    pred.push('\n');
-    for s in &data.samples {
+    pred.push_str(",u_sys_measured\n");
+    let u_sys = systematic_u_of_values(data, &shown, budget);
+    for (s, u) in data.samples.iter().zip(&u_sys) {
         let (ti, pi) = s.l.to_polar_deg();
         let (to, po) = s.v.to_polar_deg();
         let _ = write!(pred, "{ti:.4},{pi:.4},{to:.4},{po:.4},{},{}", s.orientation, s.y);
@@ -292,7 +327,7 @@ pub fn write_results(
             };
             let _ = write!(pred, ",{v}");
         }
-        pred.push('\n');
+        let _ = writeln!(pred, ",{u}");
     }
     let write = |name: &str, text: &str| -> Result<()> {
         let p = dir.join(name);
@@ -303,4 +338,33 @@ pub fn write_results(
     write("predictions.csv", &pred)?;
     write("convergence.csv", &conv)?;
     Ok(())
+}
+
+/// The systematic standard uncertainty of each measured value, all of the
+/// budget's sources together, with the slopes of the best of `shown` that
+/// covers its orientation, preferring fits with no parameter at a bound (NaN
+/// where none covers it).
+fn systematic_u_of_values(data: &Dataset, shown: &[&Fitted], budget: &crate::fit::budget::Budget) -> Vec<f64> {
+    let mut u = vec![f64::NAN; data.samples.len()];
+    let mut ranked: Vec<&&Fitted> = shown.iter().collect();
+    // Worst first, so the best fit's values are the ones left; a fit with a
+    // parameter at a bound counts as worse than any without (see `ranking_table`).
+    ranked.sort_by(|a, b| {
+        (!a.fit.pinned.is_empty())
+            .cmp(&!b.fit.pinned.is_empty())
+            .reverse()
+            .then(crate::fit::ga::order(b.fit.metrics.log, a.fit.metrics.log))
+    });
+    for f in ranked {
+        let Ok(m) = models::model(f.fit.model) else { continue };
+        let idx: Vec<usize> = (0..data.samples.len())
+            .filter(|i| f.orientation.is_none_or(|o| o == data.samples[*i].orientation))
+            .collect();
+        let samples: Vec<crate::fit::Sample> = idx.iter().map(|i| data.samples[*i]).collect();
+        let per = crate::fit::uncertainty::value_uncertainty(m, &f.fit.params, &samples, budget);
+        for (k, i) in idx.iter().enumerate() {
+            u[*i] = per.iter().map(|(_, v)| v[k] * v[k]).sum::<f64>().sqrt();
+        }
+    }
+    u
 }

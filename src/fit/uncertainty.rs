@@ -240,3 +240,56 @@ pub fn propagate(
     }
     out
 }
+
+/// The systematic standard uncertainty of each measured value (f_r, sr⁻¹), per
+/// source in [`Source::ALL`]'s order: the change a one-σ value of the source
+/// makes to it, to first order. A geometry source (an axis zero, a per-reference
+/// lamp value aside) changes a value through the BRDF's slope, which only a
+/// model can give: `m` at `p`, normally the best fit.
+pub fn value_uncertainty(
+    m: &dyn crate::brdf::models::Model,
+    p: &[f64],
+    data: &[Sample],
+    budget: &Budget,
+) -> Vec<(Source, Vec<f64>)> {
+    let ctx = Context::new(m, p, data, budget);
+    Source::ALL
+        .iter()
+        .map(|src| {
+            let sigma = src.sigma(budget);
+            let u = data
+                .iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    if sigma == 0.0 {
+                        return 0.0;
+                    }
+                    let moved = src.perturb(s, i, sigma, budget, &ctx);
+                    let dy = if moved.l == s.l && moved.v == s.v {
+                        moved.y - s.y
+                    } else {
+                        m.eval(p, moved.l, moved.v) - m.eval(p, s.l, s.v)
+                    };
+                    dy.abs()
+                })
+                .collect();
+            (*src, u)
+        })
+        .collect()
+}
+
+/// The relative RMS over `data` of each source's [`value_uncertainty`]: how much
+/// each moves the measured values, as a fraction of them.
+pub fn value_uncertainty_rms(per_source: &[(Source, Vec<f64>)], data: &[Sample]) -> Vec<(Source, f64)> {
+    per_source
+        .iter()
+        .map(|(s, u)| {
+            let (sum, n) = u
+                .iter()
+                .zip(data)
+                .filter(|(_, d)| d.y > 0.0)
+                .fold((0.0, 0usize), |(a, n), (u, d)| (a + (u / d.y).powi(2), n + 1));
+            (*s, (sum / n.max(1) as f64).sqrt())
+        })
+        .collect()
+}
