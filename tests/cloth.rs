@@ -133,3 +133,40 @@ fn the_presets_monochrome_albedos_are_the_y_weighted_means_of_their_spectra() {
         }
     }
 }
+
+/// `gonio fit --models sheen,lambert` fits the cloth model, writes it into
+/// `fit/` with the others, and the report reads it back.
+#[test]
+fn a_cloth_model_is_fitted_written_and_reported() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = crate::report::clean(tmp.path());
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_gonio"))
+            .args(args)
+            .arg(&s)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let text = run(&["fit", "--models", "sheen,lambert", "--mode", "joint"]);
+    assert!(text.contains("sheen"), "{text}");
+    let summary: toml::Table = std::fs::read_to_string(s.join("fit/summary.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let models: Vec<&str> = summary["fits"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["model"].as_str().unwrap())
+        .collect();
+    assert!(models.contains(&"sheen"), "{models:?}");
+    run(&["report"]);
+    let html = std::fs::read_to_string(s.join("report/index.html")).unwrap();
+    assert!(html.contains(">sheen<"), "the report's ranking lists sheen");
+}

@@ -148,6 +148,14 @@ impl Source {
         }
     }
 
+    /// Whether it turns the directions (an axis zero) rather than changing the values.
+    pub fn turns_directions(self) -> bool {
+        matches!(
+            self,
+            Source::ZeroIncidence | Source::ZeroDetector | Source::ZeroRotation
+        )
+    }
+
     /// Whether its quantity takes its own value for each white reference (the
     /// lamp), rather than one for the whole session.
     pub fn per_reference(self) -> bool {

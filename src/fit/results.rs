@@ -37,7 +37,7 @@ pub fn ranking_table(fits: &[Fitted]) -> String {
             "#", "model", "log", "rms_cos", "rms_cbrt", "max_err", "ΔE00"
         );
         for (k, f) in rows.iter().enumerate() {
-            let m = models::model(f.fit.model).ok();
+            let m = models::any_model(f.fit.model).ok();
             let names: Vec<&str> = m
                 .map(|m| m.params().iter().map(|p| p.name).collect())
                 .unwrap_or_default();
@@ -200,7 +200,11 @@ pub fn write_results(
             rank = 0;
         }
         rank += 1;
-        let names: Vec<&str> = models::model(f.fit.model)?.params().iter().map(|p| p.name).collect();
+        let names: Vec<&str> = models::any_model(f.fit.model)?
+            .params()
+            .iter()
+            .map(|p| p.name)
+            .collect();
         let ps: Vec<String> = names
             .iter()
             .zip(&f.fit.params)
@@ -225,7 +229,7 @@ pub fn write_results(
     }
     let mut conv = String::from("group,model,generation,best,mean,diversity\n");
     for f in fits {
-        let m = models::model(f.fit.model)?;
+        let m = models::any_model(f.fit.model)?;
         let names: Vec<&str> = m.params().iter().map(|p| p.name).collect();
         let table = |v: &[f64]| {
             names
@@ -319,7 +323,7 @@ pub fn write_results(
         let _ = write!(pred, "{ti:.4},{pi:.4},{to:.4},{po:.4},{},{}", s.orientation, s.y);
         for f in &shown {
             let v = if f.orientation.is_none_or(|o| o == s.orientation) {
-                models::model(f.fit.model)
+                models::any_model(f.fit.model)
                     .map(|m| m.eval(&f.fit.params, s.l, s.v))
                     .unwrap_or(f64::NAN)
             } else {
@@ -356,7 +360,9 @@ fn systematic_u_of_values(data: &Dataset, shown: &[&Fitted], budget: &crate::fit
             .then(crate::fit::ga::order(b.fit.metrics.log, a.fit.metrics.log))
     });
     for f in ranked {
-        let Ok(m) = models::model(f.fit.model) else { continue };
+        let Ok(m) = models::any_model(f.fit.model) else {
+            continue;
+        };
         let idx: Vec<usize> = (0..data.samples.len())
             .filter(|i| f.orientation.is_none_or(|o| o == data.samples[*i].orientation))
             .collect();

@@ -9,8 +9,9 @@
 //! s²·(JᵀJ)⁻¹ with s² the residuals' variance. Each systematic source is drawn
 //! `budget.draws` times from its distribution; each draw's data (values or
 //! geometry changed as the source would change them, [`Source::perturb`]) give
-//! the residual change at the fitted parameters, exactly, and J⁺ maps it to the
-//! parameters. Parameters pinned at a bound are left out of the linearisation
+//! the residual change at the fitted parameters (exactly for the values; to
+//! first order for a turned direction, whose change goes through the model),
+//! and J⁺ maps it to the parameters. Parameters pinned at a bound are left out of the linearisation
 //! (their value is the bound's) and reported with no uncertainty.
 
 use nalgebra::DMatrix;
@@ -166,6 +167,29 @@ pub fn propagate(
     };
     let ctx = Context::new(spec.model, params, data, budget);
     let active: Vec<Source> = Source::ALL.iter().copied().filter(|s| s.sigma(budget) > 0.0).collect();
+    // A source that turns directions changes the residuals through the model, so
+    // only to first order is that change cheap: its slope in ξ by central
+    // differences at ±1σ, once. The others change only the values, exactly.
+    let geometric: Vec<(Source, Vec<f64>)> = active
+        .iter()
+        .filter(|s| s.turns_directions())
+        .map(|src| {
+            let sigma = src.sigma(budget);
+            let at = |xi: f64| -> Vec<f64> {
+                let moved: Vec<Sample> = data
+                    .iter()
+                    .enumerate()
+                    .map(|(i, s)| src.perturb(s, i, xi, budget, &ctx))
+                    .collect();
+                residuals(spec, params, &moved)
+            };
+            let (up, down) = (at(sigma), at(-sigma));
+            (
+                *src,
+                up.iter().zip(&down).map(|(a, b)| (a - b) / (2.0 * sigma)).collect(),
+            )
+        })
+        .collect();
     // One generator per draw, seeded in order, so the result does not depend on threads.
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let seeds: Vec<u64> = (0..budget.draws).map(|_| rand::Rng::random(&mut rng)).collect();
@@ -192,16 +216,18 @@ pub fn propagate(
                             xi[0]
                         }
                     };
-                    let moved: Vec<Sample> = data
-                        .iter()
-                        .enumerate()
-                        .map(|(i, s)| src.perturb(s, i, at(i), budget, &ctx))
-                        .collect();
-                    let dr: Vec<f64> = residuals(spec, params, &moved)
-                        .iter()
-                        .zip(&r0)
-                        .map(|(a, b)| a - b)
-                        .collect();
+                    let dr: Vec<f64> = match geometric.iter().find(|g| g.0 == *src) {
+                        Some((_, slope)) => slope.iter().map(|d| d * xi[0]).collect(),
+                        None => data
+                            .iter()
+                            .enumerate()
+                            .map(|(i, s)| {
+                                let y = src.perturb(s, i, at(i), budget, &ctx).y;
+                                let c = s.l.z;
+                                (1.0 + s.y * c).ln() - (1.0 + y * c).ln()
+                            })
+                            .collect(),
+                    };
                     (0..k)
                         .map(|j| -pinv.row(j).iter().zip(&dr).map(|(g, d)| g * d).sum::<f64>() * slopes[j])
                         .collect()

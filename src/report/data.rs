@@ -210,7 +210,7 @@ fn read_fits(path: &Path) -> Result<Vec<FitRecord>> {
         let Some(model) = f
             .get("model")
             .and_then(|m| m.as_str())
-            .and_then(|m| models::model(m).ok())
+            .and_then(|m| models::any_model(m).ok())
         else {
             continue;
         };
