@@ -151,7 +151,7 @@ fn main() {
     let seeds = 1..=5u64;
     let defaults_only = std::env::args().any(|a| a == "--defaults-only");
     println!(
-        "{} samples; one GA (60 × 120) + Nelder–Mead (1500) run per seed, seeds 1–5",
+        "{} samples; one GA (60 × 120) + polish (1500) run per seed, seeds 1–5",
         data.len()
     );
     println!("| selection | crossover | recovered | median objective | median evaluations | GA alone recovered |");

@@ -313,9 +313,10 @@ impl SampledFabric {
     ///
     /// Sections outer, geometries inner, the directions as columns and the
     /// section term free of branches and calls, a loop a compiler can
-    /// vectorise (the baseline x86-64 build keeps it mostly scalar: the gain
-    /// measured is from the inlined atan2 and exp); this is the one
-    /// implementation, used one geometry at a time too.
+    /// vectorise: the baseline x86-64 build keeps it mostly scalar, so it is
+    /// compiled for AVX2 too and chosen at run time (2.5× on the default
+    /// session's fits, same bits). This is the one implementation, used one
+    /// geometry at a time too.
     pub fn parts_of(&self, pairs: impl Iterator<Item = (Vec3, Vec3)>) -> Vec<Parts> {
         let mut dirs = Columns::default();
         for (l, v) in pairs {
@@ -334,7 +335,7 @@ impl SampledFabric {
         for ((terms, frames), acc) in self.sets.iter().zip(&mut sums) {
             for fr in frames {
                 let [s, vol, q] = acc;
-                sections(self.eta, terms, fr, &dirs, s, vol, q);
+                sections_dispatch(self.eta, terms, fr, &dirs, s, vol, q);
             }
         }
         let (w1, w2) = (self.sets[0].0.weight, self.sets[1].0.weight);
@@ -376,6 +377,50 @@ struct Columns {
 /// coordinates. Where the spec sets a term to zero (P = 0, cos² θd or
 /// cos θi + cos θr below 1e-12) the term is computed anyway and masked, so the
 /// loop has no branch.
+/// [`sections`], compiled a second time for AVX2 and chosen at run time where
+/// the processor has it: the loop is the same code, vectorised four geometries
+/// wide. Without FMA (which would round differently) and without reordering,
+/// both compilations give the same bits.
+#[inline]
+fn sections_dispatch(
+    eta: f64,
+    st: &SetTerms,
+    fr: &Frame,
+    d: &Columns,
+    surface: &mut [f64],
+    volume: &mut [f64],
+    q: &mut [f64],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[cfg(test)]
+        let allowed = !tests::SCALAR_ONLY.load(std::sync::atomic::Ordering::Relaxed);
+        #[cfg(not(test))]
+        let allowed = true;
+        if allowed && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2, checked just above.
+            unsafe { sections_avx2(eta, st, fr, d, surface, volume, q) };
+            return;
+        }
+    }
+    sections(eta, st, fr, d, surface, volume, q)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sections_avx2(
+    eta: f64,
+    st: &SetTerms,
+    fr: &Frame,
+    d: &Columns,
+    surface: &mut [f64],
+    volume: &mut [f64],
+    q: &mut [f64],
+) {
+    sections(eta, st, fr, d, surface, volume, q)
+}
+
+#[inline(always)]
 fn sections(eta: f64, st: &SetTerms, fr: &Frame, d: &Columns, surface: &mut [f64], volume: &mut [f64], q: &mut [f64]) {
     let (t, nv, b) = (fr.t, fr.n, fr.b);
     let n = surface.len();
@@ -665,6 +710,34 @@ impl Model for Sheen {
 mod tests {
     use super::*;
     use crate::brdf::reference::assert_rel;
+
+    /// Set by the test that compares the two compilations of [`sections`].
+    pub(super) static SCALAR_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+    #[test]
+    fn the_avx2_and_baseline_compilations_give_the_same_bits() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let pairs: Vec<(Vec3, Vec3)> = (0..500)
+            .map(|_| {
+                let d = |rng: &mut rand_chacha::ChaCha8Rng| {
+                    Vec3::from_polar_deg(rng.random_range(0.0..89.0), rng.random_range(-180.0..180.0))
+                };
+                (d(&mut rng), d(&mut rng))
+            })
+            .collect();
+        for name in ["silk-crepe-de-chine", "linen-plain"] {
+            let f = SampledFabric::new(&Fabric::preset(name).unwrap());
+            let dispatched = f.parts_of(pairs.iter().copied());
+            SCALAR_ONLY.store(true, std::sync::atomic::Ordering::Relaxed);
+            let scalar = f.parts_of(pairs.iter().copied());
+            SCALAR_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
+            for (a, b) in dispatched.iter().zip(&scalar) {
+                let bits = |p: &Parts| [p.surface, p.volume[0], p.volume[1]].map(f64::to_bits);
+                assert_eq!(bits(a), bits(b), "{name}");
+            }
+        }
+    }
 
     /// `docs/cloth.md` §6: (θi, φi, θo, φo) in degrees.
     const GEOMETRIES: [[f64; 4]; 6] = [

@@ -119,6 +119,14 @@ impl<'a> Problem<'a> {
         (self.channels.len() == 3).then(|| [0, 1, 2].map(|c| self.channel_params(genes, c)))
     }
 
+    /// The residuals whose squares sum to [`Problem::cost`], into `out` (cleared).
+    pub fn residuals(&self, genes: &[f64], out: &mut Vec<f64>) {
+        out.clear();
+        for c in 0..self.channels.len() {
+            self.channels[c].residuals_into(self.spec.model, &self.channel_params(genes, c), out);
+        }
+    }
+
     /// The objective: the sum over channels of each channel's log metric.
     pub fn cost(&self, genes: &[f64]) -> f64 {
         let m = self.spec.model;

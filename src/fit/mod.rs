@@ -13,6 +13,7 @@ pub mod ga;
 pub mod polish;
 pub mod results;
 pub mod run;
+pub mod subsample;
 pub mod uncertainty;
 
 use rand::{Rng, SeedableRng};
@@ -227,6 +228,29 @@ impl Prepared {
         }
         s / self.geoms.len().max(1) as f64
     }
+
+    /// The objective's residuals, appended to `out`: (ln(1 + f cos θi) − ln(1 +
+    /// y cos θi))/√n, so that their squares sum to [`Prepared::log_metric`].
+    pub fn residuals_into(&self, m: &dyn Model, p: &[f64], out: &mut Vec<f64>) {
+        const CHUNK: usize = 128;
+        let mut f = [0.0; CHUNK];
+        let scale = 1.0 / (self.geoms.len().max(1) as f64).sqrt();
+        let chunks = self
+            .geoms
+            .chunks(CHUNK)
+            .zip(self.cos.chunks(CHUNK))
+            .zip(self.target.chunks(CHUNK));
+        for ((g, cos), target) in chunks {
+            let f = &mut f[..g.len()];
+            m.eval_batch(p, g, f);
+            out.extend(
+                f.iter()
+                    .zip(cos)
+                    .zip(target)
+                    .map(|((f, c), t)| ((1.0 + f * c).ln() - t) * scale),
+            );
+        }
+    }
 }
 
 /// The objective on `data` (see [`Prepared::log_metric`], the form a fit uses).
@@ -307,7 +331,8 @@ impl Default for FitConfig {
 pub struct Run {
     /// Parameters found.
     pub params: Vec<f64>,
-    /// Objective.
+    /// Objective on the restart's data: the GA's stratified subsample
+    /// ([`subsample::stratified`]), so comparable between restarts only.
     pub cost: f64,
     /// Why its GA stopped.
     pub stop: Stop,
@@ -402,9 +427,13 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
     // The GA searches the Y problem; an XYZ fit then polishes all channels from its
     // result, which is far more reliable than a GA over the wider gene space.
     let y_problem = problem.is_xyz().then(|| Problem::new(spec, data, Channel::Y));
-    let search = y_problem.as_ref().unwrap_or(&problem);
-    let dim = search.dim();
-    let cost = |g: &[f64]| problem.cost(g);
+    let full = y_problem.as_ref().unwrap_or(&problem);
+    // The restarts search a stratified subsample; the best is then polished on all samples.
+    let dim = full.dim();
+    let sub = subsample::stratified(data, subsample::target(dim));
+    let search = Problem::new(spec, &sub, Channel::Y);
+    let res = |g: &[f64], out: &mut Vec<f64>| problem.residuals(g, out);
+    let search_res = |g: &[f64], out: &mut Vec<f64>| search.residuals(g, out);
     let search_cost = |g: &[f64]| search.cost(g);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     // Each restart has its own stream, seeded here in order, so the restarts can run
@@ -416,12 +445,8 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
             let mut stream = ChaCha8Rng::seed_from_u64(*s);
             let mut gens = Vec::new();
             let ga = ga::run(&cfg.ga, dim, &search_cost, &mut stream, &mut |g| gens.push(*g));
-            let (mut genes, mut c, mut e) = polish::nelder_mead(&search_cost, &ga.best, cfg.polish_evals);
-            if problem.is_xyz() {
-                let (g, cx, ex) = polish::nelder_mead(&cost, &problem.extend(&genes), 2 * cfg.polish_evals);
-                (genes, c, e) = (g, cx, e + ex);
-            }
-            let mut params = problem.params(&genes);
+            let (genes, c, e) = polish::levenberg_marquardt(&search_res, &ga.best, cfg.polish_evals, polish::COARSE);
+            let mut params = search.params(&genes);
             canonical(m, &mut params);
             let run = Run {
                 params,
@@ -431,14 +456,25 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
             (run, gens, genes, ga.evaluations + e)
         })
         .collect();
-    let mut evaluations = restarts.iter().map(|r| r.3).sum();
+    let mut evaluations: usize = restarts.iter().map(|r| r.3).sum();
     let best = restarts
         .iter()
         .reduce(|a, b| if ga::order(b.0.cost, a.0.cost).is_lt() { b } else { a });
-    let (params, best_cost, convergence, best_genes) = best
-        .map(|(r, g, genes, _)| (r.params.clone(), r.cost, g.clone(), genes.clone()))
+    let (best_cost, convergence, sub_genes) = best
+        .map(|(r, g, genes, _)| (r.cost, g.clone(), genes.clone()))
         .unwrap_or_default();
     let runs: Vec<Run> = restarts.into_iter().map(|r| r.0).collect();
+    // The best restart polished on every sample (an XYZ fit then on every channel).
+    let full_res = |g: &[f64], out: &mut Vec<f64>| full.residuals(g, out);
+    let (mut best_genes, _, e) = polish::levenberg_marquardt(&full_res, &sub_genes, cfg.polish_evals, polish::FINE);
+    evaluations += e;
+    if problem.is_xyz() {
+        let (g, _, e) =
+            polish::levenberg_marquardt(&res, &problem.extend(&best_genes), 2 * cfg.polish_evals, polish::FINE);
+        (best_genes, evaluations) = (g, evaluations + e);
+    }
+    let mut params = problem.params(&best_genes);
+    canonical(m, &mut params);
     let bootstrap_sd = if cfg.bootstrap > 0 && !data.is_empty() {
         let resamples: Vec<Vec<Sample>> = (0..cfg.bootstrap)
             .map(|_| (0..data.len()).map(|_| data[rng.random_range(0..data.len())]).collect())
@@ -447,7 +483,12 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
             .par_iter()
             .map(|resample| {
                 let resample = Problem::new(spec, resample, cfg.channel);
-                let (g, _, e) = polish::nelder_mead(&|g: &[f64]| resample.cost(g), &best_genes, cfg.polish_evals);
+                let (g, _, e) = polish::levenberg_marquardt(
+                    &|g: &[f64], out: &mut Vec<f64>| resample.residuals(g, out),
+                    &best_genes,
+                    cfg.polish_evals,
+                    polish::FINE,
+                );
                 let mut p = resample.params(&g);
                 canonical(m, &mut p);
                 (p, e)

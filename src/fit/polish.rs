@@ -1,67 +1,103 @@
-//! Nelder–Mead local polish on normalised genes (clipped to [0, 1]).
+//! Local polish on normalised genes (within [0, 1]): Levenberg–Marquardt on the
+//! residuals of the least-squares objective.
+//!
+//! The Levenberg–Marquardt is written here rather than taken from the
+//! `levenberg-marquardt` crate because the genes are bounded: a gene at a bound
+//! whose gradient points outwards is held there for the step (a projected
+//! method), which an unconstrained solver cannot do without a change of
+//! variables that flattens the cost at the very bounds where fits end.
 
-/// Minimises `cost` from `start` with at most `max_evals` evaluations; returns
-/// the best point, its cost and the evaluations used.
-pub fn nelder_mead(cost: &(impl Fn(&[f64]) -> f64 + Sync), start: &[f64], max_evals: usize) -> (Vec<f64>, f64, usize) {
+use nalgebra::{DMatrix, DVector};
+
+/// The relative gain below which a final polish stops.
+pub const FINE: f64 = 1e-10;
+/// The relative gain below which a restart's polish stops: restarts are only
+/// compared, and the best is polished again to [`FINE`].
+pub const COARSE: f64 = 1e-6;
+
+/// Minimises Σ r² of the residuals `residuals` writes, from `start`, by
+/// projected Levenberg–Marquardt with a forward-difference Jacobian, using at
+/// most `max_evals` residual evaluations. Stops when a step lowers the cost by
+/// less than the relative `tolerance`, or the damping grows past any useful
+/// step. Returns the best point, its cost and the evaluations used.
+pub fn levenberg_marquardt(
+    residuals: &(impl Fn(&[f64], &mut Vec<f64>) + Sync),
+    start: &[f64],
+    max_evals: usize,
+    tolerance: f64,
+) -> (Vec<f64>, f64, usize) {
     let n = start.len();
-    let clip = |x: Vec<f64>| x.into_iter().map(|v| v.clamp(0.0, 1.0)).collect::<Vec<f64>>();
-    let f = |x: &[f64]| {
-        let c = cost(x);
+    let cost_of = |r: &[f64]| {
+        let c: f64 = r.iter().map(|v| v * v).sum();
         if c.is_finite() { c } else { f64::INFINITY }
     };
-    let mut simplex: Vec<(Vec<f64>, f64)> = Vec::with_capacity(n + 1);
-    simplex.push((start.to_vec(), f(start)));
-    for i in 0..n {
-        let mut x = start.to_vec();
-        x[i] = if x[i] + 0.05 <= 1.0 { x[i] + 0.05 } else { x[i] - 0.05 };
-        let c = f(&x);
-        simplex.push((x, c));
+    let mut x: Vec<f64> = start.iter().map(|v| v.clamp(0.0, 1.0)).collect();
+    let mut r = Vec::new();
+    residuals(&x, &mut r);
+    let mut c = cost_of(&r);
+    let mut evals = 1;
+    if n == 0 || !c.is_finite() {
+        return (x, c, evals);
     }
-    let mut evals = n + 1;
-    while evals < max_evals {
-        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let (best, worst) = (simplex[0].1, simplex[n].1);
-        if (worst - best).abs() <= 1e-16 * best.abs().max(1e-300) {
-            break;
-        }
-        let centroid: Vec<f64> = (0..n)
-            .map(|k| simplex[..n].iter().map(|p| p.0[k]).sum::<f64>() / n as f64)
-            .collect();
-        let towards = |t: f64| {
-            clip(
-                (0..n)
-                    .map(|k| centroid[k] + t * (simplex[n].0[k] - centroid[k]))
-                    .collect(),
-            )
-        };
-        let r = towards(-1.0);
-        let fr = f(&r);
-        evals += 1;
-        if fr < simplex[0].1 {
-            let e = towards(-2.0);
-            let fe = f(&e);
-            evals += 1;
-            simplex[n] = if fe < fr { (e, fe) } else { (r, fr) };
-        } else if fr < simplex[n - 1].1 {
-            simplex[n] = (r, fr);
-        } else {
-            let c = towards(if fr < simplex[n].1 { -0.5 } else { 0.5 });
-            let fc = f(&c);
-            evals += 1;
-            if fc < simplex[n].1.min(fr) {
-                simplex[n] = (c, fc);
-            } else {
-                let b = simplex[0].0.clone();
-                for p in simplex.iter_mut().skip(1) {
-                    p.0 = clip((0..n).map(|k| b[k] + 0.5 * (p.0[k] - b[k])).collect());
-                    p.1 = f(&p.0);
-                }
-                evals += n;
+    let mut lambda = 1e-3;
+    let mut rj = Vec::new();
+    'outer: while evals + n < max_evals {
+        // Forward differences, stepping inwards at an upper bound.
+        let mut jac = DMatrix::<f64>::zeros(r.len(), n);
+        for j in 0..n {
+            let h = if x[j] + 1e-7 <= 1.0 { 1e-7 } else { -1e-7 };
+            let mut xj = x.clone();
+            xj[j] += h;
+            residuals(&xj, &mut rj);
+            for (i, (a, b)) in rj.iter().zip(&r).enumerate() {
+                jac[(i, j)] = (a - b) / h;
             }
         }
+        evals += n;
+        let rv = DVector::from_column_slice(&r);
+        let a = jac.tr_mul(&jac);
+        let g = jac.tr_mul(&rv);
+        // Genes at a bound that the gradient pushes outwards stay there this step.
+        let held: Vec<bool> = (0..n)
+            .map(|j| (x[j] <= 0.0 && g[j] > 0.0) || (x[j] >= 1.0 && g[j] < 0.0))
+            .collect();
+        loop {
+            if evals >= max_evals || lambda > 1e12 {
+                break 'outer;
+            }
+            let mut m = a.clone();
+            for j in 0..n {
+                if held[j] {
+                    m.row_mut(j).fill(0.0);
+                    m.column_mut(j).fill(0.0);
+                    m[(j, j)] = 1.0;
+                } else {
+                    m[(j, j)] += lambda * a[(j, j)].max(1e-12);
+                }
+            }
+            let rhs = DVector::from_fn(n, |j, _| if held[j] { 0.0 } else { -g[j] });
+            let Some(step) = m.cholesky().map(|ch| ch.solve(&rhs)) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let trial: Vec<f64> = (0..n).map(|j| (x[j] + step[j]).clamp(0.0, 1.0)).collect();
+            let mut rt = Vec::new();
+            residuals(&trial, &mut rt);
+            evals += 1;
+            let ct = cost_of(&rt);
+            if ct < c {
+                let gain = (c - ct) / c.max(f64::MIN_POSITIVE);
+                let moved = trial.iter().zip(&x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                (x, r, c) = (trial, rt, ct);
+                lambda = (lambda / 10.0).max(1e-12);
+                if gain < tolerance || moved < 1e-12 {
+                    break 'outer;
+                }
+                break;
+            }
+            lambda *= 10.0;
+        }
     }
-    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
-    let (x, c) = simplex.swap_remove(0);
     (x, c, evals)
 }
 
@@ -70,9 +106,27 @@ mod tests {
     use super::*;
 
     #[test]
-    fn nelder_mead_finds_the_bottom_of_a_narrow_valley() {
-        let cost = |x: &[f64]| (x[0] - 0.4).powi(2) + 100.0 * (x[1] - x[0] * x[0]).powi(2);
-        let (x, c, _) = nelder_mead(&cost, &[0.9, 0.1], 3000);
-        assert!(c < 1e-10 && (x[0] - 0.4).abs() < 1e-4, "{x:?} {c}");
+    fn levenberg_marquardt_solves_rosenbrock_and_stops_at_a_bound() {
+        // Rosenbrock as residuals: 10(x1 − x0²), (0.4 − x0) → minimum at (0.4, 0.16).
+        let res = |x: &[f64], out: &mut Vec<f64>| {
+            out.clear();
+            out.extend([10.0 * (x[1] - x[0] * x[0]), 0.4 - x[0]]);
+        };
+        let (x, c, e) = levenberg_marquardt(&res, &[0.9, 0.1], 500, FINE);
+        assert!(
+            c < 1e-20 && (x[0] - 0.4).abs() < 1e-9 && (x[1] - 0.16).abs() < 1e-9,
+            "{x:?} {c} {e}"
+        );
+        assert!(e < 200, "{e} evaluations");
+        // The unconstrained minimum (1.5, 0.5) lies beyond x0's bound: it ends at x0 = 1.
+        let res = |x: &[f64], out: &mut Vec<f64>| {
+            out.clear();
+            out.extend([x[0] - 1.5, x[1] - 0.5]);
+        };
+        let (x, c, _) = levenberg_marquardt(&res, &[0.2, 0.9], 200, FINE);
+        assert!(
+            (x[0] - 1.0).abs() < 1e-12 && (x[1] - 0.5).abs() < 1e-9 && (c - 0.25).abs() < 1e-9,
+            "{x:?} {c}"
+        );
     }
 }
