@@ -207,13 +207,11 @@ impl Prepared {
         self.geoms.is_empty()
     }
 
-    /// The objective: the log metric of Löw et al. (2012) on cosine-weighted values,
-    /// mean of [ln(1 + f cos θi) − ln(1 + y cos θi)]².
-    pub fn log_metric(&self, m: &dyn Model, p: &[f64]) -> f64 {
+    /// Calls `each` with every sample's unscaled residual ln(1 + f cos θi) − ln(1 + y cos θi).
+    fn for_each_residual(&self, m: &dyn Model, p: &[f64], mut each: impl FnMut(f64)) {
         // A stack buffer keeps the batch in L1 and the evaluation free of allocation.
         const CHUNK: usize = 128;
         let mut f = [0.0; CHUNK];
-        let mut s = 0.0;
         let chunks = self
             .geoms
             .chunks(CHUNK)
@@ -223,33 +221,24 @@ impl Prepared {
             let f = &mut f[..g.len()];
             m.eval_batch(p, g, f);
             for ((f, c), t) in f.iter().zip(cos).zip(target) {
-                s += ((1.0 + f * c).ln() - t).powi(2);
+                each((1.0 + f * c).ln() - t);
             }
         }
+    }
+
+    /// The objective: the log metric of Löw et al. (2012) on cosine-weighted values,
+    /// mean of [ln(1 + f cos θi) − ln(1 + y cos θi)]².
+    pub fn log_metric(&self, m: &dyn Model, p: &[f64]) -> f64 {
+        let mut s = 0.0;
+        self.for_each_residual(m, p, |r| s += r * r);
         s / self.geoms.len().max(1) as f64
     }
 
     /// The objective's residuals, appended to `out`: (ln(1 + f cos θi) − ln(1 +
     /// y cos θi))/√n, so that their squares sum to [`Prepared::log_metric`].
     pub fn residuals_into(&self, m: &dyn Model, p: &[f64], out: &mut Vec<f64>) {
-        const CHUNK: usize = 128;
-        let mut f = [0.0; CHUNK];
         let scale = 1.0 / (self.geoms.len().max(1) as f64).sqrt();
-        let chunks = self
-            .geoms
-            .chunks(CHUNK)
-            .zip(self.cos.chunks(CHUNK))
-            .zip(self.target.chunks(CHUNK));
-        for ((g, cos), target) in chunks {
-            let f = &mut f[..g.len()];
-            m.eval_batch(p, g, f);
-            out.extend(
-                f.iter()
-                    .zip(cos)
-                    .zip(target)
-                    .map(|((f, c), t)| ((1.0 + f * c).ln() - t) * scale),
-            );
-        }
+        self.for_each_residual(m, p, |r| out.push(r * scale));
     }
 }
 
