@@ -42,7 +42,7 @@ fn cost(c: &mut Criterion, data: &Dataset) {
     let prepared = Prepared::new(&data.samples);
     let mut g = c.benchmark_group("cost");
     g.throughput(Throughput::Elements((60 * prepared.len()) as u64));
-    // The cloth models too, though `--models all` does not fit them yet: their cost is what keeps them out.
+    // The cloth models too: `--models all` fits them, and microcylinder is the costliest by far.
     for m in MODELS.iter().chain(CLOTH_MODELS.iter()).copied() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let population: Vec<Vec<f64>> = (0..60)

@@ -409,7 +409,16 @@ impl Model for SilkWardModel {
     }
 }
 
-/// Every model, in the order of `docs/models.md` §2.
+/// `m` at `p` for every pair (L, V) of `pairs`, through its batched evaluation
+/// (a model whose `eval` has per-call set-up, as `microcylinder`, pays it once).
+pub fn eval_pairs(m: &dyn Model, p: &[f64], pairs: impl IntoIterator<Item = (Vec3, Vec3)>) -> Vec<f64> {
+    let geoms: Vec<Geom> = pairs.into_iter().map(|(l, v)| Geom::new(l, v)).collect();
+    let mut out = vec![0.0; geoms.len()];
+    m.eval_batch(p, &geoms, &mut out);
+    out
+}
+
+/// The closed-form models, in the order of `docs/models.md` §2 (`--models all` adds [`CLOTH_MODELS`]).
 pub static MODELS: [&dyn Model; 10] = [
     &Lambert,
     &Phong,
@@ -423,10 +432,11 @@ pub static MODELS: [&dyn Model; 10] = [
     &WardGmd,
 ];
 
-/// The cloth models of `docs/cloth.md` §5: `gonio eval` takes them by name.
-/// They are not in [`MODELS`], the set `--models all` fits: `microcylinder`
-/// samples 96 thread sections at every geometry, which `cargo bench --bench
-/// fit` measures at about 1/600 of `silk-ward`'s cost throughput.
+/// The cloth models of `docs/cloth.md` §5. `--models all` fits them with
+/// [`MODELS`]; they are kept apart because they are not closed-form (no
+/// BRDF Explorer shader, no closed albedo) and `microcylinder` samples 96
+/// thread sections at every geometry, two orders of magnitude costlier than
+/// the others (`cargo bench --bench fit`).
 pub static CLOTH_MODELS: [&dyn Model; 2] = [&super::cloth::Microcylinder, &super::cloth::Sheen];
 
 /// The model called `name`, among the fitted [`MODELS`] and the [`CLOTH_MODELS`].

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::Sample;
 use crate::brdf::cone::Cones;
-use crate::brdf::models::Model;
+use crate::brdf::models::{Model, eval_pairs};
 use crate::domain::{Interval, OutOfDomain, Validate};
 use crate::units::Vec3;
 
@@ -212,12 +212,20 @@ impl Context {
     /// The cone effect of model `m` at `p` on `data` under `b`'s cones.
     pub fn new(m: &dyn Model, p: &[f64], data: &[Sample], b: &Budget) -> Context {
         let cones = Cones::new(b.divergence_deg, b.aperture_deg);
-        let cone_effect = data
-            .iter()
-            .map(|s| {
-                let mean: f64 = cones.pairs(s.l, s.v).map(|(l, v, w)| w * m.eval(p, l, v)).sum();
-                mean - m.eval(p, s.l, s.v)
-            })
+        let weights: Vec<f64> = cones
+            .pairs(Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 0.0, 1.0))
+            .map(|q| q.2)
+            .collect();
+        let around = eval_pairs(
+            m,
+            p,
+            data.iter().flat_map(|s| cones.pairs(s.l, s.v).map(|(l, v, _)| (l, v))),
+        );
+        let at = eval_pairs(m, p, data.iter().map(|s| (s.l, s.v)));
+        let cone_effect = around
+            .chunks(weights.len())
+            .zip(at)
+            .map(|(f, at)| f.iter().zip(&weights).map(|(f, w)| f * w).sum::<f64>() - at)
             .collect();
         let mut keys: Vec<(i64, i64)> = Vec::new();
         let reference = data

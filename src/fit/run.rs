@@ -79,11 +79,15 @@ fn colour_difference(m: &dyn Model, f: &Fit, samples: &[Sample], white: [f64; 3]
     })
 }
 
-/// The models a list names (`all`, or comma-separated names). `all` is the
-/// fitted set; the cloth models (`microcylinder`, `sheen`) are fitted when named.
+/// The models a list names (`all`, or comma-separated names): `all` is every
+/// model, the GA's set and the cloth models (`microcylinder`, `sheen`).
 pub fn chosen(models: &str) -> Result<Vec<&'static dyn Model>> {
     if models.trim().eq_ignore_ascii_case("all") {
-        return Ok(models::MODELS.to_vec());
+        return Ok(models::MODELS
+            .iter()
+            .chain(models::CLOTH_MODELS.iter())
+            .copied()
+            .collect());
     }
     models
         .split(',')

@@ -23,7 +23,7 @@ use serde::Serialize;
 
 use super::budget::{Budget, Context, Source};
 use super::{Sample, Spec, Tie, from_gene};
-use crate::brdf::models::Param;
+use crate::brdf::models::{Param, eval_pairs};
 
 /// One parameter's standard uncertainty and where it comes from.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -70,10 +70,12 @@ fn slope(q: &Param, v: f64) -> f64 {
 
 /// The residuals of `data` for model parameters `p`.
 fn residuals(spec: Spec<'_>, p: &[f64], data: &[Sample]) -> Vec<f64> {
+    let f = eval_pairs(spec.model, p, data.iter().map(|s| (s.l, s.v)));
     data.iter()
-        .map(|s| {
+        .zip(f)
+        .map(|(s, f)| {
             let c = s.l.z;
-            (1.0 + spec.model.eval(p, s.l, s.v) * c).ln() - (1.0 + s.y * c).ln()
+            (1.0 + f * c).ln() - (1.0 + s.y * c).ln()
         })
         .collect()
 }
@@ -279,26 +281,25 @@ pub fn value_uncertainty(
     budget: &Budget,
 ) -> Vec<(Source, Vec<f64>)> {
     let ctx = Context::new(m, p, data, budget);
+    let at = eval_pairs(m, p, data.iter().map(|s| (s.l, s.v)));
     Source::ALL
         .iter()
         .map(|src| {
             let sigma = src.sigma(budget);
-            let u = data
+            if sigma == 0.0 {
+                return (*src, vec![0.0; data.len()]);
+            }
+            let moved: Vec<Sample> = data
                 .iter()
                 .enumerate()
-                .map(|(i, s)| {
-                    if sigma == 0.0 {
-                        return 0.0;
-                    }
-                    let moved = src.perturb(s, i, sigma, budget, &ctx);
-                    let dy = if moved.l == s.l && moved.v == s.v {
-                        moved.y - s.y
-                    } else {
-                        m.eval(p, moved.l, moved.v) - m.eval(p, s.l, s.v)
-                    };
-                    dy.abs()
-                })
+                .map(|(i, s)| src.perturb(s, i, sigma, budget, &ctx))
                 .collect();
+            let u = if src.turns_directions() {
+                let f = eval_pairs(m, p, moved.iter().map(|s| (s.l, s.v)));
+                f.iter().zip(&at).map(|(a, b)| (a - b).abs()).collect()
+            } else {
+                moved.iter().zip(data).map(|(a, b)| (a.y - b.y).abs()).collect()
+            };
             (*src, u)
         })
         .collect()
