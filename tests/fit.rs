@@ -330,3 +330,60 @@ fn parameters_at_a_bound_are_flagged_in_the_output_and_the_summary() {
         "{ct:?}"
     );
 }
+
+/// `gonio fit A B …` and `gonio fit DIR`: each session fitted into its own `fit/`,
+/// all ranked together, the combined `ranking.csv` in `--out`; an input that
+/// cannot be fitted is named and the others' results are kept.
+#[test]
+fn several_sessions_are_fitted_side_by_side_and_ranked_together() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("sessions");
+    std::fs::create_dir_all(&root).unwrap();
+    for name in ["a", "b"] {
+        let s = crate::report::clean(&root.join(name));
+        std::fs::rename(&s, root.join(name).join("s")).unwrap();
+    }
+    // sessions/a/s and sessions/b/s; `sessions/a` holds a session, so it stands for it.
+    let combined = tmp.path().join("combined");
+    let out = gonio()
+        .args(["fit", "--models", "lambert,ward-iso", "--mode", "joint", "--out"])
+        .arg(&combined)
+        .arg(root.join("a"))
+        .arg(root.join("b/s"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("combined ranking of 2 inputs"), "{text}");
+    assert!(text.contains("per model, over every input and group"), "{text}");
+    for name in ["a", "b"] {
+        assert!(root.join(name).join("s/fit/summary.toml").exists(), "{name}");
+    }
+    let csv = std::fs::read_to_string(combined.join("ranking.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert!(lines.next().unwrap().starts_with("input,group,rank,model,log"));
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 4, "{csv}");
+    for name in ["sessions/a/s\",", "sessions/b/s\","] {
+        assert_eq!(rows.iter().filter(|r| r.contains(name)).count(), 2, "{csv}");
+    }
+    // The same fit as alone: a's joint lambert row matches its own ranking.csv.
+    let own = std::fs::read_to_string(root.join("a/s/fit/ranking.csv")).unwrap();
+    let lambert = own.lines().find(|l| l.contains(",lambert,")).unwrap();
+    assert!(rows.iter().any(|r| r.ends_with(lambert)), "{lambert} not in {csv}");
+
+    // One input missing: the other is still fitted, and the missing one is named.
+    std::fs::remove_dir_all(root.join("b/s/fit")).unwrap();
+    let missing = tmp.path().join("nowhere.csv");
+    let out = gonio()
+        .args(["fit", "--models", "lambert", "--mode", "joint"])
+        .arg(&missing)
+        .arg(root.join("b/s"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("nowhere.csv") && text.contains("not fitted"), "{text}");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("1 of 2 inputs"));
+    assert!(root.join("b/s/fit/summary.toml").exists());
+}

@@ -2,19 +2,20 @@
 //! ([`crate::fit::run`]), write `fit/` and print the ranking ([`crate::fit::results`]).
 
 use std::ops::RangeInclusive;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use clap::builder::PossibleValue;
 use clap::{Args, ValueEnum};
+use rayon::prelude::*;
 
 use super::UsageError;
 use crate::dataset::Input;
-use crate::dataset::features::features;
+use crate::dataset::features::{Features, features};
 use crate::domain::{AGE_S, Interval};
 use crate::fit::ga;
-use crate::fit::results::{ranking_table, write_results};
-use crate::fit::run::{chosen, fit_all_with};
+use crate::fit::results::{combined_csv, combined_table, ranking_table, write_results};
+use crate::fit::run::{Fitted, chosen, fit_all_with};
 use crate::fit::{Channel, Crossover, FitConfig, Selection};
 
 // Where callers of the command line's module found them before they moved to the library.
@@ -40,8 +41,11 @@ impl ValueEnum for Mode {
 /// Options of `gonio fit`.
 #[derive(Debug, Args)]
 pub struct FitArgs {
-    /// A session directory, or a CSV with theta_i_deg, phi_i_deg, theta_o_deg, phi_o_deg and brdf_Y_sr (or Y).
-    pub input: PathBuf,
+    /// Session directories or data files (CSV, ASTM, ALTA `.dat`, MERL `.binary`);
+    /// a directory holding sessions stands for each of them. Several are fitted
+    /// side by side, each into its own results, and ranked together.
+    #[arg(required = true, num_args = 1..)]
+    pub inputs: Vec<PathBuf>,
     /// Comma-separated model names, or `all`.
     #[arg(long, default_value = "all")]
     pub models: String,
@@ -58,8 +62,10 @@ pub struct FitArgs {
     /// angles up to 0.05° beyond it are kept (encoder error).
     #[arg(long, default_value_t = 80.0, value_parser = number(Interval::above(0.0, 90.0)))]
     pub max_theta: f64,
-    /// Where to write the results (default: `fit/` in the session, or beside the CSV); created
+    /// Where to write the results (default: `fit/` in the session, or beside the file); created
     /// before the input is read, so a path that cannot be a directory is refused at once.
+    /// With several inputs, each keeps its default and this directory receives the
+    /// combined `ranking.csv`.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Parent selection: roulette, sus, rank[:s] (s in [1, 2]), tournament[:k] (k 1–100).
@@ -174,20 +180,43 @@ pub fn crossover(text: &str) -> Result<Crossover, String> {
     })
 }
 
-/// `gonio fit`.
-pub fn run(args: FitArgs) -> Result<()> {
-    let default_out = if args.input.is_dir() {
-        args.input.join("fit")
+/// Where an input's results go by default: `fit/` in a session, `NAME.fit/` beside a file.
+fn default_out(input: &Path) -> PathBuf {
+    if input.is_dir() {
+        input.join("fit")
     } else {
-        args.input.with_extension("fit")
-    };
-    // The output directory and the models before any work, so a mistyped one costs nothing.
-    let out = args.out.clone().unwrap_or(default_out);
-    std::fs::create_dir_all(&out).map_err(|e| UsageError(format!("--out {}: {e}", out.display())))?;
-    chosen(&args.models)?;
-    let Input { data, source } = crate::dataset::read(&args.input, args.max_theta)?;
+        input.with_extension("fit")
+    }
+}
+
+/// The inputs, with each directory that is not itself a session but holds
+/// sessions replaced by them, in name order.
+fn expand(inputs: &[PathBuf]) -> Vec<PathBuf> {
+    let is_session = |p: &Path| p.join(crate::session::MEASUREMENTS).is_file();
+    let mut out = Vec::new();
+    for p in inputs {
+        if p.is_dir() && !is_session(p) {
+            let mut found: Vec<PathBuf> = std::fs::read_dir(p)
+                .into_iter()
+                .flatten()
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|q| q.is_dir() && is_session(q))
+                .collect();
+            found.sort();
+            if !found.is_empty() {
+                out.extend(found);
+                continue;
+            }
+        }
+        out.push(p.clone());
+    }
+    out
+}
+
+/// The fitter's settings from the options.
+fn config(args: &FitArgs) -> Result<FitConfig> {
     let d = FitConfig::default();
-    let cfg = FitConfig {
+    Ok(FitConfig {
         restarts: args.restarts.unwrap_or(d.restarts),
         bootstrap: args.bootstrap,
         ga: crate::fit::GaConfig {
@@ -204,11 +233,45 @@ pub fn run(args: FitArgs) -> Result<()> {
             None => crate::fit::budget::Budget::default(),
         },
         ..d.clone()
-    };
-    let fits = fit_all_with(&data, &args.models, args.mode, args.seed, &cfg)?;
-    let found = features(&data);
-    // The files first: a reader that stops early (`| head`) must not cost the results.
-    write_results(&out, &data, &fits, args.seed, Some(&source), &found, &cfg.budget)?;
+    })
+}
+
+/// One input fitted and its results written to `out`.
+struct Done {
+    input: Input,
+    fits: Vec<Fitted>,
+    found: Vec<Features>,
+    out: PathBuf,
+}
+
+fn fit_one(path: &Path, out: &Path, args: &FitArgs, cfg: &FitConfig) -> Result<Done> {
+    if !path.exists() {
+        return Err(UsageError(format!("{}: no such file or directory", path.display())).into());
+    }
+    std::fs::create_dir_all(out).map_err(|e| UsageError(format!("--out {}: {e}", out.display())))?;
+    let input = crate::dataset::read(path, args.max_theta)?;
+    let fits = fit_all_with(&input.data, &args.models, args.mode, args.seed, cfg)?;
+    let found = features(&input.data);
+    write_results(
+        out,
+        &input.data,
+        &fits,
+        args.seed,
+        Some(&input.source),
+        &found,
+        &cfg.budget,
+    )?;
+    Ok(Done {
+        input,
+        fits,
+        found,
+        out: out.to_path_buf(),
+    })
+}
+
+/// Prints what `gonio fit` says of one fitted input.
+fn report(d: &Done, args: &FitArgs) -> Result<()> {
+    let Input { data, source } = &d.input;
     outln!("input: {} ({} rows)", source.format, source.rows);
     outln!("channel: {}", source.channel);
     outln!("units: {}", source.units);
@@ -220,13 +283,66 @@ pub fn run(args: FitArgs) -> Result<()> {
         args.max_theta,
         args.seed
     );
-    out!("{}", ranking_table(&fits));
-    if !found.is_empty() {
+    out!("{}", ranking_table(&d.fits));
+    if !d.found.is_empty() {
         outln!("features of the measured f_r, per incidence:");
-        for f in &found {
+        for f in &d.found {
             outln!("  {}", f.line());
         }
     }
-    outln!("results in {}", out.display());
+    outln!("results in {}", d.out.display());
+    Ok(())
+}
+
+/// `gonio fit`.
+pub fn run(args: FitArgs) -> Result<()> {
+    // The models, the budget and every output directory before any work, so a mistyped one costs nothing.
+    chosen(&args.models)?;
+    let cfg = config(&args)?;
+    let inputs = expand(&args.inputs);
+    if let [input] = inputs.as_slice() {
+        let out = args.out.clone().unwrap_or_else(|| default_out(input));
+        let done = fit_one(input, &out, &args, &cfg)?;
+        return report(&done, &args);
+    }
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).map_err(|e| UsageError(format!("--out {}: {e}", dir.display())))?;
+    }
+    // Inputs side by side; each fit spreads over the cores too, and a seed gives the
+    // same fit at any thread count, so the order of work changes nothing.
+    let results: Vec<Result<Done>> = inputs
+        .par_iter()
+        .map(|p| fit_one(p, &default_out(p), &args, &cfg))
+        .collect();
+    let mut failed = 0;
+    let mut done: Vec<(String, &Done)> = Vec::new();
+    for (p, r) in inputs.iter().zip(&results) {
+        outln!("== {}", p.display());
+        match r {
+            Ok(d) => {
+                report(d, &args)?;
+                done.push((p.display().to_string(), d));
+            }
+            Err(e) => {
+                failed += 1;
+                outln!("not fitted: {e:#}");
+            }
+        }
+        outln!();
+    }
+    let table: Vec<(String, &[Fitted])> = done.iter().map(|(n, d)| (n.clone(), d.fits.as_slice())).collect();
+    out!("{}", combined_table(&table));
+    if let Some(dir) = &args.out {
+        let path = dir.join("ranking.csv");
+        std::fs::write(&path, combined_csv(&table)?).map_err(crate::session::io_err(&path))?;
+        outln!("combined ranking in {}", path.display());
+    }
+    if failed > 0 {
+        return Err(UsageError(format!(
+            "{failed} of {} inputs could not be fitted (see above)",
+            inputs.len()
+        ))
+        .into());
+    }
     Ok(())
 }

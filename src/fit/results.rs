@@ -128,6 +128,117 @@ pub fn ranking_table(fits: &[Fitted]) -> String {
     s
 }
 
+/// The columns of `ranking.csv`.
+const RANKING_HEADER: &str = "group,rank,model,log,rms_cos,rms_cbrt,max_err,de00_mean,de00_max,params";
+
+/// The fits as rows of `ranking.csv`, best first within each group, groups in
+/// the order they were fitted.
+fn ranking_rows(fits: &[Fitted]) -> Result<Vec<String>> {
+    let mut ranked: Vec<&Fitted> = fits.iter().collect();
+    ranked.sort_by(|a, b| {
+        let ga = fits.iter().position(|f| group(f) == group(a));
+        let gb = fits.iter().position(|f| group(f) == group(b));
+        ga.cmp(&gb)
+            .then(crate::fit::ga::order(a.fit.metrics.log, b.fit.metrics.log))
+    });
+    let mut rows = Vec::new();
+    let mut last = String::new();
+    let mut rank = 0;
+    for f in &ranked {
+        if group(f) != last {
+            last = group(f);
+            rank = 0;
+        }
+        rank += 1;
+        let names: Vec<&str> = models::any_model(f.fit.model)?
+            .params()
+            .iter()
+            .map(|p| p.name)
+            .collect();
+        let ps: Vec<String> = names
+            .iter()
+            .zip(&f.fit.params)
+            .map(|(n, v)| format!("{n}={v}"))
+            .collect();
+        let m = &f.fit.metrics;
+        let (de_mean, de_max) = f
+            .de00
+            .map_or((String::new(), String::new()), |d| (d.0.to_string(), d.1.to_string()));
+        rows.push(format!(
+            "{},{rank},{},{},{},{},{},{de_mean},{de_max},{}",
+            group(f),
+            f.fit.model,
+            m.log,
+            m.rms_cos,
+            m.rms_cbrt,
+            m.max_err,
+            ps.join(";")
+        ));
+    }
+    Ok(rows)
+}
+
+/// Several inputs' rankings in one CSV: `ranking.csv`'s columns after an `input`
+/// column (quoted, as a path may hold a comma).
+pub fn combined_csv(inputs: &[(String, &[Fitted])]) -> Result<String> {
+    let mut s = format!("input,{RANKING_HEADER}\n");
+    for (name, fits) in inputs {
+        let quoted = format!("\"{}\"", name.replace('"', "\"\""));
+        for row in ranking_rows(fits)? {
+            let _ = writeln!(s, "{quoted},{row}");
+        }
+    }
+    Ok(s)
+}
+
+/// Several inputs ranked together: each group's best and runner-up per input,
+/// then, per model, how often it ranked first and its mean rank over all groups.
+pub fn combined_table(inputs: &[(String, &[Fitted])]) -> String {
+    let mut s = String::new();
+    let width = inputs.iter().map(|(n, _)| n.chars().count()).max().unwrap_or(5).max(5);
+    let _ = writeln!(s, "combined ranking of {} inputs", inputs.len());
+    let _ = writeln!(
+        s,
+        "  {:<width$}  {:<7} {:<14} {:>10}  {:<14} {:>10}",
+        "input", "group", "best", "log", "runner-up", "log"
+    );
+    // Per model: (times first, sum of ranks, groups ranked in).
+    let mut tally: Vec<(&'static str, usize, usize, usize)> = Vec::new();
+    for (name, fits) in inputs {
+        let mut groups: Vec<String> = fits.iter().map(group).collect();
+        groups.dedup();
+        for g in groups {
+            let mut rows: Vec<&Fitted> = fits.iter().filter(|f| group(f) == g).collect();
+            rows.sort_by(|a, b| crate::fit::ga::order(a.fit.metrics.log, b.fit.metrics.log));
+            let cell = |k: usize| {
+                rows.get(k).map_or(("-", "-".to_string()), |f| {
+                    (f.fit.model, format!("{:.3e}", f.fit.metrics.log))
+                })
+            };
+            let ((b, bl), (r, rl)) = (cell(0), cell(1));
+            let _ = writeln!(s, "  {name:<width$}  {g:<7} {b:<14} {bl:>10}  {r:<14} {rl:>10}");
+            for (k, f) in rows.iter().enumerate() {
+                let i = match tally.iter().position(|t| t.0 == f.fit.model) {
+                    Some(i) => i,
+                    None => {
+                        tally.push((f.fit.model, 0, 0, 0));
+                        tally.len() - 1
+                    }
+                };
+                tally[i].1 += usize::from(k == 0);
+                tally[i].2 += k + 1;
+                tally[i].3 += 1;
+            }
+        }
+    }
+    tally.sort_by(|a, b| (a.2 as f64 / a.3 as f64).total_cmp(&(b.2 as f64 / b.3 as f64)));
+    let _ = writeln!(s, "  per model, over every input and group: first / groups, mean rank");
+    for (m, first, ranks, n) in tally {
+        let _ = writeln!(s, "    {m:<14} {first:>3} / {n:<3} {:>5.2}", ranks as f64 / n as f64);
+    }
+    s
+}
+
 #[derive(Serialize)]
 struct SummaryFit<'a> {
     model: &'a str,
@@ -184,46 +295,8 @@ pub fn write_results(
         toml::Value::Integer(data.excluded_grazing as i64),
     );
     let mut list = Vec::new();
-    let mut ranking = String::from("group,rank,model,log,rms_cos,rms_cbrt,max_err,de00_mean,de00_max,params\n");
-    let mut ranked: Vec<&Fitted> = fits.iter().collect();
-    ranked.sort_by(|a, b| {
-        let ga = fits.iter().position(|f| group(f) == group(a));
-        let gb = fits.iter().position(|f| group(f) == group(b));
-        ga.cmp(&gb)
-            .then(crate::fit::ga::order(a.fit.metrics.log, b.fit.metrics.log))
-    });
-    let mut last = String::new();
-    let mut rank = 0;
-    for f in &ranked {
-        if group(f) != last {
-            last = group(f);
-            rank = 0;
-        }
-        rank += 1;
-        let names: Vec<&str> = models::any_model(f.fit.model)?
-            .params()
-            .iter()
-            .map(|p| p.name)
-            .collect();
-        let ps: Vec<String> = names
-            .iter()
-            .zip(&f.fit.params)
-            .map(|(n, v)| format!("{n}={v}"))
-            .collect();
-        let m = &f.fit.metrics;
-        let (de_mean, de_max) = f
-            .de00
-            .map_or((String::new(), String::new()), |d| (d.0.to_string(), d.1.to_string()));
-        let line = format!(
-            "{},{rank},{},{},{},{},{},{de_mean},{de_max},{}",
-            group(f),
-            f.fit.model,
-            m.log,
-            m.rms_cos,
-            m.rms_cbrt,
-            m.max_err,
-            ps.join(";")
-        );
+    let mut ranking = format!("{RANKING_HEADER}\n");
+    for line in ranking_rows(fits)? {
         ranking.push_str(&line);
         ranking.push('\n');
     }
