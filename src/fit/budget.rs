@@ -216,16 +216,19 @@ impl Context {
             .pairs(Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 0.0, 1.0))
             .map(|q| q.2)
             .collect();
-        let around = eval_pairs(
-            m,
-            p,
-            data.iter().flat_map(|s| cones.pairs(s.l, s.v).map(|(l, v, _)| (l, v))),
-        );
-        let at = eval_pairs(m, p, data.iter().map(|s| (s.l, s.v)));
-        let cone_effect = around
-            .chunks(weights.len())
-            .zip(at)
-            .map(|(f, at)| f.iter().zip(&weights).map(|(f, w)| f * w).sum::<f64>() - at)
+        // In chunks: the cones hold 49 pairs per sample.
+        let cone_effect = data
+            .chunks(1024)
+            .flat_map(|part| {
+                let pairs = part.iter().flat_map(|s| cones.pairs(s.l, s.v).map(|(l, v, _)| (l, v)));
+                let around = eval_pairs(m, p, pairs);
+                let at = eval_pairs(m, p, part.iter().map(|s| (s.l, s.v)));
+                around
+                    .chunks(weights.len())
+                    .zip(at)
+                    .map(|(f, at)| f.iter().zip(&weights).map(|(f, w)| f * w).sum::<f64>() - at)
+                    .collect::<Vec<f64>>()
+            })
             .collect();
         let mut keys: Vec<(i64, i64)> = Vec::new();
         let reference = data

@@ -9,9 +9,10 @@
 //! s²·(JᵀJ)⁻¹ with s² the residuals' variance. Each systematic source is drawn
 //! `budget.draws` times from its distribution; each draw's data (values or
 //! geometry changed as the source would change them, [`Source::perturb`]) give
-//! the residual change at the fitted parameters (exactly for the values; to
-//! first order for a turned direction, whose change goes through the model),
-//! and J⁺ maps it to the parameters. Parameters pinned at a bound are left out of the linearisation
+//! the residual change at the fitted parameters, taken to first order (central
+//! differences at ±1σ), and J⁺ maps it to the parameters. J⁺ is applied as
+//! (JᵀJ)⁺Jᵀ, and JᵀJ and each source's Jᵀd are summed over the data in chunks,
+//! so memory does not grow with the number of samples. Parameters pinned at a bound are left out of the linearisation
 //! (their value is the bound's) and reported with no uncertainty.
 
 use nalgebra::DMatrix;
@@ -122,117 +123,141 @@ pub fn propagate(
         p
     };
     let g0: Vec<f64> = free.iter().map(|i| to_gene(&ps[*i], params[*i])).collect();
-    let r0 = residuals(spec, params, data);
-    // Central differences in the genes; a step of 1e-6 of the range is well
-    // inside any unpinned parameter's distance from its bounds.
+    let ctx = Context::new(spec.model, params, data, budget);
+    let active: Vec<Source> = Source::ALL.iter().copied().filter(|s| s.sigma(budget) > 0.0).collect();
+    // One pass over the data in chunks, so memory stays bounded at any size:
+    // each chunk's Jacobian rows (central differences in the genes; a step of
+    // 1e-6 of the range is well inside any unpinned parameter's distance from
+    // its bounds) and each source's first-order change of the residuals per
+    // unit ξ (central differences at ±1σ) reduce to JᵀJ, Jᵀd and Σr².
     const H: f64 = 1e-6;
-    let columns: Vec<Vec<f64>> = (0..k)
-        .into_par_iter()
-        .map(|j| {
-            let (mut up, mut down) = (g0.clone(), g0.clone());
-            up[j] += H;
-            down[j] -= H;
-            let (a, b) = (
-                residuals(spec, &with_genes(&up), data),
-                residuals(spec, &with_genes(&down), data),
-            );
-            a.iter().zip(&b).map(|(a, b)| (a - b) / (2.0 * H)).collect()
-        })
+    const CHUNK: usize = 2048;
+    let refs = ctx.references;
+    let slots: Vec<usize> = active
+        .iter()
+        .map(|s| if s.per_reference() { refs } else { 1 })
         .collect();
-    let jac = DMatrix::from_fn(n, k, |i, j| columns[j][i]);
-    let svd = jac.svd(true, true);
-    let tol = 1e-10 * svd.singular_values.max();
-    // How much of each gene lies in directions the data barely see.
-    let blind: Vec<f64> = match &svd.v_t {
-        Some(vt) => (0..k)
+    let chunk_sums = |c: usize| {
+        let range = c * CHUNK..((c + 1) * CHUNK).min(n);
+        let part = &data[range.clone()];
+        let mut acc = Sums::new(k, &slots);
+        let r0 = residuals(spec, params, part);
+        acc.rr = r0.iter().map(|r| r * r).sum();
+        let jac: Vec<Vec<f64>> = (0..k)
             .map(|j| {
-                (0..vt.nrows())
-                    .filter(|m| svd.singular_values[*m] < 1e-6 * svd.singular_values.max())
-                    .map(|m| vt[(m, j)].powi(2))
-                    .sum()
+                let (mut up, mut down) = (g0.clone(), g0.clone());
+                up[j] += H;
+                down[j] -= H;
+                let (a, b) = (
+                    residuals(spec, &with_genes(&up), part),
+                    residuals(spec, &with_genes(&down), part),
+                );
+                a.iter().zip(&b).map(|(a, b)| (a - b) / (2.0 * H)).collect()
             })
-            .collect(),
-        None => vec![0.0; k],
+            .collect();
+        for a in 0..k {
+            for b in 0..k {
+                acc.jtj[a * k + b] = jac[a].iter().zip(&jac[b]).map(|(x, y)| x * y).sum();
+            }
+        }
+        for (si, src) in active.iter().enumerate() {
+            let sigma = src.sigma(budget);
+            let at = |xi: f64| -> Vec<f64> {
+                let moved: Vec<Sample> = part
+                    .iter()
+                    .zip(range.clone())
+                    .map(|(s, i)| src.perturb(s, i, xi, budget, &ctx))
+                    .collect();
+                residuals(spec, params, &moved)
+            };
+            let (up, down) = (at(sigma), at(-sigma));
+            for (row, i) in range.clone().enumerate() {
+                let d = (up[row] - down[row]) / (2.0 * sigma);
+                // A per-reference source sums per reference; the others over all.
+                let slot = if src.per_reference() { ctx.reference[i] } else { 0 };
+                for (j, col) in jac.iter().enumerate() {
+                    acc.jtd[si][slot * k + j] += col[row] * d;
+                }
+            }
+        }
+        acc
     };
-    let Ok(pinv) = svd.pseudo_inverse(tol) else {
-        return ps.iter().map(|_| zero()).collect();
-    };
+    // Chunks side by side, a batch at a time (bounded memory), summed in chunk
+    // order so the result does not depend on the threads.
+    let mut total = Sums::new(k, &slots);
+    let chunks = n.div_ceil(CHUNK);
+    for batch in (0..chunks).step_by(64) {
+        let sums: Vec<Sums> = (batch..(batch + 64).min(chunks))
+            .into_par_iter()
+            .map(chunk_sums)
+            .collect();
+        for s in &sums {
+            total.add(s);
+        }
+    }
+    let jtj = DMatrix::from_row_slice(k, k, &total.jtj);
+    let eigen = jtj.symmetric_eigen();
+    let top = eigen.eigenvalues.max();
+    // (JᵀJ)⁺ over the directions the data see; a singular value of J below 1e-6
+    // of the largest (an eigenvalue below 1e-12 of the largest) is a blind direction.
+    let mut inverse = DMatrix::<f64>::zeros(k, k);
+    let mut blind = vec![0.0; k];
+    for m in 0..k {
+        let (l, v) = (eigen.eigenvalues[m], eigen.eigenvectors.column(m));
+        if l > 1e-12 * top && l > 0.0 {
+            inverse += (v * v.transpose()) / l;
+        } else {
+            for j in 0..k {
+                blind[j] += v[j] * v[j];
+            }
+        }
+    }
     // Genes to parameters.
     let slopes: Vec<f64> = free.iter().map(|i| slope(&ps[*i], params[*i])).collect();
     let scatter: Vec<f64> = if bootstrap_sd.len() == ps.len() {
         free.iter().map(|i| bootstrap_sd[*i]).collect()
     } else {
-        let s2 = r0.iter().map(|r| r * r).sum::<f64>() / (n - k) as f64;
+        let s2 = total.rr / (n - k) as f64;
         (0..k)
-            .map(|j| (s2 * pinv.row(j).iter().map(|x| x * x).sum::<f64>()).sqrt() * slopes[j].abs())
+            .map(|j| (s2 * inverse[(j, j)]).max(0.0).sqrt() * slopes[j].abs())
             .collect()
     };
-    let ctx = Context::new(spec.model, params, data, budget);
-    let active: Vec<Source> = Source::ALL.iter().copied().filter(|s| s.sigma(budget) > 0.0).collect();
-    // A source that turns directions changes the residuals through the model, so
-    // only to first order is that change cheap: its slope in ξ by central
-    // differences at ±1σ, once. The others change only the values, exactly.
-    let geometric: Vec<(Source, Vec<f64>)> = active
+    // Each source's parameter shift per unit ξ (per reference for the lamp): −(JᵀJ)⁺ Jᵀd.
+    let response = |si: usize, slot: usize| -> Vec<f64> {
+        let jtd = DMatrix::from_column_slice(k, 1, &total.jtd[si][slot * k..(slot + 1) * k]);
+        let g = &inverse * jtd;
+        (0..k).map(|j| -g[j] * slopes[j]).collect()
+    };
+    let responses: Vec<Vec<Vec<f64>>> = active
         .iter()
-        .filter(|s| s.turns_directions())
-        .map(|src| {
-            let sigma = src.sigma(budget);
-            let at = |xi: f64| -> Vec<f64> {
-                let moved: Vec<Sample> = data
-                    .iter()
-                    .enumerate()
-                    .map(|(i, s)| src.perturb(s, i, xi, budget, &ctx))
-                    .collect();
-                residuals(spec, params, &moved)
-            };
-            let (up, down) = (at(sigma), at(-sigma));
-            (
-                *src,
-                up.iter().zip(&down).map(|(a, b)| (a - b) / (2.0 * sigma)).collect(),
-            )
+        .enumerate()
+        .map(|(si, src)| {
+            (0..if src.per_reference() { refs } else { 1 })
+                .map(|slot| response(si, slot))
+                .collect()
         })
         .collect();
     // One generator per draw, seeded in order, so the result does not depend on threads.
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let seeds: Vec<u64> = (0..budget.draws).map(|_| rand::Rng::random(&mut rng)).collect();
-    // Per draw, per source: the parameter shift (genes scaled to parameters).
+    // Per draw, per source: the parameter shift.
     let shifts: Vec<Vec<Vec<f64>>> = seeds
         .par_iter()
         .map(|seed| {
             let mut rng = ChaCha8Rng::seed_from_u64(*seed);
             active
                 .iter()
-                .map(|src| {
+                .zip(&responses)
+                .map(|(src, per_slot)| {
                     let sigma = src.sigma(budget);
-                    let values = if src.per_reference() { ctx.references } else { 1 };
-                    let xi: Vec<f64> = (0..values)
-                        .map(|_| {
-                            let z: f64 = StandardNormal.sample(&mut rng);
-                            sigma * z
-                        })
-                        .collect();
-                    let at = |i: usize| {
-                        if src.per_reference() {
-                            xi[ctx.reference[i]]
-                        } else {
-                            xi[0]
+                    let mut shift = vec![0.0; k];
+                    for r in per_slot {
+                        let z: f64 = StandardNormal.sample(&mut rng);
+                        for j in 0..k {
+                            shift[j] += sigma * z * r[j];
                         }
-                    };
-                    let dr: Vec<f64> = match geometric.iter().find(|g| g.0 == *src) {
-                        Some((_, slope)) => slope.iter().map(|d| d * xi[0]).collect(),
-                        None => data
-                            .iter()
-                            .enumerate()
-                            .map(|(i, s)| {
-                                let y = src.perturb(s, i, at(i), budget, &ctx).y;
-                                let c = s.l.z;
-                                (1.0 + s.y * c).ln() - (1.0 + y * c).ln()
-                            })
-                            .collect(),
-                    };
-                    (0..k)
-                        .map(|j| -pinv.row(j).iter().zip(&dr).map(|(g, d)| g * d).sum::<f64>() * slopes[j])
-                        .collect()
+                    }
+                    shift
                 })
                 .collect()
         })
@@ -319,4 +344,33 @@ pub fn value_uncertainty_rms(per_source: &[(Source, Vec<f64>)], data: &[Sample])
             (*s, (sum / n.max(1) as f64).sqrt())
         })
         .collect()
+}
+
+/// What one chunk of the data contributes to the linearisation.
+struct Sums {
+    /// JᵀJ, row-major, k × k.
+    jtj: Vec<f64>,
+    /// Per active source, Jᵀd per slot (one slot, or one per reference), k each.
+    jtd: Vec<Vec<f64>>,
+    /// Σ r².
+    rr: f64,
+}
+
+impl Sums {
+    /// Zeros for `k` genes and sources with `slots` slots each.
+    fn new(k: usize, slots: &[usize]) -> Sums {
+        Sums {
+            jtj: vec![0.0; k * k],
+            jtd: slots.iter().map(|s| vec![0.0; k * s.max(&1)]).collect(),
+            rr: 0.0,
+        }
+    }
+
+    fn add(&mut self, o: &Sums) {
+        self.jtj.iter_mut().zip(&o.jtj).for_each(|(a, b)| *a += b);
+        for (a, b) in self.jtd.iter_mut().zip(&o.jtd) {
+            a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
+        }
+        self.rr += o.rr;
+    }
 }
