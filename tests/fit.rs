@@ -387,3 +387,29 @@ fn several_sessions_are_fitted_side_by_side_and_ranked_together() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("1 of 2 inputs"));
     assert!(root.join("b/s/fit/summary.toml").exists());
 }
+
+/// `fit_all_observed` tells its observer before each fit, in order, and once at the end.
+#[test]
+fn a_set_of_fits_reports_its_progress_fit_by_fit() {
+    use gonio::fit::run::{Mode, fit_all_observed};
+    let data = gonio::dataset::read(&golden(), 80.0).unwrap().data;
+    let mut seen = Vec::new();
+    let fits = fit_all_observed(
+        &data,
+        "lambert,ward-iso",
+        Mode::Both,
+        1,
+        &gonio::fit::FitConfig::default(),
+        &mut |p| seen.push((p.done, p.total, p.running.map(|(m, o)| (m.to_string(), o)))),
+    )
+    .unwrap();
+    // Two orientations and the joint group, two models each.
+    assert_eq!(fits.len(), 6);
+    assert_eq!(seen.len(), 7, "{seen:?}");
+    for (k, (done, total, running)) in seen.iter().enumerate() {
+        assert_eq!((*done, *total), (k, 6), "{seen:?}");
+        assert_eq!(running.is_none(), k == 6, "{seen:?}");
+    }
+    assert_eq!(seen[0].2, Some(("lambert".to_string(), Some(0.0))));
+    assert_eq!(seen[5].2, Some(("ward-iso".to_string(), None)));
+}

@@ -15,7 +15,7 @@ use crate::dataset::features::{Features, features};
 use crate::domain::{AGE_S, Interval};
 use crate::fit::ga;
 use crate::fit::results::{combined_csv, combined_table, ranking_table, write_results};
-use crate::fit::run::{Fitted, chosen, fit_all_with};
+use crate::fit::run::{Fitted, Progress, chosen, fit_all_observed};
 use crate::fit::{Channel, Crossover, FitConfig, Selection};
 
 // Where callers of the command line's module found them before they moved to the library.
@@ -244,13 +244,94 @@ struct Done {
     out: PathBuf,
 }
 
+/// Progress of a long fit on stderr: nothing for the first second; then, on a
+/// terminal, a bar naming the fit that runs, and elsewhere a line every ten
+/// seconds (a log should not fill with bars).
+struct FitProgress {
+    start: std::time::Instant,
+    bar: Option<indicatif::ProgressBar>,
+    last_line: Option<f64>,
+    terminal: bool,
+}
+
+impl FitProgress {
+    fn new() -> FitProgress {
+        use std::io::IsTerminal;
+        FitProgress {
+            start: std::time::Instant::now(),
+            bar: None,
+            last_line: None,
+            terminal: std::io::stderr().is_terminal(),
+        }
+    }
+
+    /// What to say at `elapsed` seconds, if anything (the bar aside).
+    fn line(&mut self, p: &Progress<'_>, elapsed: f64) -> Option<String> {
+        let (model, orientation) = p.running?;
+        if elapsed < 1.0 || self.last_line.is_some_and(|t| elapsed - t < 10.0) {
+            return None;
+        }
+        self.last_line = Some(elapsed);
+        let group = orientation.map_or("joint".to_string(), |o| format!("ψ {o:.0}°"));
+        Some(format!(
+            "fitting: {} of {} fits done, now {model} ({group}), {elapsed:.0} s",
+            p.done, p.total
+        ))
+    }
+
+    fn show(&mut self, p: Progress<'_>) {
+        let elapsed = self.start.elapsed().as_secs_f64();
+        if p.running.is_none() {
+            if let Some(bar) = self.bar.take() {
+                bar.finish_and_clear();
+            }
+            return;
+        }
+        if !self.terminal {
+            if let Some(text) = self.line(&p, elapsed) {
+                eprintln!("{text}");
+            }
+            return;
+        }
+        if elapsed < 1.0 {
+            return;
+        }
+        let bar = self.bar.get_or_insert_with(|| {
+            let bar = indicatif::ProgressBar::new(p.total as u64);
+            if let Ok(style) =
+                indicatif::ProgressStyle::with_template("fitting [{bar:30}] {pos}/{len} {msg} ({elapsed})")
+            {
+                bar.set_style(style.progress_chars("=> "));
+            }
+            bar
+        });
+        bar.set_position(p.done as u64);
+        if let Some((model, orientation)) = p.running {
+            bar.set_message(format!(
+                "{model} {}",
+                orientation.map_or("joint".to_string(), |o| format!("ψ {o:.0}°"))
+            ));
+        }
+    }
+}
+
 fn fit_one(path: &Path, out: &Path, args: &FitArgs, cfg: &FitConfig) -> Result<Done> {
+    fit_one_observed(path, out, args, cfg, &mut |_| {})
+}
+
+fn fit_one_observed(
+    path: &Path,
+    out: &Path,
+    args: &FitArgs,
+    cfg: &FitConfig,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<Done> {
     if !path.exists() {
         return Err(UsageError(format!("{}: no such file or directory", path.display())).into());
     }
     std::fs::create_dir_all(out).map_err(|e| UsageError(format!("--out {}: {e}", out.display())))?;
     let input = crate::dataset::read(path, args.max_theta)?;
-    let fits = fit_all_with(&input.data, &args.models, args.mode, args.seed, cfg)?;
+    let fits = fit_all_observed(&input.data, &args.models, args.mode, args.seed, cfg, progress)?;
     let found = features(&input.data);
     write_results(
         out,
@@ -302,7 +383,8 @@ pub fn run(args: FitArgs) -> Result<()> {
     let inputs = expand(&args.inputs);
     if let [input] = inputs.as_slice() {
         let out = args.out.clone().unwrap_or_else(|| default_out(input));
-        let done = fit_one(input, &out, &args, &cfg)?;
+        let mut shown = FitProgress::new();
+        let done = fit_one_observed(input, &out, &args, &cfg, &mut |p| shown.show(p))?;
         return report(&done, &args);
     }
     if let Some(dir) = &args.out {
@@ -345,4 +427,37 @@ pub fn run(args: FitArgs) -> Result<()> {
         .into());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fit_says_nothing_for_a_second_then_a_line_every_ten_seconds() {
+        let mut p = FitProgress {
+            start: std::time::Instant::now(),
+            bar: None,
+            last_line: None,
+            terminal: false,
+        };
+        let at = |done| Progress {
+            done,
+            total: 8,
+            running: Some(("silk-ward", Some(45.0))),
+        };
+        assert_eq!(p.line(&at(0), 0.5), None);
+        assert_eq!(
+            p.line(&at(1), 1.2).as_deref(),
+            Some("fitting: 1 of 8 fits done, now silk-ward (ψ 45°), 1 s")
+        );
+        assert_eq!(p.line(&at(2), 9.0), None);
+        assert!(p.line(&at(3), 11.3).is_some_and(|l| l.starts_with("fitting: 3 of 8")));
+        let finished = Progress {
+            done: 8,
+            total: 8,
+            running: None,
+        };
+        assert_eq!(p.line(&finished, 30.0), None);
+    }
 }

@@ -338,13 +338,14 @@ pub struct Fit {
     pub spread: Vec<f64>,
     /// Bootstrap standard deviation of each parameter (empty without `bootstrap`).
     pub bootstrap_sd: Vec<f64>,
-    /// Standard uncertainty of each parameter, from the noise and the budget's
-    /// systematic sources ([`uncertainty::propagate`]).
+    /// Standard uncertainty of each parameter, from the points' scatter and the
+    /// budget's systematic sources ([`uncertainty::propagate`]).
     pub uncertainty: Vec<uncertainty::ParamUncertainty>,
     /// Each systematic source's relative RMS effect on the measured values (to
     /// first order, geometry sources through this fit's slopes).
     pub value_uncertainty: Vec<(budget::Source, f64)>,
-    /// Parameters the data do not pin down (spread above 5 % of the range).
+    /// Parameters the data do not pin down: the restarts' spread above 5 % of
+    /// the range, or unidentified by the linearisation (see [`uncertainty::ParamUncertainty`]).
     pub unidentified: Vec<&'static str>,
     /// Free parameters at a bound of their search range (within 1e-4 of its
     /// width, or of its log-width for log-scaled ones): the data would take them

@@ -102,6 +102,30 @@ pub fn fit_all(data: &Dataset, names: &str, mode: Mode, seed: u64) -> Result<Vec
 
 /// Fits every chosen model in every chosen mode.
 pub fn fit_all_with(data: &Dataset, names: &str, mode: Mode, seed: u64, cfg: &FitConfig) -> Result<Vec<Fitted>> {
+    fit_all_observed(data, names, mode, seed, cfg, &mut |_| {})
+}
+
+/// Where a set of fits is: `done` of `total` finished, and the one now running
+/// (`model` at `orientation`, None for the joint fit; None when all are done).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress<'a> {
+    /// Fits finished.
+    pub done: usize,
+    /// Fits in all.
+    pub total: usize,
+    /// The fit now running.
+    pub running: Option<(&'a str, Option<f64>)>,
+}
+
+/// [`fit_all_with`], telling `progress` before each fit and once all are done.
+pub fn fit_all_observed(
+    data: &Dataset,
+    names: &str,
+    mode: Mode,
+    seed: u64,
+    cfg: &FitConfig,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<Vec<Fitted>> {
     let ms = chosen(names)?;
     if data.samples.is_empty() {
         bail!(UsageError("no usable samples to fit".into()));
@@ -161,8 +185,14 @@ pub fn fit_all_with(data: &Dataset, names: &str, mode: Mode, seed: u64, cfg: &Fi
     if mode != Mode::PerOrientation {
         groups.push((None, data.samples.clone()));
     }
+    let total = groups.len() * ms.len();
     for (orientation, samples) in &groups {
         for m in &ms {
+            progress(Progress {
+                done: out.len(),
+                total,
+                running: Some((m.name(), *orientation)),
+            });
             let ties = if orientation.is_some() {
                 isotropic_ties(*m)
             } else {
@@ -179,5 +209,10 @@ pub fn fit_all_with(data: &Dataset, names: &str, mode: Mode, seed: u64, cfg: &Fi
             });
         }
     }
+    progress(Progress {
+        done: total,
+        total,
+        running: None,
+    });
     Ok(out)
 }
