@@ -14,7 +14,7 @@ use crate::dataset::Input;
 use crate::dataset::features::{Features, features};
 use crate::domain::{AGE_S, Interval};
 use crate::fit::ga;
-use crate::fit::results::{combined_csv, combined_table, ranking_table, write_results};
+use crate::fit::results::{combined_csv, combined_table, group_name, ranking_table, write_results};
 use crate::fit::run::{Fitted, Progress, chosen, fit_all_observed};
 use crate::fit::{Channel, Crossover, FitConfig, Selection};
 
@@ -272,7 +272,7 @@ impl FitProgress {
             return None;
         }
         self.last_line = Some(elapsed);
-        let group = orientation.map_or("joint".to_string(), |o| format!("ψ {o:.0}°"));
+        let group = group_name(orientation);
         Some(format!(
             "fitting: {} of {} fits done, now {model} ({group}), {elapsed:.0} s",
             p.done, p.total
@@ -307,10 +307,7 @@ impl FitProgress {
         });
         bar.set_position(p.done as u64);
         if let Some((model, orientation)) = p.running {
-            bar.set_message(format!(
-                "{model} {}",
-                orientation.map_or("joint".to_string(), |o| format!("ψ {o:.0}°"))
-            ));
+            bar.set_message(format!("{model} {}", group_name(orientation)));
         }
     }
 }

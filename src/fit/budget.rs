@@ -206,6 +206,8 @@ pub struct Context {
     pub reference: Vec<usize>,
     /// How many references there are.
     pub references: usize,
+    /// The budget the context was made for.
+    pub budget: Budget,
 }
 
 impl Context {
@@ -234,8 +236,7 @@ impl Context {
         let reference = data
             .iter()
             .map(|s| {
-                let theta_i = s.l.z.clamp(-1.0, 1.0).acos().to_degrees();
-                let key = ((theta_i * 10.0).round() as i64, (s.orientation * 10.0).round() as i64);
+                let key = super::subsample::stratum(s);
                 keys.iter().position(|k| *k == key).unwrap_or_else(|| {
                     keys.push(key);
                     keys.len() - 1
@@ -246,6 +247,7 @@ impl Context {
             cone_effect,
             reference,
             references: keys.len(),
+            budget: b.clone(),
         }
     }
 }
@@ -254,7 +256,8 @@ impl Source {
     /// The sample `s` (index `i` of the data) as it would read had this source's
     /// quantity been `xi` rather than 0 (for a per-reference source, the value
     /// at `s`'s reference): its value, or its geometry, changed.
-    pub fn perturb(self, s: &Sample, i: usize, xi: f64, b: &Budget, ctx: &Context) -> Sample {
+    pub fn perturb(self, s: &Sample, i: usize, xi: f64, ctx: &Context) -> Sample {
+        let b = &ctx.budget;
         let pi = std::f64::consts::PI;
         let mut out = *s;
         let scale = |out: &mut Sample, k: f64| {
@@ -301,14 +304,12 @@ mod tests {
 
     #[test]
     fn a_zero_error_turns_the_directions_as_the_axes_would() {
-        let (b, ctx) = (
-            Budget::default(),
-            Context {
-                cone_effect: vec![0.0],
-                reference: vec![0],
-                references: 1,
-            },
-        );
+        let ctx = Context {
+            cone_effect: vec![0.0],
+            reference: vec![0],
+            references: 1,
+            budget: Budget::default(),
+        };
         for o in [0.0, 45.0, 90.0] {
             let (l, v) = sample_directions(30.0, 20.0, 0.0, o);
             let s = Sample {
@@ -322,25 +323,23 @@ mod tests {
             let (l3, v3) = sample_directions(30.0, 20.1, 0.0, o);
             let (l4, v4) = sample_directions(30.0, 20.0, 0.0, o + 0.1);
             let close = |a: Vec3, b: Vec3| a.plus(b.scale(-1.0)).norm() < 1e-12;
-            let p = Source::ZeroIncidence.perturb(&s, 0, 0.1, &b, &ctx);
+            let p = Source::ZeroIncidence.perturb(&s, 0, 0.1, &ctx);
             assert!(close(p.l, l2) && close(p.v, v2), "incidence at ψ {o}");
-            let p = Source::ZeroDetector.perturb(&s, 0, 0.1, &b, &ctx);
+            let p = Source::ZeroDetector.perturb(&s, 0, 0.1, &ctx);
             assert!(close(p.l, l3) && close(p.v, v3), "detector at ψ {o}");
-            let p = Source::ZeroRotation.perturb(&s, 0, 0.1, &b, &ctx);
+            let p = Source::ZeroRotation.perturb(&s, 0, 0.1, &ctx);
             assert!(close(p.l, l4) && close(p.v, v4), "rotation at ψ {o}");
         }
     }
 
     #[test]
     fn photometric_sources_change_the_value_as_their_formulas_say() {
-        let (b, ctx) = (
-            Budget::default(),
-            Context {
-                cone_effect: vec![0.01],
-                reference: vec![0],
-                references: 1,
-            },
-        );
+        let ctx = Context {
+            cone_effect: vec![0.01],
+            reference: vec![0],
+            references: 1,
+            budget: Budget::default(),
+        };
         let s = Sample {
             l: Vec3::new(0.0, 0.0, 1.0),
             v: Vec3::from_polar_deg(30.0, 0.0),
@@ -348,7 +347,7 @@ mod tests {
             orientation: 0.0,
             xyz: Some([0.1, 0.1, 0.1]),
         };
-        let y = |src: Source, xi: f64| src.perturb(&s, 0, xi, &b, &ctx).y;
+        let y = |src: Source, xi: f64| src.perturb(&s, 0, xi, &ctx).y;
         assert!((y(Source::WhiteCalibration, 0.01) - 0.101).abs() < 1e-15);
         let nl = 0.1 * (1.0 + 0.01 * 0.6 * (1.0 - std::f64::consts::PI * 0.1));
         assert!((y(Source::Nonlinearity, 0.01) - nl).abs() < 1e-15);
@@ -356,7 +355,7 @@ mod tests {
         assert!((y(Source::Stray, 0.001) - stray).abs() < 1e-15);
         assert!((y(Source::Aperture, 1.0) - 0.09).abs() < 1e-15);
         assert_eq!(
-            Source::WhiteCalibration.perturb(&s, 0, 0.01, &b, &ctx).xyz,
+            Source::WhiteCalibration.perturb(&s, 0, 0.01, &ctx).xyz,
             Some([0.101; 3])
         );
     }

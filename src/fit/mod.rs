@@ -514,9 +514,11 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         .filter(|((q, v), t)| **t == Tie::Free && at_bound(q, **v))
         .map(|((q, _), _)| q.name)
         .collect();
-    let uncertainty = uncertainty::propagate(spec, data, &params, &pinned, &bootstrap_sd, &cfg.budget, rng.random());
+    // The fitted model's cone averages serve both propagations.
+    let ctx = budget::Context::new(m, &params, data, &cfg.budget);
+    let uncertainty = uncertainty::propagate(spec, data, &params, &pinned, &bootstrap_sd, &ctx, rng.random());
     let value_uncertainty =
-        uncertainty::value_uncertainty_rms(&uncertainty::value_uncertainty(m, &params, data, &cfg.budget), data);
+        uncertainty::value_uncertainty_rms(&uncertainty::value_uncertainty(m, &params, data, &ctx), data);
     let unidentified = ps
         .iter()
         .zip(&spread)

@@ -19,7 +19,12 @@ use crate::fit::Dataset;
 
 /// The group a fit belongs to as tables name it: `ψ 0°`, …, or `joint`.
 pub fn group(f: &Fitted) -> String {
-    f.orientation.map_or("joint".to_string(), |o| format!("ψ {o:.0}°"))
+    group_name(f.orientation)
+}
+
+/// The name of the group of fits at `orientation` (None: the joint fit).
+pub fn group_name(orientation: Option<f64>) -> String {
+    orientation.map_or("joint".to_string(), |o| format!("ψ {o:.0}°"))
 }
 
 /// The ranking table, best first within each group.
@@ -440,7 +445,8 @@ fn systematic_u_of_values(data: &Dataset, shown: &[&Fitted], budget: &crate::fit
             .filter(|i| f.orientation.is_none_or(|o| o == data.samples[*i].orientation))
             .collect();
         let samples: Vec<crate::fit::Sample> = idx.iter().map(|i| data.samples[*i]).collect();
-        let per = crate::fit::uncertainty::value_uncertainty(m, &f.fit.params, &samples, budget);
+        let ctx = crate::fit::budget::Context::new(m, &f.fit.params, &samples, budget);
+        let per = crate::fit::uncertainty::value_uncertainty(m, &f.fit.params, &samples, &ctx);
         for (k, i) in idx.iter().enumerate() {
             u[*i] = per.iter().map(|(_, v)| v[k] * v[k]).sum::<f64>().sqrt();
         }

@@ -15,6 +15,14 @@ pub const PER_PARAMETER: usize = 40;
 /// The smallest subsample worth taking: below it the data are used whole.
 pub const MIN_SAMPLES: usize = 300;
 
+/// The white-reference group a sample belongs to: its incidence and its
+/// orientation, to 0.1°. The subsample's strata and the uncertainty budget's
+/// per-reference lamp term both group by it.
+pub fn stratum(s: &Sample) -> (i64, i64) {
+    let theta_i = s.l.z.clamp(-1.0, 1.0).acos().to_degrees();
+    ((theta_i * 10.0).round() as i64, (s.orientation * 10.0).round() as i64)
+}
+
 /// How many samples the GA of a `dim`-gene problem works on.
 pub fn target(dim: usize) -> usize {
     (PER_PARAMETER * dim).max(MIN_SAMPLES)
@@ -28,8 +36,7 @@ pub fn stratified(data: &[Sample], target: usize) -> Vec<Sample> {
     }
     let mut strata: Vec<((i64, i64), Vec<usize>)> = Vec::new();
     for (i, s) in data.iter().enumerate() {
-        let theta_i = s.l.z.clamp(-1.0, 1.0).acos().to_degrees();
-        let key = ((theta_i * 10.0).round() as i64, (s.orientation * 10.0).round() as i64);
+        let key = stratum(s);
         match strata.iter_mut().find(|(k, _)| *k == key) {
             Some((_, v)) => v.push(i),
             None => strata.push((key, vec![i])),

@@ -1,5 +1,5 @@
 //! Standard uncertainties of fitted parameters: the points' scatter and each
-//! systematic source of the [`Budget`], combined in quadrature.
+//! systematic source of the [`Budget`](super::budget::Budget), combined in quadrature.
 //!
 //! The fit is linearised at its optimum: with J the Jacobian of the residuals
 //! r_i = ln(1 + f_i cos θi) − ln(1 + y_i cos θi) in the searched (normalised)
@@ -22,7 +22,7 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::budget::{Budget, Context, Source};
+use super::budget::{Context, Source};
 use super::{Sample, Spec, Tie, from_gene};
 use crate::brdf::models::{Param, eval_pairs};
 
@@ -83,7 +83,8 @@ fn residuals(spec: Spec<'_>, p: &[f64], data: &[Sample]) -> Vec<f64> {
 
 /// Standard uncertainties of `params` (a fit of `spec` to `data`, with
 /// `pinned` parameters at a bound and the bootstrap's `bootstrap_sd`, empty if
-/// none), propagated from the points' scatter and from `budget`. One entry per
+/// none), propagated from the points' scatter and from the budget of `ctx`
+/// (the fitted model's [`Context`] on `data`). One entry per
 /// model parameter; fixed and pinned ones have none.
 pub fn propagate(
     spec: Spec<'_>,
@@ -91,9 +92,10 @@ pub fn propagate(
     params: &[f64],
     pinned: &[&str],
     bootstrap_sd: &[f64],
-    budget: &Budget,
+    ctx: &Context,
     seed: u64,
 ) -> Vec<ParamUncertainty> {
+    let budget = &ctx.budget;
     let ps = spec.model.params();
     let zero = || ParamUncertainty {
         u: 0.0,
@@ -123,7 +125,6 @@ pub fn propagate(
         p
     };
     let g0: Vec<f64> = free.iter().map(|i| to_gene(&ps[*i], params[*i])).collect();
-    let ctx = Context::new(spec.model, params, data, budget);
     let active: Vec<Source> = Source::ALL.iter().copied().filter(|s| s.sigma(budget) > 0.0).collect();
     // One pass over the data in chunks, so memory stays bounded at any size:
     // each chunk's Jacobian rows (central differences in the genes; a step of
@@ -166,7 +167,7 @@ pub fn propagate(
                 let moved: Vec<Sample> = part
                     .iter()
                     .zip(range.clone())
-                    .map(|(s, i)| src.perturb(s, i, xi, budget, &ctx))
+                    .map(|(s, i)| src.perturb(s, i, xi, ctx))
                     .collect();
                 residuals(spec, params, &moved)
             };
@@ -298,14 +299,14 @@ pub fn propagate(
 /// source in [`Source::ALL`]'s order: the change a one-σ value of the source
 /// makes to it, to first order. A geometry source (an axis zero, a per-reference
 /// lamp value aside) changes a value through the BRDF's slope, which only a
-/// model can give: `m` at `p`, normally the best fit.
+/// model can give: `m` at `p`, normally the best fit, with `ctx` its [`Context`] on `data`.
 pub fn value_uncertainty(
     m: &dyn crate::brdf::models::Model,
     p: &[f64],
     data: &[Sample],
-    budget: &Budget,
+    ctx: &Context,
 ) -> Vec<(Source, Vec<f64>)> {
-    let ctx = Context::new(m, p, data, budget);
+    let budget = &ctx.budget;
     let at = eval_pairs(m, p, data.iter().map(|s| (s.l, s.v)));
     Source::ALL
         .iter()
@@ -317,7 +318,7 @@ pub fn value_uncertainty(
             let moved: Vec<Sample> = data
                 .iter()
                 .enumerate()
-                .map(|(i, s)| src.perturb(s, i, sigma, budget, &ctx))
+                .map(|(i, s)| src.perturb(s, i, sigma, ctx))
                 .collect();
             let u = if src.turns_directions() {
                 let f = eval_pairs(m, p, moved.iter().map(|s| (s.l, s.v)));
