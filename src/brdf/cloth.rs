@@ -642,6 +642,10 @@ impl Microcylinder {
 }
 
 impl Model for Microcylinder {
+    fn needs(&self) -> super::geom::Needs {
+        // Only the directions.
+        super::geom::Needs::NONE
+    }
     fn name(&self) -> &'static str {
         "microcylinder"
     }
@@ -681,6 +685,10 @@ impl Model for Microcylinder {
 pub struct Sheen;
 
 impl Model for Sheen {
+    fn needs(&self) -> super::geom::Needs {
+        // Only the directions.
+        super::geom::Needs::NONE
+    }
     fn name(&self) -> &'static str {
         "sheen"
     }

@@ -22,28 +22,34 @@ const DISC: [(f64, f64, f64); 7] = {
     ]
 };
 
+/// One quadrature point of a cone: the sine and cosine of its angle from the
+/// nominal direction, its azimuth's cosine and sine, and its weight.
+type Offset = (f64, f64, f64, f64, f64);
+
 /// The cones the source and the detector see, as quadrature offsets.
 #[derive(Debug, Clone)]
 pub struct Cones {
-    /// Source offsets: (angle from the nominal direction, radians, its azimuth's cos and sin, weight).
-    source: Vec<(f64, f64, f64, f64)>,
+    /// Source offsets.
+    source: Vec<Offset>,
     /// Detector offsets, alike.
-    detector: Vec<(f64, f64, f64, f64)>,
+    detector: Vec<Offset>,
 }
 
 impl Cones {
     /// The cones of a source of half-angle `divergence_deg` and a detector of
     /// half-angle `aperture_deg` (0: a single direction).
     pub fn new(divergence_deg: f64, aperture_deg: f64) -> Cones {
-        let cone = |half: f64| -> Vec<(f64, f64, f64, f64)> {
+        let cone = |half: f64| -> Vec<Offset> {
             if half <= 0.0 {
-                return vec![(0.0, 1.0, 0.0, 1.0)];
+                let (sa, ca) = 0f64.sin_cos();
+                return vec![(sa, ca, 1.0, 0.0, 1.0)];
             }
             DISC.iter()
                 .map(|&(x, y, w)| {
                     let r = x.hypot(y);
                     let (c, s) = if r == 0.0 { (1.0, 0.0) } else { (x / r, y / r) };
-                    (r * half.to_radians(), c, s, w)
+                    let (sa, ca) = (r * half.to_radians()).sin_cos();
+                    (sa, ca, c, s, w)
                 })
                 .collect()
         };
@@ -53,15 +59,36 @@ impl Cones {
         }
     }
 
-    /// The directions around `d`, with their weights.
+    /// Number of pairs [`Cones::pairs`] gives.
+    pub fn len(&self) -> usize {
+        self.source.len() * self.detector.len()
+    }
+
+    /// True if there are no pairs (never: a cone has at least its axis).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
     /// Source–detector pairs of the quadrature around the nominal pair (`l`, `v`),
     /// with weights summing to 1: the mean of f_r over them is what the instrument measures.
     pub fn pairs(&self, l: Vec3, v: Vec3) -> impl Iterator<Item = (Vec3, Vec3, f64)> + '_ {
-        Cones::around(&self.source, l)
-            .flat_map(move |(li, wi)| Cones::around(&self.detector, v).map(move |(vj, wj)| (li, vj, wi * wj)))
+        // The detector's directions once, not once per source direction.
+        let mut detector = [(Vec3::new(0.0, 0.0, 0.0), 0.0); DISC.len()];
+        let mut count = 0;
+        for (slot, d) in detector.iter_mut().zip(Cones::around(&self.detector, v)) {
+            *slot = d;
+            count += 1;
+        }
+        Cones::around(&self.source, l).flat_map(move |(li, wi)| {
+            (0..count).map(move |j| {
+                let (vj, wj) = detector[j];
+                (li, vj, wi * wj)
+            })
+        })
     }
 
-    fn around(offsets: &[(f64, f64, f64, f64)], d: Vec3) -> impl Iterator<Item = (Vec3, f64)> + '_ {
+    /// The directions around `d`, with their weights.
+    fn around(offsets: &[Offset], d: Vec3) -> impl Iterator<Item = (Vec3, f64)> + '_ {
         // Two unit vectors across d: along the azimuth and along the polar angle.
         let across = Vec3::new(-d.y, d.x, 0.0);
         let e1 = if across.norm() < 1e-12 {
@@ -70,9 +97,8 @@ impl Cones {
             across.scale(1.0 / across.norm())
         };
         let e2 = d.cross(e1);
-        offsets.iter().map(move |&(a, c, s, w)| {
-            let (sa, ca) = a.sin_cos();
-            (d.scale(ca).plus(e1.scale(sa * c)).plus(e2.scale(sa * s)), w)
-        })
+        offsets
+            .iter()
+            .map(move |&(sa, ca, c, s, w)| (d.scale(ca).plus(e1.scale(sa * c)).plus(e2.scale(sa * s)), w))
     }
 }

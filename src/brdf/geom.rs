@@ -39,27 +39,103 @@ pub struct Geom {
     pub oren: f64,
 }
 
+/// Which of a [`Geom`]'s derived quantities a model's batched evaluation reads:
+/// a data set too large to keep its geometry computes only these on each pass.
+/// `l`, `v` and `above` are always there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Needs(u16);
+
+impl Needs {
+    /// Nothing beyond the directions.
+    pub const NONE: Needs = Needs(0);
+    /// [`Geom::lz_vz`].
+    pub const LZ_VZ: Needs = Needs(1);
+    /// [`Geom::ln_lz_vz`].
+    pub const LN_LZ_VZ: Needs = Needs(1 << 1);
+    /// [`Geom::slope`].
+    pub const SLOPE: Needs = Needs(1 << 2);
+    /// [`Geom::nh`].
+    pub const NH: Needs = Needs(1 << 3);
+    /// [`Geom::ln_nh`].
+    pub const LN_NH: Needs = Needs(1 << 4);
+    /// [`Geom::vh`].
+    pub const VH: Needs = Needs(1 << 5);
+    /// [`Geom::ln_rv`].
+    pub const LN_RV: Needs = Needs(1 << 6);
+    /// [`Geom::tan2_b`].
+    pub const TAN2_B: Needs = Needs(1 << 7);
+    /// [`Geom::gmd`].
+    pub const GMD: Needs = Needs(1 << 8);
+    /// [`Geom::oren`].
+    pub const OREN: Needs = Needs(1 << 9);
+    /// Every quantity.
+    pub const ALL: Needs = Needs((1 << 10) - 1);
+
+    /// Both sets.
+    pub const fn and(self, o: Needs) -> Needs {
+        Needs(self.0 | o.0)
+    }
+
+    /// True if any of `o` is needed.
+    pub const fn any(self, o: Needs) -> bool {
+        self.0 & o.0 != 0
+    }
+}
+
 impl Geom {
     /// The quantities of one (L, V) pair.
     pub fn new(l: Vec3, v: Vec3) -> Geom {
-        let h = half(l, v);
-        let b = back(l, v);
-        let hu = l.plus(v);
-        let rv = -l.x * v.x - l.y * v.y + l.z * v.z;
-        Geom {
+        Geom::with(l, v, Needs::ALL)
+    }
+
+    /// The quantities `needs` names of one (L, V) pair (the others are 0), each
+    /// computed exactly as [`Geom::new`] computes it.
+    pub fn with(l: Vec3, v: Vec3, needs: Needs) -> Geom {
+        let mut g = Geom {
             l,
             v,
             above: l.z > 0.0 && v.z > 0.0,
-            lz_vz: l.z * v.z,
-            ln_lz_vz: (l.z * v.z).ln(),
-            slope: (h.x / h.z, h.y / h.z),
-            nh: h.z,
-            ln_nh: h.z.ln(),
-            vh: v.dot(h),
-            ln_rv: if rv > 0.0 { rv.ln() } else { f64::NEG_INFINITY },
-            tan2_b: (1.0 - b.z * b.z).max(0.0) / (b.z * b.z),
-            gmd: hu.dot(hu) / hu.z.powi(4),
-            oren: (l.x * v.x + l.y * v.y).max(0.0) / l.z.max(v.z),
+            lz_vz: 0.0,
+            ln_lz_vz: 0.0,
+            slope: (0.0, 0.0),
+            nh: 0.0,
+            ln_nh: 0.0,
+            vh: 0.0,
+            ln_rv: 0.0,
+            tan2_b: 0.0,
+            gmd: 0.0,
+            oren: 0.0,
+        };
+        if needs.any(Needs::LZ_VZ) {
+            g.lz_vz = l.z * v.z;
         }
+        if needs.any(Needs::LN_LZ_VZ) {
+            g.ln_lz_vz = (l.z * v.z).ln();
+        }
+        if needs.any(Needs::SLOPE.and(Needs::NH).and(Needs::LN_NH).and(Needs::VH)) {
+            let h = half(l, v);
+            g.slope = (h.x / h.z, h.y / h.z);
+            g.nh = h.z;
+            if needs.any(Needs::LN_NH) {
+                g.ln_nh = h.z.ln();
+            }
+            g.vh = v.dot(h);
+        }
+        if needs.any(Needs::LN_RV) {
+            let rv = -l.x * v.x - l.y * v.y + l.z * v.z;
+            g.ln_rv = if rv > 0.0 { rv.ln() } else { f64::NEG_INFINITY };
+        }
+        if needs.any(Needs::TAN2_B) {
+            let b = back(l, v);
+            g.tan2_b = (1.0 - b.z * b.z).max(0.0) / (b.z * b.z);
+        }
+        if needs.any(Needs::GMD) {
+            let hu = l.plus(v);
+            g.gmd = hu.dot(hu) / hu.z.powi(4);
+        }
+        if needs.any(Needs::OREN) {
+            g.oren = (l.x * v.x + l.y * v.y).max(0.0) / l.z.max(v.z);
+        }
+        g
     }
 }

@@ -7,6 +7,7 @@
 
 use std::f64::consts::PI;
 
+use super::geom::Needs;
 use super::{Geom, SilkWard, WardAniso, half};
 use crate::units::Vec3;
 
@@ -39,6 +40,10 @@ pub trait Model: Send + Sync {
     /// [`Model::eval`] to rounding, with the parameter-only terms computed once.
     fn eval_batch(&self, p: &[f64], g: &[Geom], out: &mut [f64]) {
         each(g, out, |g| self.eval(p, g.l, g.v));
+    }
+    /// The geometry terms [`Model::eval_batch`] reads (all, unless a model says otherwise).
+    fn needs(&self) -> Needs {
+        Needs::ALL
     }
     /// True if f(L, V) = f(V, L) for every parameter vector.
     fn reciprocal(&self) -> bool {
@@ -83,6 +88,9 @@ fn yarn(h: Vec3, phi0_deg: f64) -> (f64, f64) {
 /// `lambert`: ρd/π, the perfectly diffuse reflector (Lambert 1760).
 pub struct Lambert;
 impl Model for Lambert {
+    fn needs(&self) -> Needs {
+        Needs::NONE
+    }
     fn name(&self) -> &'static str {
         "lambert"
     }
@@ -104,6 +112,9 @@ impl Model for Lambert {
 /// Reciprocal, since R·V is symmetric in L and V.
 pub struct Phong;
 impl Model for Phong {
+    fn needs(&self) -> Needs {
+        Needs::LN_RV
+    }
     fn name(&self) -> &'static str {
         "phong"
     }
@@ -132,6 +143,9 @@ impl Model for Phong {
 /// `blinn-phong`: ks (n+8)/(8π) max(0, N·H)ⁿ (Blinn 1977, with the usual normalisation).
 pub struct BlinnPhong;
 impl Model for BlinnPhong {
+    fn needs(&self) -> Needs {
+        Needs::LN_NH
+    }
     fn name(&self) -> &'static str {
         "blinn-phong"
     }
@@ -159,6 +173,9 @@ impl Model for BlinnPhong {
 /// `ward-iso`: ρs exp(−tan²θh/α²) / (4π α² √(cos θi cos θo)) (Ward 1992).
 pub struct WardIso;
 impl Model for WardIso {
+    fn needs(&self) -> Needs {
+        Needs::SLOPE.and(Needs::LN_LZ_VZ)
+    }
     fn name(&self) -> &'static str {
         "ward-iso"
     }
@@ -207,6 +224,9 @@ const ANISO: [Param; 5] = [
 /// `ward-aniso`: Ward's anisotropic lobe with widths αx, αy along the yarn frame at φ0 (Ward 1992).
 pub struct WardAnisoModel;
 impl Model for WardAnisoModel {
+    fn needs(&self) -> Needs {
+        Needs::SLOPE.and(Needs::LN_LZ_VZ)
+    }
     fn name(&self) -> &'static str {
         "ward-aniso"
     }
@@ -232,6 +252,9 @@ impl Model for WardAnisoModel {
 /// the albedo near 1 at oblique incidence but lets it exceed 1 at grazing for broad lobes.
 pub struct WardDuer;
 impl Model for WardDuer {
+    fn needs(&self) -> Needs {
+        Needs::SLOPE.and(Needs::LZ_VZ)
+    }
     fn name(&self) -> &'static str {
         "ward-duer"
     }
@@ -261,6 +284,9 @@ impl Model for WardDuer {
 /// ρs/(π αx αy) · (h·h)/(h·N)⁴ · exp(−[(h·X/αx)² + (h·Y/αy)²]/(h·N)²) with h = L + V unnormalised.
 pub struct WardGmd;
 impl Model for WardGmd {
+    fn needs(&self) -> Needs {
+        Needs::SLOPE.and(Needs::GMD)
+    }
     fn name(&self) -> &'static str {
         "ward-gmd"
     }
@@ -290,6 +316,9 @@ impl Model for WardGmd {
 /// and Schlick's F (Cook and Torrance 1982).
 pub struct CookTorrance;
 impl Model for CookTorrance {
+    fn needs(&self) -> Needs {
+        Needs::SLOPE.and(Needs::NH).and(Needs::VH).and(Needs::LZ_VZ)
+    }
     fn name(&self) -> &'static str {
         "cook-torrance"
     }
@@ -333,6 +362,9 @@ impl Model for CookTorrance {
 /// (Oren and Nayar 1994, qualitative model); no extra Lambert term.
 pub struct OrenNayar;
 impl Model for OrenNayar {
+    fn needs(&self) -> Needs {
+        Needs::OREN
+    }
     fn name(&self) -> &'static str {
         "oren-nayar"
     }
@@ -362,6 +394,9 @@ impl Model for OrenNayar {
 /// `silk-ward`: the project's reconstruction of the seed thesis's modified Ward (docs/models.md §5).
 pub struct SilkWardModel;
 impl Model for SilkWardModel {
+    fn needs(&self) -> Needs {
+        Needs::SLOPE.and(Needs::LN_LZ_VZ).and(Needs::TAN2_B)
+    }
     fn name(&self) -> &'static str {
         "silk-ward"
     }
@@ -412,7 +447,8 @@ impl Model for SilkWardModel {
 /// `m` at `p` for every pair (L, V) of `pairs`, through its batched evaluation
 /// (a model whose `eval` has per-call set-up, as `microcylinder`, pays it once).
 pub fn eval_pairs(m: &dyn Model, p: &[f64], pairs: impl IntoIterator<Item = (Vec3, Vec3)>) -> Vec<f64> {
-    let geoms: Vec<Geom> = pairs.into_iter().map(|(l, v)| Geom::new(l, v)).collect();
+    let needs = m.needs();
+    let geoms: Vec<Geom> = pairs.into_iter().map(|(l, v)| Geom::with(l, v, needs)).collect();
     let mut out = vec![0.0; geoms.len()];
     m.eval_batch(p, &geoms, &mut out);
     out
@@ -670,6 +706,35 @@ mod tests {
                         m.name()
                     );
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn a_batch_reads_only_the_geometry_terms_its_model_needs() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(10);
+        for m in MODELS.iter().chain(CLOTH_MODELS.iter()) {
+            for _ in 0..10 {
+                let p: Vec<f64> = m
+                    .params()
+                    .iter()
+                    .map(|q| q.lo + (q.hi - q.lo) * rng.random::<f64>())
+                    .collect();
+                let pairs: Vec<(Vec3, Vec3)> = (0..20)
+                    .map(|_| {
+                        let (ti, to) = (rng.random::<f64>() * 95.0, rng.random::<f64>() * 89.0);
+                        let (pi, po) = (rng.random::<f64>() * 360.0, rng.random::<f64>() * 360.0);
+                        (Vec3::from_polar_deg(ti, pi), Vec3::from_polar_deg(to, po))
+                    })
+                    .collect();
+                let full: Vec<Geom> = pairs.iter().map(|(l, v)| Geom::new(*l, *v)).collect();
+                let partial: Vec<Geom> = pairs.iter().map(|(l, v)| Geom::with(*l, *v, m.needs())).collect();
+                let (mut a, mut b) = (vec![0.0; 20], vec![0.0; 20]);
+                m.eval_batch(&p, &full, &mut a);
+                m.eval_batch(&p, &partial, &mut b);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&a), bits(&b), "{}: a term it reads is not in its needs", m.name());
             }
         }
     }

@@ -327,7 +327,8 @@ fn fit_one_observed(
         return Err(UsageError(format!("{}: no such file or directory", path.display())).into());
     }
     std::fs::create_dir_all(out).map_err(|e| UsageError(format!("--out {}: {e}", out.display())))?;
-    let input = crate::dataset::read(path, args.max_theta)?;
+    let mut input = crate::dataset::read(path, args.max_theta)?;
+    input.data.group_by_orientation();
     let fits = fit_all_observed(&input.data, &args.models, args.mode, args.seed, cfg, progress)?;
     let found = features(&input.data);
     write_results(

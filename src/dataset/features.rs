@@ -123,21 +123,59 @@ type Key = (i64, i64, i64);
 
 /// The features of every incidence of `data` with enough samples (see the module).
 pub fn features(data: &Dataset) -> Vec<Features> {
-    let mut groups: std::collections::HashMap<Key, Vec<&Sample>> = Default::default();
-    for s in &data.samples {
-        let (ti, pi) = s.l.to_polar_deg();
-        let key = (
-            (s.orientation * 10.0).round() as i64,
-            (ti * 10.0).round() as i64,
-            (pi.round() as i64).rem_euclid(360),
-        );
-        groups.entry(key).or_default().push(s);
+    use rayon::prelude::*;
+    use std::collections::HashMap;
+    // Two passes, so a table of scattered geometries costs counts, not a list per incidence:
+    // the groups' sizes (in blocks side by side), then the samples of the largest groups.
+    let counts = data
+        .samples
+        .par_chunks(1 << 16)
+        .map(|part| {
+            let mut c: HashMap<Key, usize> = HashMap::new();
+            for s in part {
+                *c.entry(key(s)).or_default() += 1;
+            }
+            c
+        })
+        .reduce(HashMap::new, |mut a, b| {
+            for (k, n) in b {
+                *a.entry(k).or_default() += n;
+            }
+            a
+        });
+    let mut sizes: Vec<(Key, usize)> = counts.into_iter().filter(|(_, n)| *n >= MIN_SAMPLES).collect();
+    sizes.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    sizes.truncate(MAX_GROUPS);
+    sizes.sort_by_key(|(k, _)| *k);
+    let mut groups: Vec<Vec<&Sample>> = vec![Vec::new(); sizes.len()];
+    if !sizes.is_empty() {
+        let found: Vec<Vec<(usize, &Sample)>> = data
+            .samples
+            .par_chunks(1 << 16)
+            .map(|part| {
+                part.iter()
+                    .filter_map(|s| {
+                        let k = key(s);
+                        sizes.binary_search_by(|(g, _)| g.cmp(&k)).ok().map(|i| (i, s))
+                    })
+                    .collect()
+            })
+            .collect();
+        for (i, s) in found.into_iter().flatten() {
+            groups[i].push(s);
+        }
     }
-    let mut groups: Vec<(Key, Vec<&Sample>)> = groups.into_iter().filter(|(_, g)| g.len() >= MIN_SAMPLES).collect();
-    groups.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then(a.0.cmp(&b.0)));
-    groups.truncate(MAX_GROUPS);
-    groups.sort_by_key(|(k, _)| *k);
-    groups.iter().map(|(_, g)| group(g)).collect()
+    groups.iter().map(|g| group(g)).collect()
+}
+
+/// The group of a sample: its orientation (0.1°), θi (0.1°) and φi (1°).
+fn key(s: &Sample) -> Key {
+    let (ti, pi) = s.l.to_polar_deg();
+    (
+        (s.orientation * 10.0).round() as i64,
+        (ti * 10.0).round() as i64,
+        (pi.round() as i64).rem_euclid(360),
+    )
 }
 
 /// The features of one group.

@@ -21,7 +21,7 @@ use std::path::Path;
 
 use anyhow::{Result, bail};
 
-use super::{Input, Source, UsageError, read_input, table};
+use super::{Input, Source, UsageError, table};
 use crate::color::Weights;
 use crate::fit::{Dataset, Row};
 use crate::session::measurements::{colorimetry, header_meta};
@@ -30,8 +30,9 @@ use crate::session::measurements::{colorimetry, header_meta};
 /// `brdf_Y_sr` or `Y`; `X`, `Y` and `Z` together give the tristimulus channels);
 /// errors name the file and line.
 pub fn read_rows(path: &Path) -> Result<Vec<Row>> {
-    let text = read_input(path)?;
-    Ok(parse_rows(path, &text)?.0)
+    let mut rows = Vec::new();
+    stream(path, table::Stream::open(path)?, |r| r, |r| rows.push(r))?;
+    Ok(rows)
 }
 
 /// Which column gives f_r, and how.
@@ -43,46 +44,90 @@ enum Value {
     Y(usize),
 }
 
-/// [`read_rows`] on text already read from `path`, with the value column used;
-/// every cell used is checked against its column's domain ([`table`]).
-fn parse_rows(path: &Path, text: &str) -> Result<(Vec<Row>, Value, bool)> {
-    let csv = table::Csv::parse(path, text)?;
-    let [a, b, c, d] = csv.geometry()?;
-    let value = match (csv.find("brdf_Y_sr"), csv.col("Y")) {
-        (Some(i), _) => Value::Fr(i),
-        (None, Some(i)) => Value::Y(i),
-        _ => bail!(UsageError(format!(
-            "{}:{}: the header needs brdf_Y_sr (or f_r) or Y",
-            path.display(),
-            csv.header_line
-        ))),
-    };
-    let orient = csv.col("orientation_deg");
-    let tristimulus = match (csv.col("X"), csv.col("Y"), csv.col("Z")) {
-        (Some(x), Some(y), Some(z)) => Some([x, y, z]),
-        _ => None,
-    };
-    let mut rows = Vec::new();
-    for &(n, line) in &csv.rows {
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        let num = |i: usize| csv.number(n, &f, i);
+/// The columns a row is read from.
+#[derive(Clone, Copy)]
+struct Columns {
+    geometry: [usize; 4],
+    value: Value,
+    orientation: Option<usize>,
+    tristimulus: Option<[usize; 3]>,
+}
+
+impl Columns {
+    /// The columns of the header `csv` holds (from `path`).
+    fn of(path: &Path, csv: &table::Csv<'_>) -> Result<Columns> {
+        let geometry = csv.geometry()?;
+        let value = match (csv.find("brdf_Y_sr"), csv.col("Y")) {
+            (Some(i), _) => Value::Fr(i),
+            (None, Some(i)) => Value::Y(i),
+            _ => bail!(UsageError(format!(
+                "{}:{}: the header needs brdf_Y_sr (or f_r) or Y",
+                path.display(),
+                csv.header_line
+            ))),
+        };
+        let tristimulus = match (csv.col("X"), csv.col("Y"), csv.col("Z")) {
+            (Some(x), Some(y), Some(z)) => Some([x, y, z]),
+            _ => None,
+        };
+        Ok(Columns {
+            geometry,
+            value,
+            orientation: csv.col("orientation_deg"),
+            tristimulus,
+        })
+    }
+
+    /// The row at `line` (1-based) of `text`, every cell used checked against its
+    /// column's domain ([`table`]).
+    fn row(&self, csv: &table::Csv<'_>, line: usize, text: &str) -> Result<Row> {
+        // The cells on the stack: no allocation per row.
+        let mut cells = [""; 64];
+        let mut count = 0;
+        for (slot, cell) in cells.iter_mut().zip(text.split(',')) {
+            *slot = cell.trim();
+            count += 1;
+        }
+        let many;
+        let f: &[&str] = if count == cells.len() && text.split(',').nth(cells.len()).is_some() {
+            many = text.split(',').map(str::trim).collect::<Vec<&str>>();
+            &many
+        } else {
+            &cells[..count]
+        };
+        let num = |i: usize| csv.number(line, f, i);
         let to_fr = |y: f64| y / 100.0 / std::f64::consts::PI;
-        let fr = match value {
+        let fr = match self.value {
             Value::Fr(i) => num(i)?,
             Value::Y(i) => to_fr(num(i)?),
         };
-        let xyz = match tristimulus {
+        let xyz = match self.tristimulus {
             Some([x, y, z]) => Some([to_fr(num(x)?), to_fr(num(y)?), to_fr(num(z)?)]),
             None => None,
         };
-        rows.push(Row {
+        let [a, b, c, d] = self.geometry;
+        Ok(Row {
             geometry: [num(a)?, num(b)?, num(c)?, num(d)?],
             fr,
-            orientation: orient.map(num).transpose()?.unwrap_or(0.0),
+            orientation: self.orientation.map(num).transpose()?.unwrap_or(0.0),
             xyz,
-        });
+        })
     }
-    Ok((rows, value, tristimulus.is_some()))
+}
+
+/// The rows of `stream` (opened on `path`) through `map`, side by side, and
+/// the results to `sink` in file order; returns the columns used.
+fn stream<T: Send>(
+    path: &Path,
+    stream: table::Stream,
+    map: impl Fn(Row) -> T + Sync,
+    sink: impl FnMut(T),
+) -> Result<Columns> {
+    let head = stream.head.clone();
+    let csv = table::Csv::parse(path, &head)?;
+    let cols = Columns::of(path, &csv)?;
+    stream.rows(|n, line| Ok(map(cols.row(&csv, n, line)?)), sink)?;
+    Ok(cols)
 }
 
 /// The dataset of a gsp-csv (or foreign) file: its rows, and the white point of the
@@ -93,17 +138,24 @@ pub fn read_dataset(path: &Path, max_theta: f64) -> Result<Dataset> {
 
 /// [`read_dataset`], with what the file is.
 pub fn read(path: &Path, max_theta: f64) -> Result<Input> {
-    let text = read_input(path)?;
-    parse(path, &text, max_theta)
+    read_stream(path, table::Stream::open(path)?, max_theta)
 }
 
-/// [`read`] on text already read from `path`.
-pub fn parse(path: &Path, text: &str, max_theta: f64) -> Result<Input> {
-    let text = table::without_bom(text);
-    let (rows, value, tristimulus) = parse_rows(path, text)?;
-    let n = rows.len();
-    let mut data = Dataset::from_rows(rows, max_theta);
-    let meta = header_meta(text);
+/// [`read`] on a stream already opened on `path` (its head read).
+pub fn read_stream(path: &Path, s: table::Stream, max_theta: f64) -> Result<Input> {
+    let meta = header_meta(&s.head);
+    let mut data = Dataset::default();
+    let mut n = 0;
+    let cols = stream(
+        path,
+        s,
+        |r| Dataset::entry(r, max_theta),
+        |e| {
+            n += 1;
+            data.push(e);
+        },
+    )?;
+    let tristimulus = cols.tristimulus.is_some();
     let colours = colorimetry(&meta);
     if let Some(c) = colours {
         let w = Weights::new(c).white;
@@ -115,7 +167,7 @@ pub fn parse(path: &Path, text: &str, max_theta: f64) -> Result<Input> {
         _ => "plain CSV".to_string(),
     };
     let colours = colours.map_or(String::new(), |c| format!(", {c}"));
-    let (channel, units) = match value {
+    let (channel, units) = match cols.value {
         Value::Fr(_) if tristimulus => (format!("Y (with X and Z{colours})"), "f_r, sr⁻¹"),
         Value::Fr(_) => ("as given (one value per row)".to_string(), "f_r, sr⁻¹"),
         Value::Y(_) => (format!("Y{colours}"), "f_r = Y/100/π, sr⁻¹"),

@@ -77,11 +77,12 @@ pub fn read(path: &Path, max_theta: f64) -> Result<Input> {
         "dat" => alta::read(path, max_theta),
         "binary" => merl::read(path, max_theta),
         _ => {
-            let text = read_input(path)?;
-            if astm::is_astm(&text) {
-                astm::parse(path, &text, max_theta)
+            // The head decides; a gsp-csv or plain CSV is then read as a stream.
+            let stream = table::Stream::open(path)?;
+            if astm::is_astm(&stream.head) {
+                astm::parse(path, &read_input(path)?, max_theta)
             } else {
-                gsp::parse(path, &text, max_theta)
+                gsp::read_stream(path, stream, max_theta)
             }
         }
     }

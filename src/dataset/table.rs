@@ -74,6 +74,8 @@ pub struct Csv<'a> {
     pub cols: Vec<&'a str>,
     /// Each data row: its 1-based line and its text.
     pub rows: Vec<(usize, &'a str)>,
+    /// The domain of each column's cells, by its canonical name.
+    domains: Vec<Option<(Interval, bool)>>,
 }
 
 impl<'a> Csv<'a> {
@@ -89,11 +91,13 @@ impl<'a> Csv<'a> {
         let Some((header_line, header)) = lines.next() else {
             return Err(UsageError(format!("{}: no header row", path.display())).into());
         };
+        let cols: Vec<&str> = header.split(',').map(str::trim).collect();
         Ok(Csv {
             path,
             header,
             header_line,
-            cols: header.split(',').map(str::trim).collect(),
+            domains: cols.iter().map(|c| domain(canonical(c))).collect(),
+            cols,
             rows: lines.collect(),
         })
     }
@@ -130,12 +134,151 @@ impl<'a> Csv<'a> {
         let cell = fields.get(i).copied().unwrap_or("");
         let bad = |what: String| UsageError(format!("{}:{line}: {name} is {what}", self.path.display()));
         let x: f64 = cell.parse().map_err(|_| bad(format!("{cell:?}, not a number")))?;
-        match domain(canonical(name)) {
+        match self.domains.get(i).copied().flatten() {
             Some((_, true)) if x.is_nan() => Ok(x),
             Some((d, _)) if !d.contains(x) => Err(bad(format!("{cell}, not a number in {d}")).into()),
             _ => Ok(x),
         }
     }
+}
+
+/// Bytes a [`Stream`] reads at a time.
+const READ_BLOCK: usize = 8 << 20;
+/// Bytes of whole lines parsed as one piece, pieces side by side.
+const PIECE: usize = 256 << 10;
+
+/// A CSV file read as a stream: its head (comments and the header row) at
+/// once, then its data rows a block at a time, parsed side by side and handed
+/// on in file order. Memory stays a few blocks, whatever the file's size.
+pub struct Stream {
+    path: std::path::PathBuf,
+    reader: std::io::BufReader<std::fs::File>,
+    /// The file's lines up to and including the header row (without a byte-order mark).
+    pub head: String,
+    /// Lines read so far.
+    lines: usize,
+}
+
+impl Stream {
+    /// Opens `path` and reads its head; an unreadable file is the caller's
+    /// mistake (exit 2), bytes that are not UTF-8 make it corrupt at their line.
+    pub fn open(path: &Path) -> Result<Stream> {
+        use std::io::BufRead;
+        let io = |e: std::io::Error| UsageError(format!("{}: {e}", path.display()));
+        let file = std::fs::File::open(path).map_err(io)?;
+        let mut reader = std::io::BufReader::with_capacity(1 << 16, file);
+        let mut head = String::new();
+        let mut lines = 0;
+        let mut line = Vec::new();
+        loop {
+            line.clear();
+            if reader.read_until(b'\n', &mut line).map_err(io)? == 0 {
+                break;
+            }
+            lines += 1;
+            let text = std::str::from_utf8(&line).map_err(|_| not_utf8(path, lines))?;
+            let text = if lines == 1 { without_bom(text) } else { text };
+            head.push_str(text);
+            let row = text.trim_end_matches(['\n', '\r']);
+            if !row.starts_with('#') && !row.trim().is_empty() {
+                break;
+            }
+        }
+        Ok(Stream {
+            path: path.to_path_buf(),
+            reader,
+            head,
+            lines,
+        })
+    }
+
+    /// Each data row (comments and blank lines skipped) through `parse` (its
+    /// 1-based line and text), side by side, and the results to `sink` in file
+    /// order. The first error in file order stops the stream.
+    pub fn rows<T: Send>(
+        mut self,
+        parse: impl Fn(usize, &str) -> Result<T> + Sync,
+        mut sink: impl FnMut(T),
+    ) -> Result<()> {
+        use rayon::prelude::*;
+        use std::io::Read;
+        let mut buf: Vec<u8> = Vec::with_capacity(READ_BLOCK + PIECE);
+        let mut eof = false;
+        while !eof || !buf.is_empty() {
+            if !eof {
+                let before = buf.len();
+                let mut chunk = (&mut self.reader).take(READ_BLOCK as u64);
+                let got = chunk
+                    .read_to_end(&mut buf)
+                    .map_err(|e| UsageError(format!("{}: {e}", self.path.display())))?;
+                eof = got == 0 && buf.len() == before;
+            }
+            // Whole lines only; the rest waits for the next block.
+            let cut = if eof {
+                buf.len()
+            } else {
+                match buf.iter().rposition(|b| *b == b'\n') {
+                    Some(i) => i + 1,
+                    None => continue,
+                }
+            };
+            let pieces = split_lines(&buf[..cut], self.lines);
+            self.lines += buf[..cut].iter().filter(|b| **b == b'\n').count();
+            let path = &self.path;
+            let parsed: Vec<Result<Vec<T>>> = pieces
+                .par_iter()
+                .map(|(first, bytes)| {
+                    let mut out = Vec::new();
+                    for (k, line) in bytes.split(|b| *b == b'\n').enumerate() {
+                        let n = first + k;
+                        let line = std::str::from_utf8(line).map_err(|_| not_utf8(path, n))?;
+                        let line = line.strip_suffix('\r').unwrap_or(line);
+                        if line.starts_with('#') || line.trim().is_empty() {
+                            continue;
+                        }
+                        out.push(parse(n, line)?);
+                    }
+                    Ok(out)
+                })
+                .collect();
+            for piece in parsed {
+                piece?.into_iter().for_each(&mut sink);
+            }
+            buf.drain(..cut);
+        }
+        Ok(())
+    }
+}
+
+/// `bytes` (whole lines, the first of which is line `before + 1`) in pieces of
+/// about [`PIECE`] bytes ending at a newline, each with its first line's number
+/// and without its final newline.
+fn split_lines(bytes: &[u8], before: usize) -> Vec<(usize, &[u8])> {
+    let mut out = Vec::new();
+    let (mut start, mut line) = (0, before + 1);
+    while start < bytes.len() {
+        let end = (start + PIECE).min(bytes.len());
+        let end = match bytes[end - 1..].iter().position(|b| *b == b'\n') {
+            Some(i) => end - 1 + i + 1,
+            None => bytes.len(),
+        };
+        let piece = &bytes[start..end];
+        let piece = piece.strip_suffix(b"\n").unwrap_or(piece);
+        out.push((line, piece));
+        line += bytes[start..end].iter().filter(|b| **b == b'\n').count();
+        start = end;
+    }
+    out
+}
+
+/// The error of a line that is not UTF-8.
+fn not_utf8(path: &Path, line: usize) -> anyhow::Error {
+    crate::session::SessionError::Corrupt {
+        path: path.to_path_buf(),
+        line,
+        reason: "not UTF-8 text".into(),
+    }
+    .into()
 }
 
 #[cfg(test)]
@@ -148,6 +291,68 @@ mod tests {
         let csv = Csv::parse(Path::new("a.csv"), text).unwrap();
         assert_eq!(csv.geometry().unwrap(), [0, 1, 2, 3]);
         assert_eq!(csv.rows, [(2, "30,0,10,180,60")]);
+    }
+
+    #[test]
+    fn a_stream_hands_on_every_row_in_order_with_its_line_across_pieces() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("big.csv");
+        // Longer than a piece, with comments, blank lines, CRLF and no final newline.
+        let mut text = String::from("\u{feff}# a comment\n\ntheta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,Y\r\n");
+        let rows = 3 * PIECE / 20;
+        for i in 0..rows {
+            text.push_str(&format!("{},0,{},180,{i}\r\n", i % 80, (i * 7) % 80));
+            if i % 1000 == 0 {
+                text.push_str("# between\n\n");
+            }
+        }
+        text.push_str("30,0,10,180,-1");
+        std::fs::write(&path, &text).unwrap();
+        let stream = Stream::open(&path).unwrap();
+        assert!(stream.head.starts_with("# a comment") && stream.head.trim_end().ends_with(",Y"));
+        let mut got = Vec::new();
+        stream
+            .rows(
+                |n, line| Ok((n, line.split(',').nth(4).unwrap().to_string())),
+                |r| got.push(r),
+            )
+            .unwrap();
+        assert_eq!(got.len(), rows + 1);
+        let want_lines: Vec<usize> = text
+            .lines()
+            .enumerate()
+            .filter(|(n, l)| *n >= 3 && !l.starts_with('#') && !l.trim().is_empty())
+            .map(|(n, _)| n + 1)
+            .collect();
+        assert_eq!(got.iter().map(|g| g.0).collect::<Vec<_>>(), want_lines);
+        assert!(got.iter().take(rows).enumerate().all(|(i, g)| g.1 == i.to_string()));
+        assert_eq!(got[rows].1, "-1");
+        // The first error in file order is the one reported, with its line.
+        let bad = want_lines[rows / 2];
+        let e = Stream::open(&path)
+            .unwrap()
+            .rows(
+                |n, _| {
+                    if n >= bad {
+                        Err(anyhow::anyhow!("line {n}"))
+                    } else {
+                        Ok(())
+                    }
+                },
+                |_| {},
+            )
+            .unwrap_err();
+        assert_eq!(e.to_string(), format!("line {bad}"));
+        // Bytes that are not UTF-8 make the file corrupt at their line.
+        let mut bytes = text.into_bytes();
+        let at = bytes.len() - 3;
+        bytes[at] = 0xff;
+        std::fs::write(&path, &bytes).unwrap();
+        let e = Stream::open(&path)
+            .unwrap()
+            .rows(|_, _| Ok(()), |_: ()| {})
+            .unwrap_err();
+        assert!(e.to_string().contains(&format!(":{}", want_lines[rows])), "{e}");
     }
 
     #[test]

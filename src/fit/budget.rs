@@ -12,6 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::Sample;
+use crate::brdf::Geom;
 use crate::brdf::cone::Cones;
 use crate::brdf::models::{Model, eval_pairs};
 use crate::domain::{Interval, OutOfDomain, Validate};
@@ -218,29 +219,32 @@ impl Context {
             .pairs(Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 0.0, 1.0))
             .map(|q| q.2)
             .collect();
-        // In chunks: the cones hold 49 pairs per sample.
-        let cone_effect = data
-            .chunks(1024)
-            .flat_map(|part| {
-                let pairs = part.iter().flat_map(|s| cones.pairs(s.l, s.v).map(|(l, v, _)| (l, v)));
-                let around = eval_pairs(m, p, pairs);
-                let at = eval_pairs(m, p, part.iter().map(|s| (s.l, s.v)));
+        let needs = m.needs();
+        // In small chunks: the cones hold 49 pairs per sample, whose geometry should stay in cache.
+        let mut geoms = Vec::with_capacity(64 * cones.len());
+        let mut around = Vec::new();
+        let mut cone_effect = Vec::with_capacity(data.len());
+        for part in data.chunks(64) {
+            geoms.clear();
+            for s in part {
+                geoms.extend(cones.pairs(s.l, s.v).map(|(l, v, _)| Geom::with(l, v, needs)));
+            }
+            around.resize(geoms.len(), 0.0);
+            m.eval_batch(p, &geoms, &mut around);
+            let at = eval_pairs(m, p, part.iter().map(|s| (s.l, s.v)));
+            cone_effect.extend(
                 around
                     .chunks(weights.len())
                     .zip(at)
-                    .map(|(f, at)| f.iter().zip(&weights).map(|(f, w)| f * w).sum::<f64>() - at)
-                    .collect::<Vec<f64>>()
-            })
-            .collect();
-        let mut keys: Vec<(i64, i64)> = Vec::new();
+                    .map(|(f, at)| f.iter().zip(&weights).map(|(f, w)| f * w).sum::<f64>() - at),
+            );
+        }
+        let mut keys: std::collections::HashMap<(i64, i64), usize> = std::collections::HashMap::new();
         let reference = data
             .iter()
             .map(|s| {
-                let key = super::subsample::stratum(s);
-                keys.iter().position(|k| *k == key).unwrap_or_else(|| {
-                    keys.push(key);
-                    keys.len() - 1
-                })
+                let next = keys.len();
+                *keys.entry(super::subsample::stratum(s)).or_insert(next)
             })
             .collect();
         Context {

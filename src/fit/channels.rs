@@ -4,7 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Metrics, Prepared, Sample, Spec, Tie, from_gene};
+use super::{Metrics, Normal, Prepared, Sample, Spec, Tie, Value, from_gene};
+use crate::fit::polish::LeastSquares;
 
 /// The channels a fit is made to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -37,13 +38,13 @@ pub(crate) struct Problem<'a> {
     pub spec: Spec<'a>,
     free: usize,
     albedos: Vec<usize>,
-    channels: Vec<Prepared>,
+    channels: Vec<Prepared<'a>>,
 }
 
 impl<'a> Problem<'a> {
     /// The problem of fitting `spec` to `data` in `channel`. An XYZ fit needs every
     /// sample's tristimulus values; samples without them count as zero there.
-    pub fn new(spec: Spec<'a>, data: &[Sample], channel: Channel) -> Problem<'a> {
+    pub fn new(spec: Spec<'a>, data: &'a [Sample], channel: Channel) -> Problem<'a> {
         let free = spec.ties.iter().filter(|t| **t == Tie::Free).count();
         let (albedos, channels) = match channel {
             Channel::Y => (Vec::new(), vec![Prepared::new(data)]),
@@ -55,9 +56,7 @@ impl<'a> Problem<'a> {
                     .filter(|(i, p)| spec.ties[*i] == Tie::Free && ALBEDOS.contains(&p.name))
                     .map(|(i, _)| i)
                     .collect(),
-                (0..3)
-                    .map(|c| Prepared::with_values(data, |s| s.xyz.map_or(0.0, |v| v[c])))
-                    .collect(),
+                (0..3).map(|c| Prepared::with_value(data, Value::Xyz(c))).collect(),
             ),
         };
         Problem {
@@ -119,19 +118,38 @@ impl<'a> Problem<'a> {
         (self.channels.len() == 3).then(|| [0, 1, 2].map(|c| self.channel_params(genes, c)))
     }
 
-    /// The residuals whose squares sum to [`Problem::cost`], into `out` (cleared).
-    pub fn residuals(&self, genes: &[f64], out: &mut Vec<f64>) {
-        out.clear();
-        for c in 0..self.channels.len() {
-            self.channels[c].residuals_into(self.spec.model, &self.channel_params(genes, c), out);
-        }
-    }
-
     /// The objective: the sum over channels of each channel's log metric.
     pub fn cost(&self, genes: &[f64]) -> f64 {
         let m = self.spec.model;
         (0..self.channels.len())
             .map(|c| self.channels[c].log_metric(m, &self.channel_params(genes, c)))
             .sum()
+    }
+}
+
+impl LeastSquares for Problem<'_> {
+    fn dim(&self) -> usize {
+        Problem::dim(self)
+    }
+
+    fn cost(&self, genes: &[f64]) -> f64 {
+        Problem::cost(self, genes)
+    }
+
+    fn normal(&self, genes: &[f64], steps: &[f64]) -> Normal {
+        let mut total = Normal::zeros(genes.len());
+        for c in 0..self.channels.len() {
+            let columns: Vec<(Vec<f64>, f64)> = steps
+                .iter()
+                .enumerate()
+                .map(|(j, h)| {
+                    let mut g = genes.to_vec();
+                    g[j] += h;
+                    (self.channel_params(&g, c), *h)
+                })
+                .collect();
+            total.add(&self.channels[c].normal(self.spec.model, &self.channel_params(genes, c), &columns));
+        }
+        total
     }
 }

@@ -22,6 +22,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::brdf::Geom;
+use crate::brdf::geom::Needs;
 use crate::brdf::models::{Model, Param};
 use crate::units::Vec3;
 use channels::Problem;
@@ -76,27 +77,84 @@ impl Dataset {
     /// `max_theta_deg` by more than [`MAX_THETA_TOLERANCE_DEG`].
     pub fn from_rows(rows: impl IntoIterator<Item = Row>, max_theta_deg: f64) -> Dataset {
         let mut d = Dataset::default();
-        let valid = |y: f64| y.is_finite() && y >= 0.0;
         for r in rows {
-            let [ti, pi, to, po] = r.geometry;
-            if !valid(r.fr) {
-                d.excluded_invalid += 1;
-            } else if ti > max_theta_deg + MAX_THETA_TOLERANCE_DEG || to > max_theta_deg + MAX_THETA_TOLERANCE_DEG {
-                d.excluded_grazing += 1;
-            } else {
-                let xyz = r.xyz.filter(|v| v.iter().all(|y| valid(*y)));
-                d.without_xyz += usize::from(xyz.is_none());
-                d.samples.push(Sample {
-                    l: Vec3::from_polar_deg(ti, pi),
-                    v: Vec3::from_polar_deg(to, po),
-                    y: r.fr,
-                    orientation: r.orientation,
-                    xyz,
-                });
-            }
+            d.push(Dataset::entry(r, max_theta_deg));
         }
         d
     }
+
+    /// What [`Dataset::from_rows`] makes of row `r`: a sample, or the reason it is left out.
+    pub fn entry(r: Row, max_theta_deg: f64) -> Entry {
+        let valid = |y: f64| y.is_finite() && y >= 0.0;
+        let [ti, pi, to, po] = r.geometry;
+        if !valid(r.fr) {
+            Entry::Invalid
+        } else if ti > max_theta_deg + MAX_THETA_TOLERANCE_DEG || to > max_theta_deg + MAX_THETA_TOLERANCE_DEG {
+            Entry::Grazing
+        } else {
+            Entry::Kept(Sample {
+                l: Vec3::from_polar_deg(ti, pi),
+                v: Vec3::from_polar_deg(to, po),
+                y: r.fr,
+                orientation: r.orientation,
+                xyz: r.xyz.filter(|v| v.iter().all(|y| valid(*y))),
+            })
+        }
+    }
+
+    /// Adds an [`Entry`]: the sample, or one more left out.
+    pub fn push(&mut self, e: Entry) {
+        match e {
+            Entry::Kept(s) => {
+                self.without_xyz += usize::from(s.xyz.is_none());
+                self.samples.push(s);
+            }
+            Entry::Invalid => self.excluded_invalid += 1,
+            Entry::Grazing => self.excluded_grazing += 1,
+        }
+    }
+
+    /// Each orientation with the range of samples holding it, in order, when
+    /// every orientation's samples lie together; None when they do not.
+    pub fn orientation_runs(&self) -> Option<Vec<(f64, std::ops::Range<usize>)>> {
+        let mut runs: Vec<(f64, std::ops::Range<usize>)> = Vec::new();
+        let mut seen = std::collections::HashSet::new();
+        for (i, s) in self.samples.iter().enumerate() {
+            match runs.last_mut() {
+                Some((o, r)) if *o == s.orientation => r.end = i + 1,
+                _ if !seen.insert((s.orientation + 0.0).to_bits()) => return None,
+                _ => runs.push((s.orientation, i..i + 1)),
+            }
+        }
+        Some(runs)
+    }
+
+    /// Puts the samples of each orientation together, orientations in the order
+    /// they first appear and samples in their order within each, so that a fit
+    /// per orientation works on slices of the data rather than copies. Data
+    /// already in that order are left as they are.
+    pub fn group_by_orientation(&mut self) {
+        if self.orientation_runs().is_some() {
+            return;
+        }
+        let mut rank = std::collections::HashMap::new();
+        for s in &self.samples {
+            let next = rank.len();
+            rank.entry((s.orientation + 0.0).to_bits()).or_insert(next);
+        }
+        self.samples.sort_by_key(|s| rank[&(s.orientation + 0.0).to_bits()]);
+    }
+}
+
+/// What becomes of one row in a [`Dataset`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Entry {
+    /// Kept, as this sample.
+    Kept(Sample),
+    /// Left out: NaN or negative value.
+    Invalid,
+    /// Left out: θi or θo beyond the limit.
+    Grazing,
 }
 
 /// How far beyond the `max_theta` of [`Dataset::from_rows`] a sample may lie and be kept: the
@@ -173,72 +231,218 @@ impl Spec<'_> {
     }
 }
 
-/// Samples made ready for the objective: the geometry terms, cosine weights and
-/// log targets are computed once, so each evaluation costs only the model.
+/// Which measured value of a sample a fit uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Value {
+    /// f_r of Y.
+    Y,
+    /// f_r of channel X (0), Y (1) or Z (2); 0 where the sample has no tristimulus values.
+    Xyz(usize),
+}
+
+impl Value {
+    /// The value of `s`.
+    pub fn of(self, s: &Sample) -> f64 {
+        match self {
+            Value::Y => s.y,
+            Value::Xyz(c) => s.xyz.map_or(0.0, |v| v[c]),
+        }
+    }
+}
+
+/// Residuals are evaluated this many at a time, in a stack buffer kept in L1.
+const CHUNK: usize = 128;
+/// Samples per block: a data set is summed block by block, blocks side by side when
+/// there are several, and their sums added in block order, so a sum is the same at
+/// any thread count (and, up to one block, the plain running sum).
+const BLOCK: usize = 8192;
+/// Data sets up to this size keep their geometry terms between evaluations (the
+/// GA's subsample, any measured session); larger ones compute them block by
+/// block on each pass, so their memory stays what the samples take.
+pub const CACHED_SAMPLES: usize = 1 << 18;
+
+/// The geometry terms, cosine weights and log targets of a data set.
 #[derive(Debug, Clone, Default)]
-pub struct Prepared {
+struct Terms {
     geoms: Vec<Geom>,
     cos: Vec<f64>,
     target: Vec<f64>,
 }
 
-impl Prepared {
+impl Terms {
+    /// The terms of `data`, geometry terms as far as `needs` goes.
+    fn new(data: &[Sample], value: Value, needs: Needs) -> Terms {
+        Terms {
+            geoms: data.iter().map(|d| Geom::with(d.l, d.v, needs)).collect(),
+            cos: data.iter().map(|d| d.l.z).collect(),
+            target: data.iter().map(|d| (1.0 + value.of(d) * d.l.z).ln()).collect(),
+        }
+    }
+}
+
+/// Samples made ready for the objective: the geometry terms, cosine weights and
+/// log targets are computed once (block by block on every pass for a data set
+/// above [`CACHED_SAMPLES`]), so each evaluation costs only the model.
+#[derive(Debug, Clone)]
+pub struct Prepared<'a> {
+    samples: &'a [Sample],
+    value: Value,
+    cached: Option<Terms>,
+}
+
+/// What a block of data adds to the normal equations of the objective's residuals.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Normal {
+    /// Σ r², the objective.
+    pub cost: f64,
+    /// JᵀJ, row-major, k × k.
+    pub jtj: Vec<f64>,
+    /// Jᵀr, k.
+    pub jtr: Vec<f64>,
+}
+
+impl Normal {
+    /// Zeros for `k` unknowns.
+    pub fn zeros(k: usize) -> Normal {
+        Normal {
+            cost: 0.0,
+            jtj: vec![0.0; k * k],
+            jtr: vec![0.0; k],
+        }
+    }
+
+    /// Adds `o` to these sums.
+    pub fn add(&mut self, o: &Normal) {
+        self.cost += o.cost;
+        self.jtj.iter_mut().zip(&o.jtj).for_each(|(a, b)| *a += b);
+        self.jtr.iter_mut().zip(&o.jtr).for_each(|(a, b)| *a += b);
+    }
+}
+
+impl<'a> Prepared<'a> {
     /// Prepares `data` (its Y values).
-    pub fn new(data: &[Sample]) -> Prepared {
-        Prepared::with_values(data, |d| d.y)
+    pub fn new(data: &'a [Sample]) -> Prepared<'a> {
+        Prepared::with_value(data, Value::Y)
     }
 
     /// Prepares the geometry of `data` with the values `value` picks (a channel).
-    pub fn with_values(data: &[Sample], value: impl Fn(&Sample) -> f64) -> Prepared {
+    pub fn with_value(data: &'a [Sample], value: Value) -> Prepared<'a> {
         Prepared {
-            geoms: data.iter().map(|d| Geom::new(d.l, d.v)).collect(),
-            cos: data.iter().map(|d| d.l.z).collect(),
-            target: data.iter().map(|d| (1.0 + value(d) * d.l.z).ln()).collect(),
+            samples: data,
+            value,
+            cached: (data.len() <= CACHED_SAMPLES).then(|| Terms::new(data, value, Needs::ALL)),
+        }
+    }
+
+    /// [`Prepared::with_value`] that computes its terms on each pass, whatever the size.
+    #[cfg(test)]
+    fn uncached(data: &'a [Sample], value: Value) -> Prepared<'a> {
+        Prepared {
+            samples: data,
+            value,
+            cached: None,
         }
     }
 
     /// Number of samples.
     pub fn len(&self) -> usize {
-        self.geoms.len()
+        self.samples.len()
     }
 
     /// True when there are no samples.
     pub fn is_empty(&self) -> bool {
-        self.geoms.is_empty()
+        self.samples.is_empty()
     }
 
-    /// Calls `each` with every sample's unscaled residual ln(1 + f cos θi) − ln(1 + y cos θi).
-    fn for_each_residual(&self, m: &dyn Model, p: &[f64], mut each: impl FnMut(f64)) {
-        // A stack buffer keeps the batch in L1 and the evaluation free of allocation.
-        const CHUNK: usize = 128;
-        let mut f = [0.0; CHUNK];
-        let chunks = self
-            .geoms
-            .chunks(CHUNK)
-            .zip(self.cos.chunks(CHUNK))
-            .zip(self.target.chunks(CHUNK));
-        for ((g, cos), target) in chunks {
-            let f = &mut f[..g.len()];
-            m.eval_batch(p, g, f);
-            for ((f, c), t) in f.iter().zip(cos).zip(target) {
-                each((1.0 + f * c).ln() - t);
+    /// `f` of each block's terms (geometry terms as far as `needs` goes), in
+    /// block order; blocks side by side when there are several.
+    fn blocks<T: Send>(&self, needs: Needs, f: impl Fn(&[Geom], &[f64], &[f64]) -> T + Sync) -> Vec<T> {
+        let n = self.samples.len();
+        let one = |b: usize| {
+            let range = b * BLOCK..((b + 1) * BLOCK).min(n);
+            match &self.cached {
+                Some(t) => f(&t.geoms[range.clone()], &t.cos[range.clone()], &t.target[range]),
+                None => {
+                    let t = Terms::new(&self.samples[range], self.value, needs);
+                    f(&t.geoms, &t.cos, &t.target)
+                }
             }
+        };
+        let blocks = n.div_ceil(BLOCK);
+        if blocks <= 1 {
+            (0..blocks).map(one).collect()
+        } else {
+            (0..blocks).into_par_iter().map(one).collect()
         }
     }
 
     /// The objective: the log metric of Löw et al. (2012) on cosine-weighted values,
     /// mean of [ln(1 + f cos θi) − ln(1 + y cos θi)]².
     pub fn log_metric(&self, m: &dyn Model, p: &[f64]) -> f64 {
-        let mut s = 0.0;
-        self.for_each_residual(m, p, |r| s += r * r);
-        s / self.geoms.len().max(1) as f64
+        let sums = self.blocks(m.needs(), |geoms, cos, target| {
+            let mut s = 0.0;
+            let mut f = [0.0; CHUNK];
+            let chunks = geoms.chunks(CHUNK).zip(cos.chunks(CHUNK)).zip(target.chunks(CHUNK));
+            for ((g, cos), target) in chunks {
+                let f = &mut f[..g.len()];
+                m.eval_batch(p, g, f);
+                for ((f, c), t) in f.iter().zip(cos).zip(target) {
+                    let r = (1.0 + f * c).ln() - t;
+                    s += r * r;
+                }
+            }
+            s
+        });
+        sums.iter().sum::<f64>() / self.samples.len().max(1) as f64
     }
 
-    /// The objective's residuals, appended to `out`: (ln(1 + f cos θi) − ln(1 +
-    /// y cos θi))/√n, so that their squares sum to [`Prepared::log_metric`].
-    pub fn residuals_into(&self, m: &dyn Model, p: &[f64], out: &mut Vec<f64>) {
-        let scale = 1.0 / (self.geoms.len().max(1) as f64).sqrt();
-        self.for_each_residual(m, p, |r| out.push(r * scale));
+    /// The normal equations of the objective's residuals (ln(1 + f cos θi) − ln(1 +
+    /// y cos θi))/√n at `p`, their Jacobian by forward differences: column j is
+    /// the change to parameters `steps[j].0`, over the step `steps[j].1` in the
+    /// unknown it stands for.
+    pub fn normal(&self, m: &dyn Model, p: &[f64], steps: &[(Vec<f64>, f64)]) -> Normal {
+        let k = steps.len();
+        let scale = 1.0 / self.samples.len().max(1) as f64;
+        let sums = self.blocks(m.needs(), |geoms, cos, target| {
+            let mut acc = Normal::zeros(k);
+            let (mut f0, mut fj) = ([0.0; CHUNK], [0.0; CHUNK]);
+            let mut cols = vec![[0.0; CHUNK]; k];
+            let chunks = geoms.chunks(CHUNK).zip(cos.chunks(CHUNK)).zip(target.chunks(CHUNK));
+            for ((g, cos), target) in chunks {
+                let len = g.len();
+                m.eval_batch(p, g, &mut f0[..len]);
+                let r0: Vec<f64> = (0..len).map(|i| (1.0 + f0[i] * cos[i]).ln() - target[i]).collect();
+                for ((q, h), col) in steps.iter().zip(&mut cols) {
+                    m.eval_batch(q, g, &mut fj[..len]);
+                    for i in 0..len {
+                        col[i] = ((1.0 + fj[i] * cos[i]).ln() - target[i] - r0[i]) / h;
+                    }
+                }
+                for i in 0..len {
+                    acc.cost += r0[i] * r0[i];
+                    for a in 0..k {
+                        acc.jtr[a] += cols[a][i] * r0[i];
+                        for b in a..k {
+                            acc.jtj[a * k + b] += cols[a][i] * cols[b][i];
+                        }
+                    }
+                }
+            }
+            acc
+        });
+        let mut total = Normal::zeros(k);
+        for s in &sums {
+            total.add(s);
+        }
+        total.cost *= scale;
+        total.jtr.iter_mut().for_each(|v| *v *= scale);
+        for a in 0..k {
+            for b in a..k {
+                total.jtj[a * k + b] *= scale;
+                total.jtj[b * k + a] = total.jtj[a * k + b];
+            }
+        }
+        total
     }
 }
 
@@ -262,16 +466,36 @@ pub struct Metrics {
 
 /// All metrics of parameters `p` on `data`.
 pub fn metrics(m: &dyn Model, p: &[f64], data: &[Sample]) -> Metrics {
+    metrics_of(m, p, data, Value::Y)
+}
+
+/// All metrics of parameters `p` on the values `value` picks from `data`.
+pub fn metrics_of(m: &dyn Model, p: &[f64], data: &[Sample], value: Value) -> Metrics {
     let n = data.len().max(1) as f64;
+    let block = |part: &[Sample]| {
+        let (mut a, mut b, mut mx) = (0.0, 0.0, 0.0f64);
+        for d in part {
+            let (f, y) = (m.eval(p, d.l, d.v), value.of(d));
+            a += ((f - y) * d.l.z).powi(2);
+            b += (f.cbrt() - y.cbrt()).powi(2);
+            mx = mx.max((f - y).abs());
+        }
+        (a, b, mx)
+    };
+    // Blocks side by side, summed in order: the same at any thread count.
+    let sums: Vec<(f64, f64, f64)> = if data.len() <= BLOCK {
+        vec![block(data)]
+    } else {
+        data.par_chunks(BLOCK).map(block).collect()
+    };
     let (mut a, mut b, mut mx) = (0.0, 0.0, 0.0f64);
-    for d in data {
-        let f = m.eval(p, d.l, d.v);
-        a += ((f - d.y) * d.l.z).powi(2);
-        b += (f.cbrt() - d.y.cbrt()).powi(2);
-        mx = mx.max((f - d.y).abs());
+    for s in &sums {
+        a += s.0;
+        b += s.1;
+        mx = mx.max(s.2);
     }
     Metrics {
-        log: log_metric(m, p, data),
+        log: Prepared::with_value(data, value).log_metric(m, p),
         rms_cos: (a / n).sqrt(),
         rms_cbrt: (b / n).sqrt(),
         max_err: mx,
@@ -422,8 +646,6 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
     let dim = full.dim();
     let sub = subsample::stratified(data, subsample::target(dim));
     let search = Problem::new(spec, &sub, Channel::Y);
-    let res = |g: &[f64], out: &mut Vec<f64>| problem.residuals(g, out);
-    let search_res = |g: &[f64], out: &mut Vec<f64>| search.residuals(g, out);
     let search_cost = |g: &[f64]| search.cost(g);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     // Each restart has its own stream, seeded here in order, so the restarts can run
@@ -435,7 +657,7 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
             let mut stream = ChaCha8Rng::seed_from_u64(*s);
             let mut gens = Vec::new();
             let ga = ga::run(&cfg.ga, dim, &search_cost, &mut stream, &mut |g| gens.push(*g));
-            let (genes, c, e) = polish::levenberg_marquardt(&search_res, &ga.best, cfg.polish_evals, polish::COARSE);
+            let (genes, c, e) = polish::levenberg_marquardt(&search, &ga.best, cfg.polish_evals, polish::COARSE);
             let mut params = search.params(&genes);
             canonical(m, &mut params);
             let run = Run {
@@ -455,12 +677,15 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         .unwrap_or_default();
     let runs: Vec<Run> = restarts.into_iter().map(|r| r.0).collect();
     // The best restart polished on every sample (an XYZ fit then on every channel).
-    let full_res = |g: &[f64], out: &mut Vec<f64>| full.residuals(g, out);
-    let (mut best_genes, _, e) = polish::levenberg_marquardt(&full_res, &sub_genes, cfg.polish_evals, polish::FINE);
+    let (mut best_genes, _, e) = polish::levenberg_marquardt(full, &sub_genes, cfg.polish_evals, polish::FINE);
     evaluations += e;
     if problem.is_xyz() {
-        let (g, _, e) =
-            polish::levenberg_marquardt(&res, &problem.extend(&best_genes), 2 * cfg.polish_evals, polish::FINE);
+        let (g, _, e) = polish::levenberg_marquardt(
+            &problem,
+            &problem.extend(&best_genes),
+            2 * cfg.polish_evals,
+            polish::FINE,
+        );
         (best_genes, evaluations) = (g, evaluations + e);
     }
     let mut params = problem.params(&best_genes);
@@ -473,12 +698,7 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
             .par_iter()
             .map(|resample| {
                 let resample = Problem::new(spec, resample, cfg.channel);
-                let (g, _, e) = polish::levenberg_marquardt(
-                    &|g: &[f64], out: &mut Vec<f64>| resample.residuals(g, out),
-                    &best_genes,
-                    cfg.polish_evals,
-                    polish::FINE,
-                );
+                let (g, _, e) = polish::levenberg_marquardt(&resample, &best_genes, cfg.polish_evals, polish::FINE);
                 let mut p = resample.params(&g);
                 canonical(m, &mut p);
                 (p, e)
@@ -515,10 +735,21 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         .map(|((q, _), _)| q.name)
         .collect();
     // The fitted model's cone averages serve both propagations.
-    let ctx = budget::Context::new(m, &params, data, &cfg.budget);
-    let uncertainty = uncertainty::propagate(spec, data, &params, &pinned, &bootstrap_sd, &ctx, rng.random());
+    // Both propagations work on at most `subsample::PROPAGATED` samples, which stand for all.
+    let linear = subsample::at_most(data, subsample::PROPAGATED);
+    let ctx = budget::Context::new(m, &params, &linear, &cfg.budget);
+    let uncertainty = uncertainty::propagate(
+        spec,
+        &linear,
+        data.len(),
+        &params,
+        &pinned,
+        &bootstrap_sd,
+        &ctx,
+        rng.random(),
+    );
     let value_uncertainty =
-        uncertainty::value_uncertainty_rms(&uncertainty::value_uncertainty(m, &params, data, &ctx), data);
+        uncertainty::value_uncertainty_rms(&uncertainty::value_uncertainty(m, &params, &linear, &ctx), &linear);
     let unidentified = ps
         .iter()
         .zip(&spread)
@@ -531,16 +762,7 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         for p in &mut params {
             canonical(m, p);
         }
-        let metrics = [0, 1, 2].map(|c| {
-            let channel: Vec<Sample> = data
-                .iter()
-                .map(|s| Sample {
-                    y: s.xyz.map_or(0.0, |v| v[c]),
-                    ..*s
-                })
-                .collect();
-            metrics(m, &params[c], &channel)
-        });
+        let metrics = [0, 1, 2].map(|c| metrics_of(m, &params[c], data, Value::Xyz(c)));
         XyzFit { params, metrics }
     });
     Fit {
@@ -653,6 +875,84 @@ mod tests {
                 "{name}: {got} ± {sd}, truth {want}"
             );
         }
+    }
+
+    /// `n` samples over the hemisphere, values from a silk-ward lobe.
+    fn scattered(n: usize) -> Vec<Sample> {
+        let m = model("silk-ward").unwrap();
+        let p = [0.5, 0.8, 1.5, 0.3, 0.05, 0.15, 0.35, 10.0];
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        (0..n)
+            .map(|i| {
+                let l = Vec3::from_polar_deg(rng.random::<f64>() * 80.0, rng.random::<f64>() * 360.0);
+                let v = Vec3::from_polar_deg(rng.random::<f64>() * 80.0, rng.random::<f64>() * 360.0);
+                Sample {
+                    l,
+                    v,
+                    y: m.eval(&p, l, v) * (1.0 + 0.01 * rng.random::<f64>()),
+                    orientation: [0.0, 45.0, 90.0][i * 3 / n],
+                    xyz: Some([0.1, 0.2, 0.3]),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn sums_over_blocks_are_the_same_cached_or_not_and_at_any_thread_count() {
+        let data = scattered(3 * BLOCK + 17);
+        let m = model("silk-ward").unwrap();
+        let p = [0.4, 0.9, 1.0, 0.2, 0.08, 0.2, 0.3, 5.0];
+        let steps: Vec<(Vec<f64>, f64)> = (0..p.len())
+            .map(|j| {
+                let mut q = p.to_vec();
+                q[j] += 1e-6;
+                (q, 1e-6)
+            })
+            .collect();
+        let run = |threads: usize, cached: bool| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let prep = if cached {
+                    Prepared::with_value(&data, Value::Xyz(2))
+                } else {
+                    Prepared::uncached(&data, Value::Xyz(2))
+                };
+                (prep.log_metric(m, &p), prep.normal(m, &p, &steps))
+            })
+        };
+        let want = run(1, true);
+        assert_eq!(run(2, true), want);
+        assert_eq!(run(2, false), want);
+        assert_eq!(run(1, false), want);
+        // The normal equations' cost is the objective.
+        assert_eq!(want.1.cost.to_bits(), want.0.to_bits());
+        assert!(want.1.jtj.iter().all(|v| v.is_finite()) && want.1.jtj[0] > 0.0);
+    }
+
+    #[test]
+    fn grouping_by_orientation_keeps_each_orientations_order_and_their_first_appearance() {
+        let mut d = Dataset {
+            samples: scattered(30),
+            ..Dataset::default()
+        };
+        assert_eq!(
+            d.orientation_runs().unwrap(),
+            vec![(0.0, 0..10), (45.0, 10..20), (90.0, 20..30)]
+        );
+        let before = d.clone();
+        d.group_by_orientation();
+        assert_eq!(d, before, "data already grouped are left alone");
+        // Interleave: 90 first, then 0 and 45 alternating.
+        let mut mixed = before.clone();
+        mixed.samples = before.samples[20..].to_vec();
+        for i in 0..10 {
+            mixed.samples.push(before.samples[i]);
+            mixed.samples.push(before.samples[10 + i]);
+        }
+        assert_eq!(mixed.orientation_runs(), None);
+        mixed.group_by_orientation();
+        let want: Vec<Sample> = [&before.samples[20..], &before.samples[..10], &before.samples[10..20]].concat();
+        assert_eq!(mixed.samples, want);
     }
 
     #[test]

@@ -9,54 +9,95 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use super::Normal;
+
 /// The relative gain below which a final polish stops.
 pub const FINE: f64 = 1e-10;
 /// The relative gain below which a restart's polish stops: restarts are only
 /// compared, and the best is polished again to [`FINE`].
 pub const COARSE: f64 = 1e-6;
 
-/// Minimises Σ r² of the residuals `residuals` writes, from `start`, by
-/// projected Levenberg–Marquardt with a forward-difference Jacobian, using at
-/// most `max_evals` residual evaluations. Stops when a step lowers the cost by
-/// less than the relative `tolerance`, or the damping grows past any useful
-/// step. Returns the best point, its cost and the evaluations used.
+/// A least-squares problem in bounded unknowns (genes in [0, 1]): Σ r² and the
+/// normal equations of its residuals r, without ever holding the Jacobian, so
+/// the data behind r may be of any size.
+pub trait LeastSquares: Sync {
+    /// Number of unknowns.
+    fn dim(&self) -> usize;
+    /// Σ r² at `x`.
+    fn cost(&self, x: &[f64]) -> f64;
+    /// Σ r², JᵀJ and Jᵀr at `x`, column j of J by the forward difference of step `steps[j]`.
+    fn normal(&self, x: &[f64], steps: &[f64]) -> Normal;
+}
+
+/// Residuals a closure writes, as a [`LeastSquares`] problem (small problems, tests).
+pub struct Residuals<F>(pub usize, pub F);
+
+impl<F: Fn(&[f64], &mut Vec<f64>) + Sync> LeastSquares for Residuals<F> {
+    fn dim(&self) -> usize {
+        self.0
+    }
+
+    fn cost(&self, x: &[f64]) -> f64 {
+        let mut r = Vec::new();
+        (self.1)(x, &mut r);
+        r.iter().map(|v| v * v).sum()
+    }
+
+    fn normal(&self, x: &[f64], steps: &[f64]) -> Normal {
+        let k = steps.len();
+        let (mut r, mut rj) = (Vec::new(), Vec::new());
+        (self.1)(x, &mut r);
+        let mut cols = Vec::with_capacity(k);
+        for (j, h) in steps.iter().enumerate() {
+            let mut xj = x.to_vec();
+            xj[j] += h;
+            (self.1)(&xj, &mut rj);
+            cols.push(rj.iter().zip(&r).map(|(a, b)| (a - b) / h).collect::<Vec<f64>>());
+        }
+        let mut n = Normal::zeros(k);
+        n.cost = r.iter().map(|v| v * v).sum();
+        for a in 0..k {
+            n.jtr[a] = cols[a].iter().zip(&r).map(|(c, r)| c * r).sum();
+            for b in 0..k {
+                n.jtj[a * k + b] = cols[a].iter().zip(&cols[b]).map(|(x, y)| x * y).sum();
+            }
+        }
+        n
+    }
+}
+
+/// Minimises Σ r² of `problem` from `start`, by projected Levenberg–Marquardt
+/// with a forward-difference Jacobian, using at most `max_evals` residual
+/// evaluations (a Jacobian costs one per unknown and one at the point). Stops
+/// when a step lowers the cost by less than the relative `tolerance`, or the
+/// damping grows past any useful step. Returns the best point, its cost and the
+/// evaluations used.
 pub fn levenberg_marquardt(
-    residuals: &(impl Fn(&[f64], &mut Vec<f64>) + Sync),
+    problem: &impl LeastSquares,
     start: &[f64],
     max_evals: usize,
     tolerance: f64,
 ) -> (Vec<f64>, f64, usize) {
-    let n = start.len();
-    let cost_of = |r: &[f64]| {
-        let c: f64 = r.iter().map(|v| v * v).sum();
-        if c.is_finite() { c } else { f64::INFINITY }
-    };
+    let n = problem.dim();
+    let finite = |c: f64| if c.is_finite() { c } else { f64::INFINITY };
     let mut x: Vec<f64> = start.iter().map(|v| v.clamp(0.0, 1.0)).collect();
-    let mut r = Vec::new();
-    residuals(&x, &mut r);
-    let mut c = cost_of(&r);
-    let mut evals = 1;
-    if n == 0 || !c.is_finite() {
-        return (x, c, evals);
+    if n == 0 {
+        return (x.clone(), finite(problem.cost(&x)), 1);
     }
     let mut lambda = 1e-3;
-    let mut rj = Vec::new();
-    'outer: while evals + n < max_evals {
+    let mut evals = 0;
+    let mut c = f64::INFINITY;
+    'outer: while evals + n + 1 < max_evals.max(n + 2) {
         // Forward differences, stepping inwards at an upper bound.
-        let mut jac = DMatrix::<f64>::zeros(r.len(), n);
-        for j in 0..n {
-            let h = if x[j] + 1e-7 <= 1.0 { 1e-7 } else { -1e-7 };
-            let mut xj = x.clone();
-            xj[j] += h;
-            residuals(&xj, &mut rj);
-            for (i, (a, b)) in rj.iter().zip(&r).enumerate() {
-                jac[(i, j)] = (a - b) / h;
-            }
+        let steps: Vec<f64> = x.iter().map(|v| if v + 1e-7 <= 1.0 { 1e-7 } else { -1e-7 }).collect();
+        let normal = problem.normal(&x, &steps);
+        evals += n + 1;
+        c = finite(normal.cost);
+        if !c.is_finite() {
+            break;
         }
-        evals += n;
-        let rv = DVector::from_column_slice(&r);
-        let a = jac.tr_mul(&jac);
-        let g = jac.tr_mul(&rv);
+        let a = DMatrix::from_row_slice(n, n, &normal.jtj);
+        let g = DVector::from_column_slice(&normal.jtr);
         // Genes at a bound that the gradient pushes outwards stay there this step.
         let held: Vec<bool> = (0..n)
             .map(|j| (x[j] <= 0.0 && g[j] > 0.0) || (x[j] >= 1.0 && g[j] < 0.0))
@@ -81,14 +122,12 @@ pub fn levenberg_marquardt(
                 continue;
             };
             let trial: Vec<f64> = (0..n).map(|j| (x[j] + step[j]).clamp(0.0, 1.0)).collect();
-            let mut rt = Vec::new();
-            residuals(&trial, &mut rt);
+            let ct = finite(problem.cost(&trial));
             evals += 1;
-            let ct = cost_of(&rt);
             if ct < c {
                 let gain = (c - ct) / c.max(f64::MIN_POSITIVE);
                 let moved = trial.iter().zip(&x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-                (x, r, c) = (trial, rt, ct);
+                (x, c) = (trial, ct);
                 lambda = (lambda / 10.0).max(1e-12);
                 if gain < tolerance || moved < 1e-12 {
                     break 'outer;
@@ -112,7 +151,7 @@ mod tests {
             out.clear();
             out.extend([10.0 * (x[1] - x[0] * x[0]), 0.4 - x[0]]);
         };
-        let (x, c, e) = levenberg_marquardt(&res, &[0.9, 0.1], 500, FINE);
+        let (x, c, e) = levenberg_marquardt(&Residuals(2, res), &[0.9, 0.1], 500, FINE);
         assert!(
             c < 1e-20 && (x[0] - 0.4).abs() < 1e-9 && (x[1] - 0.16).abs() < 1e-9,
             "{x:?} {c} {e}"
@@ -123,7 +162,7 @@ mod tests {
             out.clear();
             out.extend([x[0] - 1.5, x[1] - 0.5]);
         };
-        let (x, c, _) = levenberg_marquardt(&res, &[0.2, 0.9], 200, FINE);
+        let (x, c, _) = levenberg_marquardt(&Residuals(2, res), &[0.2, 0.9], 200, FINE);
         assert!(
             (x[0] - 1.0).abs() < 1e-12 && (x[1] - 0.5).abs() < 1e-9 && (c - 0.25).abs() < 1e-9,
             "{x:?} {c}"

@@ -387,68 +387,133 @@ pub fn write_results(
         summary.insert("features".into(), toml::Value::try_from(features)?);
     }
     summary.insert("fits".into(), toml::Value::Array(list));
-    let mut pred = String::from("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,orientation_deg,measured");
     let joint: Vec<&Fitted> = fits.iter().filter(|f| f.orientation.is_none()).collect();
     let shown: Vec<&Fitted> = if joint.is_empty() { fits.iter().collect() } else { joint };
-    for f in &shown {
-        let _ = write!(pred, ",{}@{}", f.fit.model, group(f).replace(' ', ""));
-    }
-    pred.push_str(",u_sys_measured\n");
-    let u_sys = systematic_u_of_values(data, &shown, budget);
-    for (s, u) in data.samples.iter().zip(&u_sys) {
-        let (ti, pi) = s.l.to_polar_deg();
-        let (to, po) = s.v.to_polar_deg();
-        let _ = write!(pred, "{ti:.4},{pi:.4},{to:.4},{po:.4},{},{}", s.orientation, s.y);
-        for f in &shown {
-            let v = if f.orientation.is_none_or(|o| o == s.orientation) {
-                models::any_model(f.fit.model)
-                    .map(|m| m.eval(&f.fit.params, s.l, s.v))
-                    .unwrap_or(f64::NAN)
-            } else {
-                f64::NAN
-            };
-            let _ = write!(pred, ",{v}");
-        }
-        let _ = writeln!(pred, ",{u}");
-    }
     let write = |name: &str, text: &str| -> Result<()> {
         let p = dir.join(name);
         Ok(std::fs::write(&p, text).map_err(crate::session::io_err(&p))?)
     };
     write("summary.toml", &toml::to_string(&summary)?)?;
     write("ranking.csv", &ranking)?;
-    write("predictions.csv", &pred)?;
+    write_predictions(&dir.join("predictions.csv"), data, &shown, budget)?;
     write("convergence.csv", &conv)?;
     Ok(())
 }
 
-/// The systematic standard uncertainty of each measured value, all of the
-/// budget's sources together, with the slopes of the best of `shown` that
-/// covers its orientation, preferring fits with no parameter at a bound (NaN
-/// where none covers it).
-fn systematic_u_of_values(data: &Dataset, shown: &[&Fitted], budget: &crate::fit::budget::Budget) -> Vec<f64> {
-    let mut u = vec![f64::NAN; data.samples.len()];
-    let mut ranked: Vec<&&Fitted> = shown.iter().collect();
-    // Worst first, so the best fit's values are the ones left; a fit with a
-    // parameter at a bound counts as worse than any without (see `ranking_table`).
+/// Samples per block of `predictions.csv`, formatted side by side and written in order.
+const PREDICTION_BLOCK: usize = 4096;
+
+/// Writes `predictions.csv`: each sample's geometry, its measured f_r, each
+/// fit of `shown` at it (NaN outside the fit's orientation) and its systematic
+/// standard uncertainty (see [`systematic_u`]). Streamed block by block, so a
+/// data set of any size costs a few blocks of memory.
+fn write_predictions(
+    path: &Path,
+    data: &Dataset,
+    shown: &[&Fitted],
+    budget: &crate::fit::budget::Budget,
+) -> Result<()> {
+    use rayon::prelude::*;
+    use std::io::Write as _;
+    let io = |e: std::io::Error| crate::session::io_err(path)(e);
+    let file = std::fs::File::create(path).map_err(&io)?;
+    let mut out = std::io::BufWriter::with_capacity(1 << 20, file);
+    let mut header = String::from("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,orientation_deg,measured");
+    for f in shown {
+        let _ = write!(header, ",{}@{}", f.fit.model, group(f).replace(' ', ""));
+    }
+    header.push_str(",u_sys_measured\n");
+    out.write_all(header.as_bytes()).map_err(&io)?;
+    let ms: Vec<&dyn models::Model> = shown
+        .iter()
+        .map(|f| models::any_model(f.fit.model))
+        .collect::<Result<_, _>>()?;
+    let ranked = uncertainty_order(shown);
+    let block = |part: &[crate::fit::Sample]| {
+        let u = systematic_u(part, shown, &ms, &ranked, budget);
+        let mut text = String::with_capacity(part.len() * 120);
+        // ryu: the shortest text that reads back as the same number, several times
+        // faster than `{}`; angles to 0.1 millidegree, as the sweep records them.
+        let mut digits = ryu::Buffer::new();
+        let mut put = |text: &mut String, x: f64| text.push_str(digits.format(x));
+        let angle = |x: f64| (x * 1e4).round() / 1e4;
+        for (s, u) in part.iter().zip(&u) {
+            let (ti, pi) = s.l.to_polar_deg();
+            let (to, po) = s.v.to_polar_deg();
+            for x in [ti, pi, to, po] {
+                put(&mut text, angle(x));
+                text.push(',');
+            }
+            put(&mut text, s.orientation);
+            text.push(',');
+            put(&mut text, s.y);
+            for (f, m) in shown.iter().zip(&ms) {
+                let v = if f.orientation.is_none_or(|o| o == s.orientation) {
+                    m.eval(&f.fit.params, s.l, s.v)
+                } else {
+                    f64::NAN
+                };
+                text.push(',');
+                put(&mut text, v);
+            }
+            text.push(',');
+            put(&mut text, *u);
+            text.push('\n');
+        }
+        text
+    };
+    // A few blocks per core at a time: formatted side by side, written in order.
+    for batch in data.samples.chunks(PREDICTION_BLOCK * 16) {
+        let texts: Vec<String> = batch.par_chunks(PREDICTION_BLOCK).map(block).collect();
+        for t in &texts {
+            out.write_all(t.as_bytes()).map_err(&io)?;
+        }
+    }
+    out.flush().map_err(&io)?;
+    Ok(())
+}
+
+/// Indices into `shown`, best first: the order in which fits give a sample's
+/// systematic uncertainty (a fit with a parameter at a bound counts as worse
+/// than any without, as in `ranking_table`).
+fn uncertainty_order(shown: &[&Fitted]) -> Vec<usize> {
+    let mut ranked: Vec<usize> = (0..shown.len()).collect();
     ranked.sort_by(|a, b| {
-        (!a.fit.pinned.is_empty())
-            .cmp(&!b.fit.pinned.is_empty())
-            .reverse()
-            .then(crate::fit::ga::order(b.fit.metrics.log, a.fit.metrics.log))
+        let (a, b) = (&shown[*a].fit, &shown[*b].fit);
+        (!a.pinned.is_empty())
+            .cmp(&!b.pinned.is_empty())
+            .then(crate::fit::ga::order(a.metrics.log, b.metrics.log))
     });
-    for f in ranked {
-        let Ok(m) = models::any_model(f.fit.model) else {
-            continue;
-        };
-        let idx: Vec<usize> = (0..data.samples.len())
-            .filter(|i| f.orientation.is_none_or(|o| o == data.samples[*i].orientation))
+    ranked
+}
+
+/// The systematic standard uncertainty of each measured value of `samples`,
+/// all of the budget's sources together, with the slopes of the first fit of
+/// `ranked` (indices into `shown`, models `ms`) that covers its orientation
+/// (NaN where none covers it).
+fn systematic_u(
+    samples: &[crate::fit::Sample],
+    shown: &[&Fitted],
+    ms: &[&dyn models::Model],
+    ranked: &[usize],
+    budget: &crate::fit::budget::Budget,
+) -> Vec<f64> {
+    let mut u = vec![f64::NAN; samples.len()];
+    let mut done = vec![false; samples.len()];
+    for &k in ranked {
+        let f = shown[k];
+        let idx: Vec<usize> = (0..samples.len())
+            .filter(|i| !done[*i] && f.orientation.is_none_or(|o| o == samples[*i].orientation))
             .collect();
-        let samples: Vec<crate::fit::Sample> = idx.iter().map(|i| data.samples[*i]).collect();
-        let ctx = crate::fit::budget::Context::new(m, &f.fit.params, &samples, budget);
-        let per = crate::fit::uncertainty::value_uncertainty(m, &f.fit.params, &samples, &ctx);
-        for (k, i) in idx.iter().enumerate() {
-            u[*i] = per.iter().map(|(_, v)| v[k] * v[k]).sum::<f64>().sqrt();
+        if idx.is_empty() {
+            continue;
+        }
+        let part: Vec<crate::fit::Sample> = idx.iter().map(|i| samples[*i]).collect();
+        let ctx = crate::fit::budget::Context::new(ms[k], &f.fit.params, &part, budget);
+        let per = crate::fit::uncertainty::value_uncertainty(ms[k], &f.fit.params, &part, &ctx);
+        for (j, i) in idx.iter().enumerate() {
+            u[*i] = per.iter().map(|(_, v)| v[j] * v[j]).sum::<f64>().sqrt();
+            done[*i] = true;
         }
     }
     u

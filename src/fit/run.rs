@@ -95,6 +95,17 @@ pub fn chosen(models: &str) -> Result<Vec<&'static dyn Model>> {
         .collect()
 }
 
+/// A key of `x` that orders as `f64::total_cmp` does (−0 as 0).
+fn key(x: f64) -> u64 {
+    let b = (x + 0.0).to_bits();
+    if b >> 63 == 1 { !b } else { b | (1 << 63) }
+}
+
+/// The value of a [`key`].
+fn unkey(k: u64) -> f64 {
+    f64::from_bits(if k >> 63 == 1 { k & !(1 << 63) } else { !k })
+}
+
 /// Fits every chosen model in every chosen mode with the default settings.
 pub fn fit_all(data: &Dataset, names: &str, mode: Mode, seed: u64) -> Result<Vec<Fitted>> {
     fit_all_with(data, names, mode, seed, &FitConfig::default())
@@ -150,16 +161,13 @@ pub fn fit_all_observed(
         let w = Weights::new(Colorimetry::default()).white;
         [w.x, w.y, w.z]
     });
-    let mut orientations: Vec<f64> = data.samples.iter().map(|s| s.orientation).collect();
-    orientations.sort_by(f64::total_cmp);
-    orientations.dedup();
-    let mut incidences: Vec<f64> = data
-        .samples
-        .iter()
-        .map(|s| (s.l.z.acos().to_degrees() * 10.0).round() / 10.0)
-        .collect();
-    incidences.sort_by(f64::total_cmp);
-    incidences.dedup();
+    // Distinct values through a set, so a large data set needs no list of all of them.
+    let distinct = |value: &dyn Fn(&Sample) -> f64| {
+        let set: std::collections::BTreeSet<u64> = data.samples.iter().map(|s| key(value(s))).collect();
+        set.into_iter().map(unkey).collect::<Vec<f64>>()
+    };
+    let orientations = distinct(&|s| s.orientation);
+    let mut incidences = distinct(&|s| (s.l.z.acos().to_degrees() * 10.0).round() / 10.0);
     if incidences.len() > MAX_ALBEDO_INCIDENCES {
         // Scattered geometry (a MERL table): every 10° over the range measured.
         let (lo, hi) = (incidences[0], incidences[incidences.len() - 1]);
@@ -173,17 +181,26 @@ pub fn fit_all_observed(
     }
     let grids: Vec<(f64, AlbedoGrid)> = incidences.iter().map(|i| (*i, AlbedoGrid::new(*i))).collect();
     let mut out = Vec::new();
-    let mut groups: Vec<(Option<f64>, Vec<Sample>)> = Vec::new();
+    // Each group is a slice of the data where its samples lie together (a
+    // session, or data put in that order by `Dataset::group_by_orientation`), else a copy.
+    let runs = data.orientation_runs();
+    let copies: Vec<Vec<Sample>> = match (&runs, mode) {
+        (None, Mode::PerOrientation | Mode::Both) => orientations
+            .iter()
+            .map(|o| data.samples.iter().filter(|s| s.orientation == *o).copied().collect())
+            .collect(),
+        _ => Vec::new(),
+    };
+    let mut groups: Vec<(Option<f64>, &[Sample])> = Vec::new();
     if mode != Mode::Joint {
-        for o in &orientations {
-            groups.push((
-                Some(*o),
-                data.samples.iter().filter(|s| s.orientation == *o).copied().collect(),
-            ));
+        match &runs {
+            Some(runs) => groups.extend(runs.iter().map(|(o, r)| (Some(*o), &data.samples[r.clone()]))),
+            None => groups.extend(orientations.iter().zip(&copies).map(|(o, c)| (Some(*o), c.as_slice()))),
         }
+        groups.sort_by(|a, b| a.0.unwrap_or(0.0).total_cmp(&b.0.unwrap_or(0.0)));
     }
     if mode != Mode::PerOrientation {
-        groups.push((None, data.samples.clone()));
+        groups.push((None, &data.samples));
     }
     let total = groups.len() * ms.len();
     for (orientation, samples) in &groups {

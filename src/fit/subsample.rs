@@ -8,6 +8,9 @@
 //! spread evenly over its samples in their measured order, so every curve the
 //! data hold is still seen. No randomness: the same data give the same subsample.
 
+use std::borrow::Cow;
+use std::collections::HashMap;
+
 use super::Sample;
 
 /// Samples per searched parameter in the GA's subsample.
@@ -28,30 +31,44 @@ pub fn target(dim: usize) -> usize {
     (PER_PARAMETER * dim).max(MIN_SAMPLES)
 }
 
+/// The most samples the uncertainty propagation works on: beyond it, a
+/// stratified subsample stands for the data. A systematic source shifts the
+/// parameters by −(JᵀJ)⁻¹Jᵀd, a ratio of two sums that the subsample estimates
+/// to a fraction of a percent; the scatter part is scaled to the full count.
+pub const PROPAGATED: usize = 20_000;
+
 /// About `target` of `data`'s samples, stratified by incidence and orientation
 /// (all of them when there are no more than `target`).
 pub fn stratified(data: &[Sample], target: usize) -> Vec<Sample> {
+    at_most(data, target).into_owned()
+}
+
+/// [`stratified`], borrowing `data` when it is no larger than `target`.
+pub fn at_most(data: &[Sample], target: usize) -> Cow<'_, [Sample]> {
     if data.len() <= target {
-        return data.to_vec();
+        return Cow::Borrowed(data);
     }
-    let mut strata: Vec<((i64, i64), Vec<usize>)> = Vec::new();
+    // Strata in the order of their first sample.
+    let mut index: HashMap<(i64, i64), usize> = HashMap::new();
+    let mut strata: Vec<Vec<usize>> = Vec::new();
     for (i, s) in data.iter().enumerate() {
-        let key = stratum(s);
-        match strata.iter_mut().find(|(k, _)| *k == key) {
-            Some((_, v)) => v.push(i),
-            None => strata.push((key, vec![i])),
+        let next = strata.len();
+        let k = *index.entry(stratum(s)).or_insert(next);
+        if k == next {
+            strata.push(Vec::new());
         }
+        strata[k].push(i);
     }
     let fraction = target as f64 / data.len() as f64;
     let mut keep: Vec<usize> = strata
         .iter()
-        .flat_map(|(_, idx)| {
+        .flat_map(|idx| {
             let m = ((idx.len() as f64 * fraction).round() as usize).clamp(1, idx.len());
             (0..m).map(move |j| idx[((j as f64 + 0.5) * idx.len() as f64 / m as f64) as usize])
         })
         .collect();
     keep.sort_unstable();
-    keep.into_iter().map(|i| data[i]).collect()
+    Cow::Owned(keep.into_iter().map(|i| data[i]).collect())
 }
 
 #[cfg(test)]

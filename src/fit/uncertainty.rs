@@ -81,14 +81,17 @@ fn residuals(spec: Spec<'_>, p: &[f64], data: &[Sample]) -> Vec<f64> {
         .collect()
 }
 
-/// Standard uncertainties of `params` (a fit of `spec` to `data`, with
+/// Standard uncertainties of `params` (a fit of `spec` to `data`, or to
+/// `represents` samples of which `data` is a stratified subsample, with
 /// `pinned` parameters at a bound and the bootstrap's `bootstrap_sd`, empty if
 /// none), propagated from the points' scatter and from the budget of `ctx`
 /// (the fitted model's [`Context`] on `data`). One entry per
 /// model parameter; fixed and pinned ones have none.
+#[allow(clippy::too_many_arguments)]
 pub fn propagate(
     spec: Spec<'_>,
     data: &[Sample],
+    represents: usize,
     params: &[f64],
     pinned: &[&str],
     bootstrap_sd: &[f64],
@@ -218,7 +221,11 @@ pub fn propagate(
     let scatter: Vec<f64> = if bootstrap_sd.len() == ps.len() {
         free.iter().map(|i| bootstrap_sd[*i]).collect()
     } else {
-        let s2 = total.rr / (n - k) as f64;
+        // JᵀJ of all the samples is about represents/n times the subsample's.
+        let mut s2 = total.rr / (n - k) as f64;
+        if represents > n {
+            s2 *= n as f64 / represents as f64;
+        }
         (0..k)
             .map(|j| (s2 * inverse[(j, j)]).max(0.0).sqrt() * slopes[j].abs())
             .collect()
