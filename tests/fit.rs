@@ -81,6 +81,50 @@ fn a_foreign_csv_with_only_geometry_and_y_is_fitted() {
 }
 
 #[test]
+fn an_interleaved_csv_is_fitted_per_orientation_and_a_full_search_finds_the_same_fit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let csv = tmp.path().join("mixed.csv");
+    // Orientations interleaved row by row; diffusers of albedo 0.3, 0.45 and 0.6.
+    let mut text = String::from("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,Y,orientation_deg\n");
+    for k in 0..400 {
+        let (ti, to) = (5 + k % 70, (k * 7) % 75);
+        for (o, y) in [(0, 30), (45, 45), (90, 60)] {
+            text.push_str(&format!("{ti},{},{to},{},{y},{o}\n", k % 360, (k * 13) % 360));
+        }
+    }
+    std::fs::write(&csv, text).unwrap();
+    let fit = |extra: &[&str]| {
+        let out = gonio()
+            .arg("fit")
+            .arg(&csv)
+            .args(["--models", "lambert", "--restarts", "1"])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let quick = fit(&[]);
+    for (group, rho) in [("ψ 0°", "0.3000"), ("ψ 45°", "0.4500"), ("ψ 90°", "0.6000")] {
+        let block = quick.split(group).nth(1).unwrap();
+        assert!(block.contains(&format!("rho_d={rho}")), "{group}: {quick}");
+    }
+    let full = fit(&["--full-search"]);
+    let ranking = |t: &str| {
+        t.lines()
+            .filter(|l| l.contains("rho_d="))
+            .map(String::from)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(ranking(&full), ranking(&quick));
+    let pred = std::fs::read_to_string(tmp.path().join("mixed.fit/predictions.csv")).unwrap();
+    // Grouped by orientation, each in the file's order.
+    let orientations: Vec<&str> = pred.lines().skip(1).map(|l| l.split(',').nth(4).unwrap()).collect();
+    assert_eq!(orientations.len(), 1200);
+    assert!(orientations[..400].iter().all(|o| *o == "0.0") && orientations[800..].iter().all(|o| *o == "90.0"));
+}
+
+#[test]
 fn bad_fit_input_is_refused_clearly() {
     let tmp = tempfile::tempdir().unwrap();
     let csv = tmp.path().join("bad.csv");

@@ -94,6 +94,10 @@ pub struct FitArgs {
     /// linearised estimate from the residuals).
     #[arg(long, default_value_t = 0, value_parser = whole(crate::fit::BOOTSTRAP))]
     pub bootstrap: usize,
+    /// Let the GA search every sample, not a stratified subsample of 40 per
+    /// parameter (slower on large data; for checking what the subsample finds).
+    #[arg(long)]
+    pub full_search: bool,
 }
 
 /// A value parser for a whole number in `range`: clap's error then names the option.
@@ -228,6 +232,7 @@ fn config(args: &FitArgs) -> Result<FitConfig> {
             ..d.ga.clone()
         },
         channel: args.channel,
+        full_search: args.full_search,
         budget: match &args.budget {
             Some(path) => crate::config::load(path)?,
             None => crate::fit::budget::Budget::default(),

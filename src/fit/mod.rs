@@ -524,6 +524,9 @@ pub struct FitConfig {
     pub channel: Channel,
     /// The measurement's systematic uncertainties, propagated to the parameters.
     pub budget: budget::Budget,
+    /// The GA and the restarts' polishes search every sample rather than a
+    /// stratified subsample (slower; for checking what the subsample finds).
+    pub full_search: bool,
 }
 
 impl Default for FitConfig {
@@ -535,6 +538,7 @@ impl Default for FitConfig {
             bootstrap: 0,
             channel: Channel::Y,
             budget: budget::Budget::default(),
+            full_search: false,
         }
     }
 }
@@ -644,7 +648,12 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
     let full = y_problem.as_ref().unwrap_or(&problem);
     // The restarts search a stratified subsample; the best is then polished on all samples.
     let dim = full.dim();
-    let sub = subsample::stratified(data, subsample::target(dim));
+    let target = if cfg.full_search {
+        data.len()
+    } else {
+        subsample::target(dim)
+    };
+    let sub = subsample::at_most(data, target);
     let search = Problem::new(spec, &sub, Channel::Y);
     let search_cost = |g: &[f64]| search.cost(g);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -927,6 +936,31 @@ mod tests {
         // The normal equations' cost is the objective.
         assert_eq!(want.1.cost.to_bits(), want.0.to_bits());
         assert!(want.1.jtj.iter().all(|v| v.is_finite()) && want.1.jtj[0] > 0.0);
+    }
+
+    #[test]
+    fn a_full_search_runs_the_restarts_on_every_sample() {
+        let data = scattered(1500);
+        let m = model("ward-iso").unwrap();
+        let ties = vec![Tie::Free; 3];
+        let spec = Spec { model: m, ties: &ties };
+        let run = |full_search: bool| {
+            let cfg = FitConfig {
+                restarts: 2,
+                full_search,
+                ..FitConfig::default()
+            };
+            fit(spec, &data, &cfg, 3, &mut |_| {})
+        };
+        let on_all = |f: &Fit| {
+            f.runs
+                .iter()
+                .map(|r| (r.cost / log_metric(m, &r.params, &data) - 1.0).abs())
+                .fold(0.0, f64::max)
+        };
+        // A restart's cost is the objective on the samples it searched.
+        assert!(on_all(&run(true)) < 1e-9, "{}", on_all(&run(true)));
+        assert!(on_all(&run(false)) > 1e-6, "the default searches a subsample");
     }
 
     #[test]
