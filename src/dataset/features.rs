@@ -118,32 +118,24 @@ fn median(v: &mut [f64]) -> Option<f64> {
     v.get(v.len() / 2).copied()
 }
 
-/// A group's key: orientation (0.1°), θi (0.1°), φi (1°).
-type Key = (i64, i64, i64);
-
 /// The features of every incidence of `data` with enough samples (see the module).
 pub fn features(data: &Dataset) -> Vec<Features> {
     use rayon::prelude::*;
-    use std::collections::HashMap;
-    // Two passes, so a table of scattered geometries costs counts, not a list per incidence:
-    // the groups' sizes (in blocks side by side), then the samples of the largest groups.
-    let counts = data
-        .samples
-        .par_chunks(1 << 16)
-        .map(|part| {
-            let mut c: HashMap<Key, usize> = HashMap::new();
-            for s in part {
-                *c.entry(key(s)).or_default() += 1;
-            }
-            c
-        })
-        .reduce(HashMap::new, |mut a, b| {
-            for (k, n) in b {
-                *a.entry(k).or_default() += n;
-            }
-            a
-        });
-    let mut sizes: Vec<(Key, usize)> = counts.into_iter().filter(|(_, n)| *n >= MIN_SAMPLES).collect();
+    // Two passes, so a table of scattered geometries costs a count per group, not a
+    // list: the groups' sizes, then the samples of the largest groups. Keys are
+    // computed side by side a block at a time and counted in order.
+    const BLOCK: usize = 1 << 16;
+    let mut counts: rustc_hash::FxHashMap<u64, usize> = Default::default();
+    for batch in data.samples.chunks(BLOCK * 8) {
+        let keys: Vec<Vec<u64>> = batch
+            .par_chunks(BLOCK)
+            .map(|part| part.iter().map(key).collect())
+            .collect();
+        for k in keys.into_iter().flatten() {
+            *counts.entry(k).or_default() += 1;
+        }
+    }
+    let mut sizes: Vec<(u64, usize)> = counts.into_iter().filter(|(_, n)| *n >= MIN_SAMPLES).collect();
     sizes.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
     sizes.truncate(MAX_GROUPS);
     sizes.sort_by_key(|(k, _)| *k);
@@ -151,7 +143,7 @@ pub fn features(data: &Dataset) -> Vec<Features> {
     if !sizes.is_empty() {
         let found: Vec<Vec<(usize, &Sample)>> = data
             .samples
-            .par_chunks(1 << 16)
+            .par_chunks(BLOCK)
             .map(|part| {
                 part.iter()
                     .filter_map(|s| {
@@ -168,14 +160,15 @@ pub fn features(data: &Dataset) -> Vec<Features> {
     groups.iter().map(|g| group(g)).collect()
 }
 
-/// The group of a sample: its orientation (0.1°), θi (0.1°) and φi (1°).
-fn key(s: &Sample) -> Key {
+/// The group of a sample, its orientation (0.1°), θi (0.1°) and φi (1°) packed
+/// into one number that orders as the three in turn do.
+fn key(s: &Sample) -> u64 {
     let (ti, pi) = s.l.to_polar_deg();
-    (
-        (s.orientation * 10.0).round() as i64,
-        (ti * 10.0).round() as i64,
-        (pi.round() as i64).rem_euclid(360),
-    )
+    // Orientations within ±360° (the reader's domain), θi within [0, 90].
+    let o = ((s.orientation * 10.0).round() as i64 + (1 << 20)).clamp(0, (1 << 24) - 1) as u64;
+    let t = ((ti * 10.0).round() as i64).clamp(0, (1 << 16) - 1) as u64;
+    let p = (pi.round() as i64).rem_euclid(360) as u64;
+    (o << 32) | (t << 16) | p
 }
 
 /// The features of one group.

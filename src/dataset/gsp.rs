@@ -145,6 +145,9 @@ pub fn read(path: &Path, max_theta: f64) -> Result<Input> {
 pub fn read_stream(path: &Path, s: table::Stream, max_theta: f64) -> Result<Input> {
     let meta = header_meta(&s.head);
     let mut data = Dataset::default();
+    // Reserved once, a little over the estimate: a large file's samples are most of the memory.
+    let estimate = s.estimated_lines();
+    data.samples.reserve(estimate + estimate / 64);
     let mut n = 0;
     let cols = stream(
         path,
@@ -155,6 +158,9 @@ pub fn read_stream(path: &Path, s: table::Stream, max_theta: f64) -> Result<Inpu
             data.push(e);
         },
     )?;
+    if data.samples.capacity() > data.samples.len() + data.samples.len() / 32 + 1024 {
+        data.samples.shrink_to_fit();
+    }
     let tristimulus = cols.tristimulus.is_some();
     let colours = colorimetry(&meta);
     if let Some(c) = colours {

@@ -184,12 +184,27 @@ impl Stream {
                 break;
             }
         }
+        // Read ahead, so the rows' length can be estimated.
+        reader.fill_buf().map_err(io)?;
         Ok(Stream {
             path: path.to_path_buf(),
             reader,
             head,
             lines,
         })
+    }
+
+    /// About how many lines are left, from the file's size and the lines read ahead
+    /// (so a reader can reserve its memory once rather than grow it by doubling).
+    pub fn estimated_lines(&self) -> usize {
+        let ahead = self.reader.buffer();
+        let lines = ahead.iter().filter(|b| **b == b'\n').count();
+        let size = self.reader.get_ref().metadata().map_or(0, |m| m.len()) as usize;
+        if lines == 0 {
+            return 0;
+        }
+        let per_line = ahead.len() as f64 / lines as f64;
+        (size.saturating_sub(self.head.len()) as f64 / per_line) as usize
     }
 
     /// Each data row (comments and blank lines skipped) through `parse` (its

@@ -211,6 +211,11 @@ pub struct Context {
     pub budget: Budget,
 }
 
+/// Samples whose cone pairs are evaluated together: 49 pairs each, so a chunk's
+/// geometry (about 100 kB) stays in cache while a model's per-call set-up is
+/// still shared by hundreds of pairs.
+const CONE_CHUNK: usize = 16;
+
 impl Context {
     /// The cone effect of model `m` at `p` on `data` under `b`'s cones.
     pub fn new(m: &dyn Model, p: &[f64], data: &[Sample], b: &Budget) -> Context {
@@ -220,11 +225,10 @@ impl Context {
             .map(|q| q.2)
             .collect();
         let needs = m.needs();
-        // In small chunks: the cones hold 49 pairs per sample, whose geometry should stay in cache.
-        let mut geoms = Vec::with_capacity(64 * cones.len());
+        let mut geoms = Vec::with_capacity(CONE_CHUNK * cones.len());
         let mut around = Vec::new();
         let mut cone_effect = Vec::with_capacity(data.len());
-        for part in data.chunks(64) {
+        for part in data.chunks(CONE_CHUNK) {
             geoms.clear();
             for s in part {
                 geoms.extend(cones.pairs(s.l, s.v).map(|(l, v, _)| Geom::with(l, v, needs)));

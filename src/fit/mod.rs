@@ -272,11 +272,20 @@ struct Terms {
 impl Terms {
     /// The terms of `data`, geometry terms as far as `needs` goes.
     fn new(data: &[Sample], value: Value, needs: Needs) -> Terms {
-        Terms {
-            geoms: data.iter().map(|d| Geom::with(d.l, d.v, needs)).collect(),
-            cos: data.iter().map(|d| d.l.z).collect(),
-            target: data.iter().map(|d| (1.0 + value.of(d) * d.l.z).ln()).collect(),
-        }
+        let mut t = Terms::default();
+        t.fill(data, value, needs);
+        t
+    }
+
+    /// These terms replaced by those of `data`, in the memory they hold.
+    fn fill(&mut self, data: &[Sample], value: Value, needs: Needs) {
+        self.geoms.clear();
+        self.geoms.extend(data.iter().map(|d| Geom::with(d.l, d.v, needs)));
+        self.cos.clear();
+        self.cos.extend(data.iter().map(|d| d.l.z));
+        self.target.clear();
+        self.target
+            .extend(data.iter().map(|d| (1.0 + value.of(d) * d.l.z).ln()));
     }
 }
 
@@ -358,21 +367,28 @@ impl<'a> Prepared<'a> {
     /// block order; blocks side by side when there are several.
     fn blocks<T: Send>(&self, needs: Needs, f: impl Fn(&[Geom], &[f64], &[f64]) -> T + Sync) -> Vec<T> {
         let n = self.samples.len();
-        let one = |b: usize| {
-            let range = b * BLOCK..((b + 1) * BLOCK).min(n);
-            match &self.cached {
-                Some(t) => f(&t.geoms[range.clone()], &t.cos[range.clone()], &t.target[range]),
-                None => {
-                    let t = Terms::new(&self.samples[range], self.value, needs);
-                    f(&t.geoms, &t.cos, &t.target)
+        let range = |b: usize| b * BLOCK..((b + 1) * BLOCK).min(n);
+        let blocks = n.div_ceil(BLOCK);
+        match &self.cached {
+            Some(t) => {
+                let one = |b: usize| {
+                    let r = range(b);
+                    f(&t.geoms[r.clone()], &t.cos[r.clone()], &t.target[r])
+                };
+                if blocks <= 1 {
+                    (0..blocks).map(one).collect()
+                } else {
+                    (0..blocks).into_par_iter().map(one).collect()
                 }
             }
-        };
-        let blocks = n.div_ceil(BLOCK);
-        if blocks <= 1 {
-            (0..blocks).map(one).collect()
-        } else {
-            (0..blocks).into_par_iter().map(one).collect()
+            // Each thread fills one set of terms block after block.
+            None => (0..blocks)
+                .into_par_iter()
+                .map_init(Terms::default, |t, b| {
+                    t.fill(&self.samples[range(b)], self.value, needs);
+                    f(&t.geoms, &t.cos, &t.target)
+                })
+                .collect(),
         }
     }
 
@@ -653,7 +669,13 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
     } else {
         subsample::target(dim)
     };
-    let sub = subsample::at_most(data, target);
+    // One stratification serves the search's subsample and the propagation's.
+    let strata = (data.len() > target.min(subsample::PROPAGATED)).then(|| subsample::Strata::of(data));
+    let at_most = |n: usize| match &strata {
+        Some(s) => s.take(n),
+        None => std::borrow::Cow::Borrowed(data),
+    };
+    let sub = at_most(target);
     let search = Problem::new(spec, &sub, Channel::Y);
     let search_cost = |g: &[f64]| search.cost(g);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -745,7 +767,7 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         .collect();
     // The fitted model's cone averages serve both propagations.
     // Both propagations work on at most `subsample::PROPAGATED` samples, which stand for all.
-    let linear = subsample::at_most(data, subsample::PROPAGATED);
+    let linear = at_most(subsample::PROPAGATED);
     let ctx = budget::Context::new(m, &params, &linear, &cfg.budget);
     let uncertainty = uncertainty::propagate(
         spec,

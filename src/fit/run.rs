@@ -162,8 +162,17 @@ pub fn fit_all_observed(
         [w.x, w.y, w.z]
     });
     // Distinct values through a set, so a large data set needs no list of all of them.
-    let distinct = |value: &dyn Fn(&Sample) -> f64| {
-        let set: std::collections::BTreeSet<u64> = data.samples.iter().map(|s| key(value(s))).collect();
+    let distinct = |value: &(dyn Fn(&Sample) -> f64 + Sync)| {
+        use rayon::prelude::*;
+        use std::collections::BTreeSet;
+        let set = data
+            .samples
+            .par_chunks(1 << 16)
+            .map(|part| part.iter().map(|s| key(value(s))).collect::<BTreeSet<u64>>())
+            .reduce(BTreeSet::new, |mut a, b| {
+                a.extend(b);
+                a
+            });
         set.into_iter().map(unkey).collect::<Vec<f64>>()
     };
     let orientations = distinct(&|s| s.orientation);

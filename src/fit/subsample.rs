@@ -9,7 +9,6 @@
 //! data hold is still seen. No randomness: the same data give the same subsample.
 
 use std::borrow::Cow;
-use std::collections::HashMap;
 
 use super::Sample;
 
@@ -48,27 +47,50 @@ pub fn at_most(data: &[Sample], target: usize) -> Cow<'_, [Sample]> {
     if data.len() <= target {
         return Cow::Borrowed(data);
     }
-    // Strata in the order of their first sample.
-    let mut index: HashMap<(i64, i64), usize> = HashMap::new();
-    let mut strata: Vec<Vec<usize>> = Vec::new();
-    for (i, s) in data.iter().enumerate() {
-        let next = strata.len();
-        let k = *index.entry(stratum(s)).or_insert(next);
-        if k == next {
-            strata.push(Vec::new());
+    Strata::of(data).take(target)
+}
+
+/// The strata of a data set: each white-reference group's sample indices, groups
+/// in the order of their first sample. Computed once, it serves subsamples of any size.
+pub struct Strata<'a> {
+    data: &'a [Sample],
+    groups: Vec<Vec<usize>>,
+}
+
+impl<'a> Strata<'a> {
+    /// The strata of `data`.
+    pub fn of(data: &'a [Sample]) -> Strata<'a> {
+        let mut index: rustc_hash::FxHashMap<(i64, i64), usize> = Default::default();
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        for (i, s) in data.iter().enumerate() {
+            let next = groups.len();
+            let k = *index.entry(stratum(s)).or_insert(next);
+            if k == next {
+                groups.push(Vec::new());
+            }
+            groups[k].push(i);
         }
-        strata[k].push(i);
+        Strata { data, groups }
     }
-    let fraction = target as f64 / data.len() as f64;
-    let mut keep: Vec<usize> = strata
-        .iter()
-        .flat_map(|idx| {
-            let m = ((idx.len() as f64 * fraction).round() as usize).clamp(1, idx.len());
-            (0..m).map(move |j| idx[((j as f64 + 0.5) * idx.len() as f64 / m as f64) as usize])
-        })
-        .collect();
-    keep.sort_unstable();
-    Cow::Owned(keep.into_iter().map(|i| data[i]).collect())
+
+    /// About `target` samples, each stratum keeping its share spread evenly over its
+    /// samples (at least one), in the data's order; the data themselves when no larger.
+    pub fn take(&self, target: usize) -> Cow<'a, [Sample]> {
+        if self.data.len() <= target {
+            return Cow::Borrowed(self.data);
+        }
+        let fraction = target as f64 / self.data.len() as f64;
+        let mut keep: Vec<usize> = self
+            .groups
+            .iter()
+            .flat_map(|idx| {
+                let m = ((idx.len() as f64 * fraction).round() as usize).clamp(1, idx.len());
+                (0..m).map(move |j| idx[((j as f64 + 0.5) * idx.len() as f64 / m as f64) as usize])
+            })
+            .collect();
+        keep.sort_unstable();
+        Cow::Owned(keep.into_iter().map(|i| self.data[i]).collect())
+    }
 }
 
 #[cfg(test)]
