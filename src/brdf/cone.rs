@@ -87,6 +87,28 @@ impl Cones {
         })
     }
 
+    /// `f` of each pair [`Cones::pairs`] gives, in its order, with plain loops over
+    /// the two cones' directions: the fast path of a batch.
+    #[inline]
+    pub fn each_pair(&self, l: Vec3, v: Vec3, mut f: impl FnMut(Vec3, Vec3, f64)) {
+        let mut source = [(Vec3::new(0.0, 0.0, 0.0), 0.0); DISC.len()];
+        let mut detector = source;
+        let (mut ns, mut nd) = (0, 0);
+        for (slot, d) in source.iter_mut().zip(Cones::around(&self.source, l)) {
+            *slot = d;
+            ns += 1;
+        }
+        for (slot, d) in detector.iter_mut().zip(Cones::around(&self.detector, v)) {
+            *slot = d;
+            nd += 1;
+        }
+        for &(li, wi) in &source[..ns] {
+            for &(vj, wj) in &detector[..nd] {
+                f(li, vj, wi * wj);
+            }
+        }
+    }
+
     /// The directions around `d`, with their weights.
     fn around(offsets: &[Offset], d: Vec3) -> impl Iterator<Item = (Vec3, f64)> + '_ {
         // Two unit vectors across d: along the azimuth and along the polar angle.

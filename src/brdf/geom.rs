@@ -90,52 +90,67 @@ impl Geom {
 
     /// The quantities `needs` names of one (L, V) pair (the others are 0), each
     /// computed exactly as [`Geom::new`] computes it.
+    #[inline]
     pub fn with(l: Vec3, v: Vec3, needs: Needs) -> Geom {
-        let mut g = Geom {
-            l,
-            v,
-            above: l.z > 0.0 && v.z > 0.0,
-            lz_vz: 0.0,
-            ln_lz_vz: 0.0,
-            slope: (0.0, 0.0),
-            nh: 0.0,
-            ln_nh: 0.0,
-            vh: 0.0,
-            ln_rv: 0.0,
-            tan2_b: 0.0,
-            gmd: 0.0,
-            oren: 0.0,
-        };
+        let mut g = Geom::ZERO;
+        g.set(l, v, needs);
+        g
+    }
+
+    /// Every quantity 0, the directions along the normal's opposite (below the horizon).
+    pub const ZERO: Geom = Geom {
+        l: Vec3::new(0.0, 0.0, 0.0),
+        v: Vec3::new(0.0, 0.0, 0.0),
+        above: false,
+        lz_vz: 0.0,
+        ln_lz_vz: 0.0,
+        slope: (0.0, 0.0),
+        nh: 0.0,
+        ln_nh: 0.0,
+        vh: 0.0,
+        ln_rv: 0.0,
+        tan2_b: 0.0,
+        gmd: 0.0,
+        oren: 0.0,
+    };
+
+    /// Makes this the pair (`l`, `v`) as far as `needs` goes, in place: the other
+    /// quantities keep what they held, which a model that needs only `needs` never reads.
+    /// Filling a buffer in place spares a batch the copy of each pair's terms.
+    #[inline]
+    pub fn set(&mut self, l: Vec3, v: Vec3, needs: Needs) {
+        self.l = l;
+        self.v = v;
+        self.above = l.z > 0.0 && v.z > 0.0;
         if needs.any(Needs::LZ_VZ) {
-            g.lz_vz = l.z * v.z;
+            self.lz_vz = l.z * v.z;
         }
         if needs.any(Needs::LN_LZ_VZ) {
-            g.ln_lz_vz = (l.z * v.z).ln();
+            self.ln_lz_vz = (l.z * v.z).ln();
         }
         if needs.any(Needs::SLOPE.and(Needs::NH).and(Needs::LN_NH).and(Needs::VH)) {
             let h = half(l, v);
-            g.slope = (h.x / h.z, h.y / h.z);
-            g.nh = h.z;
+            self.slope = (h.x / h.z, h.y / h.z);
+            self.nh = h.z;
             if needs.any(Needs::LN_NH) {
-                g.ln_nh = h.z.ln();
+                self.ln_nh = h.z.ln();
             }
-            g.vh = v.dot(h);
+            self.vh = v.dot(h);
         }
         if needs.any(Needs::LN_RV) {
             let rv = -l.x * v.x - l.y * v.y + l.z * v.z;
-            g.ln_rv = if rv > 0.0 { rv.ln() } else { f64::NEG_INFINITY };
+            self.ln_rv = if rv > 0.0 { rv.ln() } else { f64::NEG_INFINITY };
         }
         if needs.any(Needs::TAN2_B) {
             let b = back(l, v);
-            g.tan2_b = (1.0 - b.z * b.z).max(0.0) / (b.z * b.z);
+            self.tan2_b = (1.0 - b.z * b.z).max(0.0) / (b.z * b.z);
         }
         if needs.any(Needs::GMD) {
             let hu = l.plus(v);
-            g.gmd = hu.dot(hu) / hu.z.powi(4);
+            self.gmd = hu.dot(hu) / hu.z.powi(4);
         }
         if needs.any(Needs::OREN) {
-            g.oren = (l.x * v.x + l.y * v.y).max(0.0) / l.z.max(v.z);
+            self.oren = (l.x * v.x + l.y * v.y).max(0.0) / l.z.max(v.z);
         }
-        g
     }
 }

@@ -7,6 +7,7 @@
 pub mod cloth;
 pub mod cone;
 pub mod geom;
+pub mod gradient;
 pub mod models;
 pub mod silk;
 pub mod ward;

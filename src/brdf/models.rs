@@ -8,6 +8,7 @@
 use std::f64::consts::PI;
 
 use super::geom::Needs;
+use super::gradient;
 use super::{Geom, SilkWard, WardAniso, half};
 use crate::units::Vec3;
 
@@ -41,6 +42,14 @@ pub trait Model: Send + Sync {
     fn eval_batch(&self, p: &[f64], g: &[Geom], out: &mut [f64]) {
         each(g, out, |g| self.eval(p, g.l, g.v));
     }
+    /// f_r at each geometry into `f` and its gradient into `df` (row i holds
+    /// ∂f_i/∂p_j for every parameter j), for an analytic Jacobian; false, with
+    /// nothing written, where the model has no analytic gradient (the polish then
+    /// takes finite differences).
+    fn grad_batch(&self, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        let _ = (p, g, f, df);
+        false
+    }
     /// The geometry terms [`Model::eval_batch`] reads (all, unless a model says otherwise).
     fn needs(&self) -> Needs {
         Needs::ALL
@@ -68,7 +77,7 @@ fn each(g: &[Geom], out: &mut [f64], f: impl Fn(&Geom) -> f64) {
 
 /// The anisotropic Ward exponent's coefficients for the slopes (sx, sy):
 /// e = a sx² + b sy² + c sx sy, i.e. the yarn-frame rotation by φ0 and 1/α² folded together.
-fn ward_exponent(ax: f64, ay: f64, phi0_deg: f64) -> impl Fn((f64, f64)) -> f64 {
+pub(super) fn ward_exponent(ax: f64, ay: f64, phi0_deg: f64) -> impl Fn((f64, f64)) -> f64 {
     let (s, c) = phi0_deg.to_radians().sin_cos();
     let (ix, iy) = (1.0 / (ax * ax), 1.0 / (ay * ay));
     let (a, b, cr) = (
@@ -88,6 +97,10 @@ fn yarn(h: Vec3, phi0_deg: f64) -> (f64, f64) {
 /// `lambert`: ρd/π, the perfectly diffuse reflector (Lambert 1760).
 pub struct Lambert;
 impl Model for Lambert {
+    fn grad_batch(&self, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        gradient::lambert(p, g, f, df);
+        true
+    }
     fn needs(&self) -> Needs {
         Needs::NONE
     }
@@ -112,6 +125,10 @@ impl Model for Lambert {
 /// Reciprocal, since R·V is symmetric in L and V.
 pub struct Phong;
 impl Model for Phong {
+    fn grad_batch(&self, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        gradient::phong_like(p, g, f, df, 2.0, |g| g.ln_rv);
+        true
+    }
     fn needs(&self) -> Needs {
         Needs::LN_RV
     }
@@ -143,6 +160,10 @@ impl Model for Phong {
 /// `blinn-phong`: ks (n+8)/(8π) max(0, N·H)ⁿ (Blinn 1977, with the usual normalisation).
 pub struct BlinnPhong;
 impl Model for BlinnPhong {
+    fn grad_batch(&self, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        gradient::phong_like(p, g, f, df, 8.0, |g| g.ln_nh);
+        true
+    }
     fn needs(&self) -> Needs {
         Needs::LN_NH
     }
@@ -173,6 +194,10 @@ impl Model for BlinnPhong {
 /// `ward-iso`: ρs exp(−tan²θh/α²) / (4π α² √(cos θi cos θo)) (Ward 1992).
 pub struct WardIso;
 impl Model for WardIso {
+    fn grad_batch(&self, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        gradient::ward_iso(p, g, f, df);
+        true
+    }
     fn needs(&self) -> Needs {
         Needs::SLOPE.and(Needs::LN_LZ_VZ)
     }
@@ -224,6 +249,10 @@ const ANISO: [Param; 5] = [
 /// `ward-aniso`: Ward's anisotropic lobe with widths αx, αy along the yarn frame at φ0 (Ward 1992).
 pub struct WardAnisoModel;
 impl Model for WardAnisoModel {
+    fn grad_batch(&self, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        gradient::ward(gradient::WardLobe::Ward, p, g, f, df);
+        true
+    }
     fn needs(&self) -> Needs {
         Needs::SLOPE.and(Needs::LN_LZ_VZ)
     }
@@ -252,6 +281,10 @@ impl Model for WardAnisoModel {
 /// the albedo near 1 at oblique incidence but lets it exceed 1 at grazing for broad lobes.
 pub struct WardDuer;
 impl Model for WardDuer {
+    fn grad_batch(&self, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        gradient::ward(gradient::WardLobe::Duer, p, g, f, df);
+        true
+    }
     fn needs(&self) -> Needs {
         Needs::SLOPE.and(Needs::LZ_VZ)
     }
@@ -284,6 +317,10 @@ impl Model for WardDuer {
 /// ρs/(π αx αy) · (h·h)/(h·N)⁴ · exp(−[(h·X/αx)² + (h·Y/αy)²]/(h·N)²) with h = L + V unnormalised.
 pub struct WardGmd;
 impl Model for WardGmd {
+    fn grad_batch(&self, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        gradient::ward(gradient::WardLobe::Gmd, p, g, f, df);
+        true
+    }
     fn needs(&self) -> Needs {
         Needs::SLOPE.and(Needs::GMD)
     }
@@ -316,6 +353,10 @@ impl Model for WardGmd {
 /// and Schlick's F (Cook and Torrance 1982).
 pub struct CookTorrance;
 impl Model for CookTorrance {
+    fn grad_batch(&self, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        gradient::cook_torrance(p, g, f, df);
+        true
+    }
     fn needs(&self) -> Needs {
         Needs::SLOPE.and(Needs::NH).and(Needs::VH).and(Needs::LZ_VZ)
     }
@@ -362,6 +403,10 @@ impl Model for CookTorrance {
 /// (Oren and Nayar 1994, qualitative model); no extra Lambert term.
 pub struct OrenNayar;
 impl Model for OrenNayar {
+    fn grad_batch(&self, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        gradient::oren_nayar(p, g, f, df);
+        true
+    }
     fn needs(&self) -> Needs {
         Needs::OREN
     }
@@ -394,6 +439,10 @@ impl Model for OrenNayar {
 /// `silk-ward`: the project's reconstruction of the seed thesis's modified Ward (docs/models.md §5).
 pub struct SilkWardModel;
 impl Model for SilkWardModel {
+    fn grad_batch(&self, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        gradient::silk_ward(p, g, f, df);
+        true
+    }
     fn needs(&self) -> Needs {
         Needs::SLOPE.and(Needs::LN_LZ_VZ).and(Needs::TAN2_B)
     }
@@ -448,7 +497,13 @@ impl Model for SilkWardModel {
 /// (a model whose `eval` has per-call set-up, as `microcylinder`, pays it once).
 pub fn eval_pairs(m: &dyn Model, p: &[f64], pairs: impl IntoIterator<Item = (Vec3, Vec3)>) -> Vec<f64> {
     let needs = m.needs();
-    let geoms: Vec<Geom> = pairs.into_iter().map(|(l, v)| Geom::with(l, v, needs)).collect();
+    let mut geoms = Vec::new();
+    for (l, v) in pairs {
+        geoms.push(Geom::ZERO);
+        if let Some(g) = geoms.last_mut() {
+            g.set(l, v, needs);
+        }
+    }
     let mut out = vec![0.0; geoms.len()];
     m.eval_batch(p, &geoms, &mut out);
     out
@@ -737,6 +792,73 @@ mod tests {
                 assert_eq!(bits(&a), bits(&b), "{}: a term it reads is not in its needs", m.name());
             }
         }
+    }
+
+    #[test]
+    fn analytic_gradients_equal_central_differences_on_random_geometries() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut with_gradient = 0;
+        for m in MODELS {
+            let np = m.params().len();
+            for _ in 0..20 {
+                // Away from the bounds, so the differences stay inside the ranges.
+                let p: Vec<f64> = m
+                    .params()
+                    .iter()
+                    .map(|q| {
+                        let u = 0.1 + 0.8 * rng.random::<f64>();
+                        if q.log {
+                            q.lo * (q.hi / q.lo).powf(u)
+                        } else {
+                            q.lo + (q.hi - q.lo) * u
+                        }
+                    })
+                    .collect();
+                let geoms: Vec<Geom> = (0..30)
+                    .map(|_| {
+                        let (ti, to) = (rng.random::<f64>() * 95.0, rng.random::<f64>() * 85.0);
+                        let (pi, po) = (rng.random::<f64>() * 360.0, rng.random::<f64>() * 360.0);
+                        Geom::new(Vec3::from_polar_deg(ti, pi), Vec3::from_polar_deg(to, po))
+                    })
+                    .collect();
+                let (mut f, mut df) = (vec![0.0; 30], vec![0.0; 30 * np]);
+                if !m.grad_batch(&p, &geoms, &mut f, &mut df) {
+                    continue;
+                }
+                with_gradient += 1;
+                let mut want = vec![0.0; 30];
+                m.eval_batch(&p, &geoms, &mut want);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&f), bits(&want), "{}: the gradient's f is eval_batch's", m.name());
+                for j in 0..np {
+                    let h = 1e-6 * p[j].abs().max(1e-3);
+                    let (mut up, mut down) = (p.clone(), p.clone());
+                    up[j] += h;
+                    down[j] -= h;
+                    let (mut a, mut b) = (vec![0.0; 30], vec![0.0; 30]);
+                    m.eval_batch(&up, &geoms, &mut a);
+                    m.eval_batch(&down, &geoms, &mut b);
+                    for i in 0..30 {
+                        let fd = (a[i] - b[i]) / (2.0 * h);
+                        let got = df[i * np + j];
+                        assert!(
+                            // The differences' own error: truncation, and rounding of f over 2h.
+                            (got - fd).abs() <= 1e-5 * fd.abs().max(got.abs()) + 8.0 * f64::EPSILON * f[i].abs() / h,
+                            "{} ∂/∂{} at {:?}: analytic {got:e}, differences {fd:e}",
+                            m.name(),
+                            m.params()[j].name,
+                            geoms[i].l
+                        );
+                    }
+                }
+            }
+        }
+        assert_eq!(
+            with_gradient,
+            20 * MODELS.len(),
+            "every closed-form model has its gradient"
+        );
     }
 
     #[test]

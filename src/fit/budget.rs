@@ -229,9 +229,14 @@ impl Context {
         let mut around = Vec::new();
         let mut cone_effect = Vec::with_capacity(data.len());
         for part in data.chunks(CONE_CHUNK) {
-            geoms.clear();
+            geoms.resize(part.len() * weights.len(), Geom::ZERO);
+            let mut slots = geoms.iter_mut();
             for s in part {
-                geoms.extend(cones.pairs(s.l, s.v).map(|(l, v, _)| Geom::with(l, v, needs)));
+                cones.each_pair(s.l, s.v, |l, v, _| {
+                    if let Some(g) = slots.next() {
+                        g.set(l, v, needs);
+                    }
+                });
             }
             around.resize(geoms.len(), 0.0);
             m.eval_batch(p, &geoms, &mut around);

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Metrics, Normal, Prepared, Sample, Spec, Tie, Value, from_gene};
+use super::{Metrics, Normal, Prepared, Sample, Spec, Tie, Value, from_gene, gene_slope};
 use crate::fit::polish::LeastSquares;
 
 /// The channels a fit is made to.
@@ -108,6 +108,34 @@ impl<'a> Problem<'a> {
         p
     }
 
+    /// How channel `c`'s parameters `p` move with the genes: (parameter, gene,
+    /// d parameter / d gene) for each parameter a gene sets, ties included.
+    fn gene_map(&self, p: &[f64], c: usize) -> Vec<(usize, usize, f64)> {
+        let ps = self.spec.model.params();
+        let mut gene: Vec<Option<usize>> = vec![None; ps.len()];
+        let mut next = 0;
+        for (i, t) in self.spec.ties.iter().enumerate() {
+            if *t == Tie::Free {
+                gene[i] = Some(next);
+                next += 1;
+            }
+        }
+        if c != self.y() {
+            let offset = self.free + if c == 0 { 0 } else { self.albedos.len() };
+            for (k, i) in self.albedos.iter().enumerate() {
+                gene[*i] = Some(offset + k);
+            }
+        }
+        for (i, t) in self.spec.ties.iter().enumerate() {
+            if let Tie::Same(j) = t {
+                gene[i] = gene[*j];
+            }
+        }
+        (0..ps.len())
+            .filter_map(|i| gene[i].map(|j| (i, j, gene_slope(&ps[i], p[i]))))
+            .collect()
+    }
+
     /// The Y channel's full parameters.
     pub fn params(&self, genes: &[f64]) -> Vec<f64> {
         self.channel_params(genes, self.y())
@@ -137,6 +165,29 @@ impl LeastSquares for Problem<'_> {
     }
 
     fn normal(&self, genes: &[f64], steps: &[f64]) -> Normal {
+        // The model's gradient where it has one: one evaluation, not one per gene.
+        let analytic: Option<Vec<Normal>> = (0..self.channels.len())
+            .map(|c| {
+                let p = self.channel_params(genes, c);
+                let map = self.gene_map(&p, c);
+                self.channels[c].normal_analytic(self.spec.model, &p, &map, genes.len())
+            })
+            .collect();
+        if let Some(parts) = analytic {
+            let mut total = Normal::zeros(genes.len());
+            for n in &parts {
+                total.add(n);
+            }
+            total.evaluations = 1;
+            return total;
+        }
+        self.normal_by_differences(genes, steps)
+    }
+}
+
+impl Problem<'_> {
+    /// [`LeastSquares::normal`] by forward differences of steps `steps`, whatever the model.
+    pub fn normal_by_differences(&self, genes: &[f64], steps: &[f64]) -> Normal {
         let mut total = Normal::zeros(genes.len());
         for c in 0..self.channels.len() {
             let columns: Vec<(Vec<f64>, f64)> = steps
@@ -150,6 +201,67 @@ impl LeastSquares for Problem<'_> {
                 .collect();
             total.add(&self.channels[c].normal(self.spec.model, &self.channel_params(genes, c), &columns));
         }
+        total.evaluations = genes.len() + 1;
         total
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::brdf::models::model;
+    use crate::units::Vec3;
+
+    #[test]
+    fn the_analytic_normal_equations_equal_the_differences_with_ties_and_channels() {
+        let m = model("silk-ward").unwrap();
+        let p = [0.4, 0.9, 1.0, 0.2, 0.08, 0.2, 0.3, 5.0];
+        let data: Vec<Sample> = (0..300)
+            .map(|i| {
+                let f = f64::from(i);
+                let (l, v) = (
+                    Vec3::from_polar_deg(5.0 + (f * 7.3) % 70.0, (f * 37.0) % 360.0),
+                    Vec3::from_polar_deg(5.0 + (f * 3.1) % 75.0, (f * 101.0) % 360.0),
+                );
+                let y = m.eval(&p, l, v) * (1.0 + 0.05 * (f * 0.7).sin());
+                Sample {
+                    l,
+                    v,
+                    y,
+                    orientation: 0.0,
+                    xyz: Some([0.9 * y, y, 0.7 * y]),
+                }
+            })
+            .collect();
+        for (ties, channel) in [
+            (vec![Tie::Free; 8], Channel::Y),
+            (crate::fit::isotropic_ties(m), Channel::Xyz),
+        ] {
+            let problem = Problem::new(Spec { model: m, ties: &ties }, &data, channel);
+            let genes: Vec<f64> = (0..problem.dim())
+                .map(|j| 0.2 + 0.6 * ((j as f64) * 0.37).fract())
+                .collect();
+            let steps = vec![1e-7; genes.len()];
+            let (a, d) = (
+                problem.normal(&genes, &steps),
+                problem.normal_by_differences(&genes, &steps),
+            );
+            assert_eq!((a.evaluations, d.evaluations), (1, genes.len() + 1));
+            assert!(
+                (a.cost / d.cost - 1.0).abs() < 1e-12,
+                "{channel:?}: {} vs {}",
+                a.cost,
+                d.cost
+            );
+            let close = |x: f64, y: f64, scale: f64| (x - y).abs() <= 1e-4 * scale;
+            let top = d.jtj.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let gtop = d.jtr.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for (x, y) in a.jtj.iter().zip(&d.jtj) {
+                assert!(close(*x, *y, top), "{channel:?} JᵀJ: {x} vs {y}");
+            }
+            for (x, y) in a.jtr.iter().zip(&d.jtr) {
+                assert!(close(*x, *y, gtop), "{channel:?} Jᵀr: {x} vs {y}");
+            }
+        }
     }
 }

@@ -196,6 +196,11 @@ pub fn isotropic_ties(m: &dyn Model) -> Vec<Tie> {
         .collect()
 }
 
+/// d(parameter)/d(gene) of `p` at value `v`.
+pub(crate) fn gene_slope(p: &Param, v: f64) -> f64 {
+    if p.log { v * (p.hi / p.lo).ln() } else { p.hi - p.lo }
+}
+
 pub(crate) fn from_gene(p: &Param, g: f64) -> f64 {
     if p.log {
         p.lo * (p.hi / p.lo).powf(g)
@@ -279,8 +284,10 @@ impl Terms {
 
     /// These terms replaced by those of `data`, in the memory they hold.
     fn fill(&mut self, data: &[Sample], value: Value, needs: Needs) {
-        self.geoms.clear();
-        self.geoms.extend(data.iter().map(|d| Geom::with(d.l, d.v, needs)));
+        self.geoms.resize(data.len(), Geom::ZERO);
+        for (g, d) in self.geoms.iter_mut().zip(data) {
+            g.set(d.l, d.v, needs);
+        }
         self.cos.clear();
         self.cos.extend(data.iter().map(|d| d.l.z));
         self.target.clear();
@@ -308,6 +315,8 @@ pub struct Normal {
     pub jtj: Vec<f64>,
     /// Jᵀr, k.
     pub jtr: Vec<f64>,
+    /// Residual evaluations these sums took (k + 1 by differences, 1 with a gradient).
+    pub evaluations: usize,
 }
 
 impl Normal {
@@ -317,7 +326,26 @@ impl Normal {
             cost: 0.0,
             jtj: vec![0.0; k * k],
             jtr: vec![0.0; k],
+            evaluations: 0,
         }
+    }
+
+    /// The blocks' sums `sums` (upper triangles of JᵀJ) added in order, scaled by
+    /// `scale` (1/n, so the cost is the mean) and JᵀJ made symmetric.
+    fn total(k: usize, sums: &[Normal], scale: f64) -> Normal {
+        let mut total = Normal::zeros(k);
+        for s in sums {
+            total.add(s);
+        }
+        total.cost *= scale;
+        total.jtr.iter_mut().for_each(|v| *v *= scale);
+        for a in 0..k {
+            for b in a..k {
+                total.jtj[a * k + b] *= scale;
+                total.jtj[b * k + a] = total.jtj[a * k + b];
+            }
+        }
+        total
     }
 
     /// Adds `o` to these sums.
@@ -446,19 +474,49 @@ impl<'a> Prepared<'a> {
             }
             acc
         });
-        let mut total = Normal::zeros(k);
-        for s in &sums {
-            total.add(s);
+        Normal::total(k, &sums, scale)
+    }
+}
+
+impl Prepared<'_> {
+    /// [`Prepared::normal`] with the model's analytic gradient, None where it has
+    /// none: `k` unknowns, parameter `i` moving with unknown `j` at the rate `r`
+    /// for each `(i, j, r)` of `map`.
+    pub fn normal_analytic(&self, m: &dyn Model, p: &[f64], map: &[(usize, usize, f64)], k: usize) -> Option<Normal> {
+        if !m.grad_batch(p, &[], &mut [], &mut []) {
+            return None;
         }
-        total.cost *= scale;
-        total.jtr.iter_mut().for_each(|v| *v *= scale);
-        for a in 0..k {
-            for b in a..k {
-                total.jtj[a * k + b] *= scale;
-                total.jtj[b * k + a] = total.jtj[a * k + b];
+        let np = p.len();
+        let scale = 1.0 / self.samples.len().max(1) as f64;
+        let sums = self.blocks(m.needs(), |geoms, cos, target| {
+            let mut acc = Normal::zeros(k);
+            let mut f = [0.0; CHUNK];
+            let mut df = vec![0.0; CHUNK * np];
+            let mut row = vec![0.0; k];
+            let chunks = geoms.chunks(CHUNK).zip(cos.chunks(CHUNK)).zip(target.chunks(CHUNK));
+            for ((g, cos), target) in chunks {
+                let len = g.len();
+                m.grad_batch(p, g, &mut f[..len], &mut df[..len * np]);
+                for i in 0..len {
+                    let u = 1.0 + f[i] * cos[i];
+                    let r = u.ln() - target[i];
+                    let drdf = cos[i] / u;
+                    row.fill(0.0);
+                    for &(q, j, rate) in map {
+                        row[j] += drdf * df[i * np + q] * rate;
+                    }
+                    acc.cost += r * r;
+                    for a in 0..k {
+                        acc.jtr[a] += row[a] * r;
+                        for b in a..k {
+                            acc.jtj[a * k + b] += row[a] * row[b];
+                        }
+                    }
+                }
             }
-        }
-        total
+            acc
+        });
+        Some(Normal::total(k, &sums, scale))
     }
 }
 

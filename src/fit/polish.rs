@@ -55,6 +55,7 @@ impl<F: Fn(&[f64], &mut Vec<f64>) + Sync> LeastSquares for Residuals<F> {
             cols.push(rj.iter().zip(&r).map(|(a, b)| (a - b) / h).collect::<Vec<f64>>());
         }
         let mut n = Normal::zeros(k);
+        n.evaluations = k + 1;
         n.cost = r.iter().map(|v| v * v).sum();
         for a in 0..k {
             n.jtr[a] = cols[a].iter().zip(&r).map(|(c, r)| c * r).sum();
@@ -91,7 +92,7 @@ pub fn levenberg_marquardt(
         // Forward differences, stepping inwards at an upper bound.
         let steps: Vec<f64> = x.iter().map(|v| if v + 1e-7 <= 1.0 { 1e-7 } else { -1e-7 }).collect();
         let normal = problem.normal(&x, &steps);
-        evals += n + 1;
+        evals += normal.evaluations.max(1);
         c = finite(normal.cost);
         if !c.is_finite() {
             break;

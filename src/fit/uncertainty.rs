@@ -23,7 +23,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::budget::{Context, Source};
-use super::{Sample, Spec, Tie, from_gene};
+use super::{Sample, Spec, Tie, from_gene, gene_slope};
 use crate::brdf::models::{Param, eval_pairs};
 
 /// One parameter's standard uncertainty and where it comes from.
@@ -62,11 +62,6 @@ fn to_gene(q: &Param, v: f64) -> f64 {
     } else {
         (v - q.lo) / (q.hi - q.lo)
     }
-}
-
-/// d(parameter)/d(gene) of `q` at value `v`.
-fn slope(q: &Param, v: f64) -> f64 {
-    if q.log { v * (q.hi / q.lo).ln() } else { q.hi - q.lo }
 }
 
 /// The residuals of `data` for model parameters `p`.
@@ -217,7 +212,7 @@ pub fn propagate(
         }
     }
     // Genes to parameters.
-    let slopes: Vec<f64> = free.iter().map(|i| slope(&ps[*i], params[*i])).collect();
+    let slopes: Vec<f64> = free.iter().map(|i| gene_slope(&ps[*i], params[*i])).collect();
     let scatter: Vec<f64> = if bootstrap_sd.len() == ps.len() {
         free.iter().map(|i| bootstrap_sd[*i]).collect()
     } else {
