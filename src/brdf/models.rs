@@ -591,15 +591,17 @@ impl AlbedoGrid {
             geoms: Vec::with_capacity(nu * npsi),
             weights: Vec::with_capacity(nu * npsi),
         };
+        // The azimuths' sines and cosines once, not once per ring.
+        let azimuths: Vec<(f64, f64)> = (0..npsi)
+            .map(|j| (2.0 * PI * (j as f64 + 0.5) / npsi as f64).sin_cos())
+            .collect();
         for i in 0..nu {
             // t = π s², finest near the mirror direction; dt = 2π s ds.
             let s = (i as f64 + 0.5) / nu as f64;
             let t = PI * s * s;
             let dt = 2.0 * PI * s / nu as f64;
             let (st, ct) = t.sin_cos();
-            for j in 0..npsi {
-                let psi = 2.0 * PI * (j as f64 + 0.5) / npsi as f64;
-                let (sp, cp) = psi.sin_cos();
+            for &(sp, cp) in &azimuths {
                 let v = Vec3::new(
                     ct * r.x + st * (cp * u.x + sp * w.x),
                     ct * r.y + st * (cp * u.y + sp * w.y),

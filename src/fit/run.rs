@@ -188,7 +188,10 @@ pub fn fit_all_observed(
             incidences = vec![lo, hi];
         }
     }
-    let grids: Vec<(f64, AlbedoGrid)> = incidences.iter().map(|i| (*i, AlbedoGrid::new(*i))).collect();
+    let grids: Vec<(f64, AlbedoGrid)> = {
+        use rayon::prelude::*;
+        incidences.par_iter().map(|i| (*i, AlbedoGrid::new(*i))).collect()
+    };
     let mut out = Vec::new();
     // Each group is a slice of the data where its samples lie together (a
     // session, or data put in that order by `Dataset::group_by_orientation`), else a copy.
