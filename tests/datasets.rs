@@ -163,7 +163,7 @@ fn a_merl_export_reads_back_as_the_fitted_model_in_y_and_its_colour_in_xyz() {
     );
     for s in samples.iter().step_by(997) {
         let (th, td, pd) = half_difference(s.l, s.v);
-        let want = gonio::report::export::merl_value(silk, th, td, pd);
+        let want = gonio::report::export::merl_value(silk, th, td, pd, data.max_theta());
         assert!((s.y - want).abs() <= 1e-9 * want.abs().max(1e-3), "{s:?}: {want}");
         let xyz = s.xyz.unwrap();
         for c in [0, 2] {

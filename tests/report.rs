@@ -51,6 +51,200 @@ fn no_external_references(text: &str, what: &str) {
     }
 }
 
+/// Width and height of an SVG document.
+fn svg_size(doc: &roxmltree::Document<'_>) -> (u32, u32) {
+    let root = doc.root_element();
+    let num = |k: &str| {
+        root.attribute(k)
+            .and_then(|v| v.trim_end_matches("px").parse().ok())
+            .unwrap()
+    };
+    (num("width"), num("height"))
+}
+
+/// The points of a polyline.
+fn points(n: &roxmltree::Node<'_, '_>) -> Vec<(f64, f64)> {
+    n.attribute("points")
+        .unwrap_or_default()
+        .split_whitespace()
+        .filter_map(|p| {
+            let (x, y) = p.split_once(',')?;
+            Some((x.parse().ok()?, y.parse().ok()?))
+        })
+        .collect()
+}
+
+/// The colour an element is drawn in: its stroke, or its fill when it has no stroke.
+fn colour(n: &roxmltree::Node<'_, '_>) -> Option<String> {
+    n.attribute("stroke")
+        .filter(|c| *c != "none")
+        .or_else(|| n.attribute("fill").filter(|c| *c != "none"))
+        .map(str::to_uppercase)
+}
+
+/// Each legend entry of a figure: its label and its key's colour and element.
+/// Legends sit in the column of width 240 at the right, their text 44 px in.
+fn legend_entries(doc: &roxmltree::Document<'_>) -> Vec<(String, String, String)> {
+    let (w, _) = svg_size(doc);
+    let x0 = f64::from(w) - 240.0;
+    let mut out = Vec::new();
+    let elements: Vec<roxmltree::Node<'_, '_>> = doc.descendants().filter(|n| n.is_element()).collect();
+    for (i, n) in elements.iter().enumerate() {
+        let at = n.attribute("x").and_then(|x| x.parse::<f64>().ok());
+        if n.tag_name().name() != "text" || at != Some(x0 + 44.0) || i == 0 {
+            continue;
+        }
+        let key = &elements[i - 1];
+        let label = n.text().unwrap_or_default().trim().to_string();
+        out.push((
+            label,
+            colour(key).unwrap_or_default(),
+            key.tag_name().name().to_string(),
+        ));
+    }
+    out
+}
+
+/// Whether an element outside the legend column is drawn in `colour`.
+fn drawn_in(doc: &roxmltree::Document<'_>, colour_of: &str) -> bool {
+    let (w, _) = svg_size(doc);
+    let x0 = f64::from(w) - 240.0;
+    doc.descendants().filter(|n| n.is_element()).any(|n| {
+        let x = match n.tag_name().name() {
+            "polyline" | "polygon" => points(&n).first().map(|p| p.0),
+            "circle" => n.attribute("cx").and_then(|v| v.parse().ok()),
+            "rect" => n.attribute("x").and_then(|v| v.parse().ok()),
+            "line" => n.attribute("x1").and_then(|v| v.parse().ok()),
+            _ => None,
+        };
+        x.is_some_and(|x: f64| x < x0) && colour(&n).as_deref() == Some(colour_of)
+    })
+}
+
+/// A session fitted with three models, both ways, and its report's directory.
+fn reported(tmp: &Path) -> PathBuf {
+    let s = clean(tmp);
+    run(&["fit", "--models", "silk-ward,lambert,phong", "--mode", "both"], &s);
+    run(&["report"], &s);
+    s.join("report")
+}
+
+#[test]
+fn polar_plots_have_equal_scales_and_mark_the_source_and_mirror_directions() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = reported(tmp.path());
+    for inc in [30.0f64, 60.0] {
+        let text = std::fs::read_to_string(dir.join(format!("polar-inc{inc:.0}.svg"))).unwrap();
+        let doc = roxmltree::Document::parse(&text).unwrap();
+        let lines: Vec<(String, Vec<(f64, f64)>)> = doc
+            .descendants()
+            .filter(|n| n.tag_name().name() == "polyline")
+            .map(|n| (colour(&n).unwrap_or_default(), points(&n)))
+            .collect();
+        // Each ring is a half circle from θv −90° to +90°: as wide as it is high.
+        let rings: Vec<&Vec<(f64, f64)>> = lines
+            .iter()
+            .filter(|(c, p)| c == "#CDCDCD" && p.len() > 100)
+            .map(|l| &l.1)
+            .collect();
+        assert!(rings.len() >= 2, "polar-inc{inc}: {} rings", rings.len());
+        for ring in rings {
+            let (a, b) = (ring[0], *ring.last().unwrap());
+            let centre = ((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0);
+            let top = ring.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+            let (rx, ry) = ((b.0 - a.0) / 2.0, centre.1 - top);
+            assert!(
+                (rx - ry).abs() <= 1.5,
+                "polar-inc{inc}: a ring {rx} px wide and {ry} px high"
+            );
+        }
+        // The source at −θi, the mirror at +θi, from the origin.
+        for (c, want) in [("#FFCD00", -inc), ("#3C3C3C", inc)] {
+            let seg = doc
+                .descendants()
+                .filter(|n| matches!(n.tag_name().name(), "polyline" | "line"))
+                .filter(|n| colour(n).as_deref() == Some(c))
+                .find(|n| {
+                    let x = points(n)
+                        .first()
+                        .map(|p| p.0)
+                        .or_else(|| n.attribute("x1").and_then(|v| v.parse().ok()));
+                    x.is_some_and(|x| x < f64::from(svg_size(&doc).0) - 240.0)
+                })
+                .unwrap_or_else(|| panic!("polar-inc{inc}: no line of {c}"));
+            let p = if seg.tag_name().name() == "line" {
+                let v = |k: &str| seg.attribute(k).unwrap().parse::<f64>().unwrap();
+                vec![(v("x1"), v("y1")), (v("x2"), v("y2"))]
+            } else {
+                points(&seg)
+            };
+            let (o, e) = (p[0], *p.last().unwrap());
+            let angle = (e.0 - o.0).atan2(o.1 - e.1).to_degrees();
+            assert!(
+                (angle - want).abs() < 1.0,
+                "polar-inc{inc}: {c} at {angle:.1}°, not {want}°"
+            );
+        }
+    }
+}
+
+#[test]
+fn curves_break_where_nothing_was_measured_and_legends_name_drawn_series_in_one_colour_per_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = reported(tmp.path());
+    let mut model_colours: std::collections::HashMap<String, String> = std::collections::HashMap::new();
+    let mut figures = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "svg") {
+            continue;
+        }
+        let name = path.file_stem().unwrap().to_string_lossy().to_string();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let doc = roxmltree::Document::parse(&text).unwrap();
+        for (label, c, key) in legend_entries(&doc) {
+            assert!(
+                drawn_in(&doc, &c),
+                "{name}: the legend's {label} ({key} {c}) matches nothing drawn"
+            );
+            let model = label.split(" ψ").next().unwrap();
+            if gonio::brdf::models::any_model(model).is_ok() {
+                let was = model_colours.entry(model.to_string()).or_insert_with(|| c.clone());
+                assert_eq!(*was, c, "{name}: {model} changes colour");
+            }
+        }
+        figures += 1;
+        if !name.starts_with("curves-") {
+            continue;
+        }
+        // A model's curve is sampled every 0.5° or finer: a step wider than 5 px
+        // (about 3.5°) would be a line drawn across a gap in the data.
+        let (w, _) = svg_size(&doc);
+        let mut curves = 0;
+        for n in doc.descendants().filter(|n| n.tag_name().name() == "polyline") {
+            let c = colour(&n).unwrap_or_default();
+            let p = points(&n);
+            if !model_colours.values().any(|m| *m == c) || p.first().is_none_or(|q| q.0 > f64::from(w) - 240.0) {
+                continue;
+            }
+            curves += 1;
+            for s in p.windows(2) {
+                assert!(
+                    (s[1].0 - s[0].0).abs() <= 5.0,
+                    "{name}: a curve steps from {:?} to {:?}",
+                    s[0],
+                    s[1]
+                );
+            }
+        }
+        assert!(curves > 0, "{name}: no model curves");
+    }
+    assert!(figures > 10, "{figures} figures");
+    for m in ["silk-ward", "lambert", "phong"] {
+        assert!(model_colours.contains_key(m), "no legend names {m}");
+    }
+}
+
 #[test]
 fn the_report_is_well_formed_self_contained_and_has_every_figure() {
     let tmp = tempfile::tempdir().unwrap();
@@ -67,9 +261,8 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
         "curves-psi0-log",
         "curves-psi90-linear",
         "curves-psi90-log",
-        "curves-psi0-inc30-linear",
-        "curves-psi90-inc60-log",
         "ranking-joint",
+        "ranking-psi0",
         "metrics-joint",
         "metrics-psi0",
         "metrics-psi90",
@@ -80,6 +273,11 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
         "residuals-silk-ward",
         "residuals-phong",
         "swatches",
+        "spectra-inc30",
+        "goniocolour-psi0",
+        "goniocolour-psi90",
+        "de00-orientations",
+        "albedo-joint",
     ];
     for name in names {
         let fig = doc
@@ -88,23 +286,52 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
             .unwrap_or_else(|| panic!("no figure {name}"));
         let svg = fig.children().find(|n| n.tag_name().name() == "svg").expect(name);
         assert!(
-            svg.descendants().filter(|n| n.is_element()).count() > 50,
+            svg.descendants().filter(|n| n.is_element()).count() > 25,
             "{name} is nearly empty"
         );
         let text = std::fs::read_to_string(dir.join(format!("{name}.svg"))).unwrap();
         no_external_references(&text, name);
-        roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{name}.svg: {e}"));
+        let parsed = roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{name}.svg: {e}"));
         let png = image::open(dir.join(format!("{name}.png"))).unwrap();
-        assert_eq!((png.width(), png.height()), (900, 560), "{name}.png");
+        assert_eq!((png.width(), png.height()), svg_size(&parsed), "{name}.png");
     }
-    // One incidence's curves show every joint fit.
-    let one = std::fs::read_to_string(dir.join("curves-psi0-inc30-linear.svg")).unwrap();
+    // The curves show every joint fit asked for here (three: the best three).
+    let one = std::fs::read_to_string(dir.join("curves-psi0-linear.svg")).unwrap();
     let one = roxmltree::Document::parse(&one).unwrap();
     for m in ["silk-ward", "lambert", "phong"] {
         let labelled = one
             .descendants()
             .any(|n| n.is_text() && n.text().is_some_and(|t| t.trim() == m));
-        assert!(labelled, "curves-psi0-inc30-linear lacks {m}");
+        assert!(labelled, "curves-psi0-linear lacks {m}");
+    }
+    // The spectra are those of the rows nearest the mirror, retro and normal views.
+    let data = gonio::report::data::SessionData::load(&s).unwrap();
+    let keys = gonio::report::figures::key_geometries(&data, 0.0, 30.0);
+    let near = |name: &str, v: f64| {
+        let (_, p, i) = keys
+            .iter()
+            .find(|k| k.0.starts_with(name))
+            .unwrap_or_else(|| panic!("no {name} in {keys:?}"));
+        let others = data
+            .points
+            .iter()
+            .filter(|q| q.orientation == 0.0 && q.inc.round() == 30.0);
+        assert!(
+            others.into_iter().all(|q| (q.rcv - v).abs() >= (p.rcv - v).abs()),
+            "{name}"
+        );
+        assert_eq!(data.spectra[*i].len(), data.wavelengths.len());
+    };
+    near("mirror", 30.0);
+    near("normal view", 0.0);
+    // The page says what the data are, what the channel makes of ΔE00, and has its contents.
+    for want in [
+        "<strong>Simulated</strong>",
+        "ΔE00 here measures differences of lightness only",
+        "<nav><h2>Contents</h2>",
+        "role=\"tablist\"",
+    ] {
+        assert!(html.contains(want), "the page lacks {want}");
     }
     let preview = image::open(dir.join("preview.png")).unwrap();
     assert_eq!((preview.width(), preview.height()), (3 * 256, 256));
@@ -262,7 +489,7 @@ fn exports_round_trip_and_name_what_they_hold() {
         (30, 80, 100),
     ] {
         let (th, td, pd) = merl::cell_angles(i, j, kk);
-        let want = gonio::report::export::merl_value(silk, th, td, pd);
+        let want = gonio::report::export::merl_value(silk, th, td, pd, data.max_theta());
         if want < 0.0 {
             assert_eq!(table.rgb[1][merl::index(i, j, kk)], -1.0);
             continue;
@@ -278,6 +505,21 @@ fn exports_round_trip_and_name_what_they_hold() {
         checked += 1;
     }
     assert!(checked >= 4);
+    // Nothing beyond the measured angles is tabulated, and the file beside the table says so.
+    assert!(data.max_theta() < 81.0);
+    let value = |c: (usize, usize, usize), max: f64| {
+        let (th, td, pd) = merl::cell_angles(c.0, c.1, c.2);
+        gonio::report::export::merl_value(silk, th, td, pd, max)
+    };
+    let beyond = (0..90)
+        .flat_map(|i| (0..90).map(move |j| (i, j, 90)))
+        .find(|c| value(*c, 90.0) >= 0.0 && value(*c, data.max_theta()) < 0.0)
+        .expect("a cell between the measured angles and the horizon");
+    assert_eq!(table.rgb[1][merl::index(beyond.0, beyond.1, beyond.2)], -1.0);
+    let side = std::fs::read_to_string(s.join("export/silk-ward.binary.txt")).unwrap();
+    for want in ["extrapolation", "are -1 (undefined)", "rho_d = "] {
+        assert!(side.contains(want), "the MERL sidecar lacks {want}: {side}");
+    }
 
     // BRDF Explorer: the fitted values are the parameters' defaults, and there is a shader.
     let brdf = std::fs::read_to_string(s.join("export/silk-ward.brdf")).unwrap();

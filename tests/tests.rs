@@ -15,6 +15,7 @@ mod proptests;
 mod pty;
 mod replay;
 mod report;
+mod report_browser;
 mod rig;
 mod sessions;
 mod sweep;

@@ -26,6 +26,12 @@ pub struct Point {
     pub xyz: [f64; 3],
     /// θi, φi, θo, φo in the sample frame, degrees.
     pub geometry: [f64; 4],
+    /// The row carries a flag (saturated, dark stale, …).
+    pub flagged: bool,
+    /// Angle between the view and the mirror direction, degrees.
+    pub aspecular: f64,
+    /// CIELAB L*, a*, b* (NaN where the row has none).
+    pub lab: [f64; 3],
 }
 
 /// One fitted model, from `fit/summary.toml`.
@@ -55,6 +61,22 @@ pub struct FitRecord {
     pub max_err: f64,
     /// Mean ΔE00, if computed.
     pub de00: Option<f64>,
+    /// Fitted in X, Y and Z (per-channel albedos) rather than Y alone.
+    pub xyz: bool,
+    /// Directional albedo at each measured incidence: (θi in degrees, albedo).
+    pub albedo: Vec<(f64, f64)>,
+}
+
+/// What a simulated session measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Simulated {
+    /// The simulator's sample model (`silk-crepe-de-chine`, `silk-ward`, …).
+    pub sample: String,
+    /// Whether the sample is a woven fabric of the cloth model rather than a fitted model.
+    pub fabric: bool,
+    /// When the sample is itself the fitted `silk-ward`: its parameters in Y
+    /// (ρd the Y-weighted mean of its spectrum), in the model's order.
+    pub truth: Option<Vec<f64>>,
 }
 
 /// Best cost per generation of one fit, from `fit/convergence.csv`.
@@ -78,6 +100,11 @@ pub struct SessionData {
     pub meta: Vec<(String, String)>,
     /// Every measured row.
     pub points: Vec<Point>,
+    /// Each row's spectral radiance factor β(λ), in the order of `points`
+    /// (empty where the row has none).
+    pub spectra: Vec<Vec<f64>>,
+    /// The wavelengths of the spectra, nm.
+    pub wavelengths: Vec<f64>,
     /// Every fit (empty when the session has not been fitted).
     pub fits: Vec<FitRecord>,
     /// Convergence of every fit.
@@ -100,7 +127,12 @@ impl SessionData {
         let whole = text.rfind('\n').map_or("", |i| &text[..=i]);
         // The session reader checks the format and version; the report reads the rest.
         let (meta, _) = crate::session::measurements::parse_keys(&path, whole)?;
-        let (points, flags) = read_points(&path, whole)?;
+        let Rows {
+            points,
+            flags,
+            spectra,
+            wavelengths,
+        } = read_points(&path, whole)?;
         let fits = read_fits(&dir.join("fit/summary.toml"))?;
         let convergence = read_convergence(&dir.join("fit/convergence.csv"))?;
         Ok(SessionData {
@@ -108,6 +140,8 @@ impl SessionData {
             manifest,
             meta,
             points,
+            spectra,
+            wavelengths,
             fits,
             convergence,
             flags,
@@ -122,6 +156,56 @@ impl SessionData {
     /// The incidences measured (to 1°), ascending.
     pub fn incidences(&self) -> Vec<f64> {
         distinct(self.points.iter().map(|p| p.inc.round()))
+    }
+
+    /// The simulator's sample, when any run of the session was simulated.
+    pub fn simulated(&self) -> Option<Simulated> {
+        let table = self.manifest.runs.iter().find_map(|r| r.sim.clone())?;
+        let sim: crate::sim::config::SimConfig = toml::Value::Table(table).try_into().ok()?;
+        let s = &sim.sample;
+        let truth = (!s.model.is_fabric()).then(|| {
+            let c = crate::session::measurements::colorimetry(&self.meta).unwrap_or_default();
+            let channels: Vec<f64> = (0..41)
+                .map(|i| crate::sim::optics::interpolate(&s.rho_d, 380.0 + 10.0 * f64::from(i)))
+                .collect();
+            let rho_d = crate::color::Weights::new(c).xyz(&channels).y / 100.0;
+            let mut p = vec![rho_d, s.k, s.c_r, s.w_r, s.rho_s, s.alpha_x, s.alpha_y, s.phi0_deg];
+            if let Ok(m) = models::model("silk-ward") {
+                crate::fit::canonical(m, &mut p);
+            }
+            p
+        });
+        Some(Simulated {
+            sample: s.model.name().to_string(),
+            fabric: s.model.is_fabric(),
+            truth,
+        })
+    }
+
+    /// What the page calls the data: `measured`, or `simulated` when a simulator made them.
+    pub fn word(&self) -> &'static str {
+        if self.manifest.runs.iter().any(|r| r.sim.is_some()) {
+            "simulated"
+        } else {
+            "measured"
+        }
+    }
+
+    /// Half-width of the cone about the source the plan kept the detector out of, degrees.
+    pub fn occlusion(&self) -> f64 {
+        let g = &self.manifest.config.geometry;
+        g.occlusion_min_deg + g.occlusion_margin_deg
+    }
+
+    /// The largest θi or θo of any row, degrees (90 without rows).
+    pub fn max_theta(&self) -> f64 {
+        let m = self
+            .points
+            .iter()
+            .flat_map(|p| [p.geometry[0], p.geometry[2]])
+            .filter(|t| t.is_finite())
+            .fold(f64::NEG_INFINITY, f64::max);
+        if m.is_finite() { m.min(90.0) } else { 90.0 }
     }
 
     /// The joint fits, best first.
@@ -142,7 +226,15 @@ fn distinct(values: impl Iterator<Item = f64>) -> Vec<f64> {
 /// Each flag seen, with how many rows carry it.
 pub type FlagCounts = Vec<(String, usize)>;
 
-fn read_points(path: &Path, text: &str) -> Result<(Vec<Point>, FlagCounts)> {
+/// The rows of measurements.csv as the report reads them.
+struct Rows {
+    points: Vec<Point>,
+    flags: FlagCounts,
+    spectra: Vec<Vec<f64>>,
+    wavelengths: Vec<f64>,
+}
+
+fn read_points(path: &Path, text: &str) -> Result<Rows> {
     let mut r = csv::ReaderBuilder::new()
         .comment(Some(b'#'))
         .from_reader(text.as_bytes());
@@ -168,6 +260,15 @@ fn read_points(path: &Path, text: &str) -> Result<(Vec<Point>, FlagCounts)> {
         col("phi_o_deg")?,
     ];
     let flag_col = col("flags")?;
+    // Optional columns: older or foreign files may lack them.
+    let optional = |name: &str| headers.iter().position(|h| h == name);
+    let extra = [optional("aspecular_deg"), optional("L"), optional("a"), optional("b")];
+    let bands: Vec<(usize, f64)> = headers
+        .iter()
+        .enumerate()
+        .filter_map(|(i, h)| Some((i, h.strip_prefix("beta_")?.strip_suffix("nm")?.parse().ok()?)))
+        .collect();
+    let mut spectra = Vec::new();
     let mut points = Vec::new();
     let mut flags = FlagCounts::new();
     for rec in r.records() {
@@ -180,6 +281,21 @@ fn read_points(path: &Path, text: &str) -> Result<(Vec<Point>, FlagCounts)> {
             .iter()
             .map(|c| rec.get(*c).and_then(|s| s.parse().ok()).unwrap_or(f64::NAN))
             .collect();
+        let row_flags = rec.get(flag_col).unwrap_or_default();
+        let e: Vec<f64> = extra
+            .iter()
+            .map(|c| {
+                c.and_then(|c| rec.get(c))
+                    .and_then(|s| s.parse().ok())
+                    .unwrap_or(f64::NAN)
+            })
+            .collect();
+        spectra.push(
+            bands
+                .iter()
+                .map(|(c, _)| rec.get(*c).and_then(|s| s.parse().ok()).unwrap_or(f64::NAN))
+                .collect(),
+        );
         points.push(Point {
             orientation: v[0],
             inc: v[1],
@@ -188,15 +304,23 @@ fn read_points(path: &Path, text: &str) -> Result<(Vec<Point>, FlagCounts)> {
             u_rel: v[4],
             xyz: [v[5], v[6], v[7]],
             geometry: [v[8], v[9], v[10], v[11]],
+            flagged: !row_flags.trim().is_empty(),
+            aspecular: e[0],
+            lab: [e[1], e[2], e[3]],
         });
-        for f in rec.get(flag_col).unwrap_or_default().split_whitespace() {
+        for f in row_flags.split_whitespace() {
             match flags.iter_mut().find(|(n, _)| n == f) {
                 Some(e) => e.1 += 1,
                 None => flags.push((f.to_string(), 1)),
             }
         }
     }
-    Ok((points, flags))
+    Ok(Rows {
+        points,
+        flags,
+        spectra,
+        wavelengths: bands.iter().map(|b| b.1).collect(),
+    })
 }
 
 fn read_fits(path: &Path) -> Result<Vec<FitRecord>> {
@@ -260,6 +384,18 @@ fn read_fits(path: &Path) -> Result<Vec<FitRecord>> {
             rms_cbrt: num("rms_cbrt"),
             max_err: num("max_err"),
             de00: f.get("de00_mean").and_then(|v| v.as_float()),
+            xyz: f.get("params_x").is_some(),
+            albedo: {
+                let mut a: Vec<(f64, f64)> = f
+                    .get("albedo")
+                    .and_then(|t| t.as_table())
+                    .into_iter()
+                    .flatten()
+                    .filter_map(|(k, v)| Some((k.parse().ok()?, v.as_float()?)))
+                    .collect();
+                a.sort_by(|x, y| x.0.total_cmp(&y.0));
+                a
+            },
         });
     }
     Ok(out)

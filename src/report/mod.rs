@@ -18,7 +18,10 @@ use anyhow::Result;
 
 use crate::color::Weights;
 use data::{FitRecord, SessionData};
-use figures::{ConvergencePlot, Curves, Figure, Metrics, Polar, Ranking, Residuals, Swatches, render as draw};
+use figures::{
+    Albedo, ConvergencePlot, Curves, Figure, Goniocolour, Metrics, OrientationDifference, Polar, Ranking, Residuals,
+    Spectra, Swatches, Trace, render as draw,
+};
 
 /// What was written.
 pub struct Written {
@@ -37,9 +40,21 @@ pub fn white(data: &SessionData) -> [f64; 3] {
     [w.x, w.y, w.z]
 }
 
-/// The models a curve plot and the preview show: the fitted silk-ward, and the best
-/// other model (the thesis's best standard model), both joint fits.
+/// The models the curve plots show: the three best joint fits, and the joint
+/// silk-ward (the thesis's proposal) when it is not among them.
 fn shown(data: &SessionData) -> Vec<&FitRecord> {
+    let joint = data.joint();
+    let mut v: Vec<&FitRecord> = joint.iter().take(3).copied().collect();
+    if let Some(silk) = joint.iter().find(|f| f.model.name() == "silk-ward")
+        && !v.iter().any(|f| f.model.name() == "silk-ward")
+    {
+        v.push(silk);
+    }
+    v
+}
+
+/// The models the preview renders: the joint silk-ward and the best other joint fit.
+fn previewed(data: &SessionData) -> Vec<&FitRecord> {
     let joint = data.joint();
     let silk = joint.iter().find(|f| f.model.name() == "silk-ward").copied();
     let other = joint.iter().find(|f| f.model.name() != "silk-ward").copied();
@@ -59,89 +74,124 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
         .map_err(|e| crate::error::UsageError(format!("cannot create the output directory {}: {e}", dir.display())))?;
     let mut figs: Vec<Figure> = Vec::new();
     let models = shown(&data);
+    let occlusion = data.occlusion();
+    let word = data.word();
     for o in data.orientations() {
         for log in [false, true] {
             let scale = if log { "log" } else { "linear" };
             let plot = Curves {
                 data: &data,
                 orientation: o,
-                incidence: None,
                 log,
                 models: models.clone(),
+                occlusion,
             };
-            let title =
-                format!("ψ {o:.0}°: measured f_r, the fitted silk-ward and the best other model, {scale} scale");
+            let names: Vec<&str> = models.iter().map(|f| f.model.name()).collect();
+            let title = format!(
+                "ψ {o:.0}°: {word} f_r in the plane of incidence and the joint fits of {}, {scale} scale; curves only where the sweep measured",
+                names.join(", ")
+            );
             figs.push(draw(&plot, &dir, &format!("curves-psi{o:.0}-{scale}"), &title)?);
-            for inc in data.incidences() {
-                let plot = Curves {
-                    data: &data,
-                    orientation: o,
-                    incidence: Some(inc),
-                    log,
-                    models: data.joint(),
-                };
-                let title = format!(
-                    "ψ {o:.0}°, θi {:.0}°: measured f_r and every joint fit, {scale} scale",
-                    inc + 0.0
-                );
-                let name = format!("curves-psi{o:.0}-inc{:.0}-{scale}", inc + 0.0);
-                figs.push(draw(&plot, &dir, &name, &title)?);
-            }
         }
     }
-    let silk = models.iter().copied().find(|f| f.model.name() == "silk-ward");
+    let silk = data.joint().into_iter().find(|f| f.model.name() == "silk-ward");
     for inc in data.incidences() {
         let plot = Polar {
             data: &data,
             incidence: inc,
             model: silk,
+            occlusion,
         };
-        let title = format!("θi {:.0}°: polar plot of f_r, every orientation", inc + 0.0);
+        let title = format!(
+            "θi {:.0}°: polar plot of {word} f_r at every orientation{}",
+            inc + 0.0,
+            if silk.is_some() {
+                ", with the joint silk-ward fit"
+            } else {
+                ""
+            }
+        );
         figs.push(draw(&plot, &dir, &format!("polar-inc{:.0}", inc + 0.0), &title)?);
-    }
-    let joint = data.joint();
-    if !joint.is_empty() {
-        let plot = Ranking {
-            fits: joint.clone(),
-            group: "joint".into(),
-        };
-        figs.push(draw(&plot, &dir, "ranking-joint", "Model ranking, joint fits")?);
     }
     let mut groups: Vec<&str> = data.fits.iter().map(|f| f.group.as_str()).collect();
     groups.dedup();
     for g in &groups {
         let mut fits: Vec<&FitRecord> = data.fits.iter().filter(|f| f.group == *g).collect();
         fits.sort_by(|a, b| crate::fit::ga::order(a.log, b.log));
+        let plot = Ranking {
+            fits: fits.clone(),
+            group: g.to_string(),
+        };
+        let title = format!("Model ranking, {g} fits: the objective of each");
+        figs.push(draw(&plot, &dir, &format!("ranking-{}", slug(g)), &title)?);
         let plot = Metrics {
-            fits,
+            fits: fits.clone(),
             group: g.to_string(),
         };
         let title = format!("Every metric of the {g} fits");
         figs.push(draw(&plot, &dir, &format!("metrics-{}", slug(g)), &title)?);
-        let curves: Vec<(&str, &[f64])> = data
+        let traces: Vec<Trace<'_>> = data
             .convergence
             .iter()
             .filter(|c| c.group == *g)
-            .map(|c| (c.model.as_str(), c.best.as_slice()))
+            .map(|c| Trace {
+                model: c.model.as_str(),
+                ga: c.best.as_slice(),
+                polished: fits
+                    .iter()
+                    .find(|f| f.model.name() == c.model)
+                    .map_or(f64::NAN, |f| f.log),
+            })
             .collect();
-        if !curves.is_empty() {
+        if !traces.is_empty() {
             let plot = ConvergencePlot {
-                curves,
+                traces,
                 group: g.to_string(),
             };
-            let title = format!("GA convergence, {g} fits");
+            let title = format!("Convergence of the {g} fits: the GA's best per generation, then the polish");
             figs.push(draw(&plot, &dir, &format!("convergence-{}", slug(g)), &title)?);
         }
     }
-    for f in &joint {
+    for f in &data.joint() {
         let plot = Residuals { data: &data, fit: f };
         let title = format!("Residuals of the joint {} fit", f.model.name());
         figs.push(draw(&plot, &dir, &format!("residuals-{}", f.model.name()), &title)?);
     }
+    // Colour science: spectra at key geometries, goniocolorimetry, anisotropy, albedo.
+    let incidences = data.incidences();
+    for inc in &incidences {
+        let plot = Spectra {
+            data: &data,
+            incidence: *inc,
+        };
+        let title = format!(
+            "θi {:.0}°: spectral radiance factor at the mirror, retro, brightest off-specular and normal views",
+            inc + 0.0
+        );
+        figs.push(draw(&plot, &dir, &format!("spectra-inc{:.0}", inc + 0.0), &title)?);
+    }
+    for o in data.orientations() {
+        let plot = Goniocolour {
+            data: &data,
+            orientation: o,
+        };
+        let title = format!("ψ {o:.0}°: L*, C*ab and hab against the aspecular angle, and a*b* paths, per incidence");
+        figs.push(draw(&plot, &dir, &format!("goniocolour-psi{o:.0}"), &title)?);
+    }
+    if data.orientations().len() > 1 {
+        let plot = OrientationDifference { data: &data };
+        let title = "ΔE00 between orientations at the same incidence and viewing angle";
+        figs.push(draw(&plot, &dir, "de00-orientations", title)?);
+    }
+    if !data.joint().is_empty() {
+        let plot = Albedo { fits: data.joint() };
+        let title = "Directional albedo of each joint fit against the incidence";
+        figs.push(draw(&plot, &dir, "albedo-joint", title)?);
+    }
     let white = white(&data);
     let plot = Swatches { data: &data, white };
     figs.push(draw(&plot, &dir, "swatches", "The sample's colour at each geometry")?);
-    let mut panels: Vec<render::Panel<'_>> = models
+    let mut panels: Vec<render::Panel<'_>> = previewed(&data)
         .iter()
         .map(|f| {
             let f = *f;

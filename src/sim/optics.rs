@@ -148,7 +148,8 @@ pub fn planck(nm: f64, t: f64) -> f64 {
     nm.powi(-5) / ((1.438_777e7 / (nm * t)).exp() - 1.0)
 }
 
-fn interpolate(table: &[[f64; 2]], x: f64) -> f64 {
+/// Linear interpolation in a table of (x, y) rows sorted by x, flat beyond its ends.
+pub fn interpolate(table: &[[f64; 2]], x: f64) -> f64 {
     match table {
         [] => 0.0,
         [only] => only[1],

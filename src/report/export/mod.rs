@@ -94,14 +94,17 @@ pub fn rgb_factors(data: &SessionData, white: [f64; 3]) -> [f64; 3] {
     super::render::linear_srgb([xr, 1.0, zr]).map(|c| c.max(0.0))
 }
 
-/// MERL value of a fit at half/difference angles: the mean over eight half-vector azimuths.
-pub fn merl_value(f: &FitRecord, th: f64, td: f64, pd: f64) -> f64 {
+/// MERL value of a fit at half/difference angles: the mean over eight half-vector
+/// azimuths; −1 (MERL's "undefined") where any of them puts the source or the
+/// detector beyond `max_theta_deg` from the normal, outside what was measured.
+pub fn merl_value(f: &FitRecord, th: f64, td: f64, pd: f64, max_theta_deg: f64) -> f64 {
     let n = 8;
     let mut sum = 0.0;
+    let min_cos = max_theta_deg.to_radians().cos().max(0.0);
     for a in 0..n {
         let ph = 2.0 * std::f64::consts::PI * f64::from(a) / f64::from(n);
         let (l, v) = merl::directions(th, ph, td, pd);
-        if l.z <= 0.0 || v.z <= 0.0 {
+        if l.z <= 0.0 || v.z <= 0.0 || l.z < min_cos || v.z < min_cos {
             return -1.0;
         }
         sum += f.model.eval(&f.params, l, v);
@@ -168,12 +171,18 @@ pub fn write(
         "merl" => {
             let f = pick(&data, model.or(Some("silk-ward")), group)?;
             let k = rgb_factors(&data, super::white(&data));
+            let max_theta = data.max_theta();
             let table = merl::Table::from_fn(|th, td, pd| {
-                let v = merl_value(f, th, td, pd);
+                let v = merl_value(f, th, td, pd, max_theta);
                 if v < 0.0 { [-1.0; 3] } else { k.map(|c| c * v) }
             });
             let mut bytes = Vec::new();
             table.write(&mut bytes)?;
+            let undefined = table.rgb[1].iter().filter(|v| **v < 0.0).count();
+            save(
+                &format!("{}.binary.txt", f.model.name()),
+                merl_sidecar(&data, f, max_theta, undefined, table.rgb[1].len()).as_bytes(),
+            )?;
             save(&format!("{}.binary", f.model.name()), &bytes)
         }
         "explorer" => {
@@ -189,6 +198,69 @@ pub fn write(
         }
         _ => save("astm-e1392.csv", astm(&data).as_bytes()),
     }
+}
+
+/// What a MERL export holds and how it was made, for the text file beside it
+/// (the binary format has no room for it).
+fn merl_sidecar(data: &SessionData, f: &FitRecord, max_theta: f64, undefined: usize, cells: usize) -> String {
+    let out_of_plane = data
+        .points
+        .iter()
+        .filter(|p| {
+            let d = (p.geometry[3] - p.geometry[1]).rem_euclid(180.0);
+            d.min(180.0 - d) > 1.0
+        })
+        .count();
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{}.binary: MERL BRDF table (Matusik et al. 2003), 90 x 90 x 180 cells of",
+        f.model.name()
+    );
+    let _ = writeln!(
+        s,
+        "float64 red, green, blue over theta_h, theta_d, phi_d; divided by 1/1500, 1.15/1500, 1.66/1500."
+    );
+    let _ = writeln!(s);
+    let _ = writeln!(s, "model: {} ({} fit)", f.model.name(), f.group);
+    for (q, v) in f.model.params().iter().zip(&f.params) {
+        let _ = writeln!(s, "  {} = {v}", q.name);
+    }
+    let _ = writeln!(
+        s,
+        "session: {} ({} data, {} points)",
+        data.dir.display(),
+        data.word(),
+        data.points.len()
+    );
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "How it was made: each cell is the fitted model, not the data: its f_r averaged over"
+    );
+    let _ = writeln!(
+        s,
+        "eight half-vector azimuths (MERL is isotropic; the fit need not be), in the sample's"
+    );
+    let _ = writeln!(
+        s,
+        "mean colour. The data span theta_i and theta_o up to {max_theta:.1} deg; cells needing a"
+    );
+    let _ = writeln!(s, "direction beyond that are -1 (undefined): {undefined} of {cells}.");
+    if out_of_plane == 0 {
+        let _ = writeln!(
+            s,
+            "Every point was measured in the plane of incidence, so every cell off that plane"
+        );
+        let _ = writeln!(s, "is the model's extrapolation from in-plane data, not a measurement.");
+    } else {
+        let _ = writeln!(
+            s,
+            "{out_of_plane} of the points lie out of the plane of incidence; cells far from every"
+        );
+        let _ = writeln!(s, "measured geometry are the model's extrapolation, not a measurement.");
+    }
+    s
 }
 
 /// The measured data as an ASTM E1392-style table: incidence and scatter angles in the
