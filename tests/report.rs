@@ -278,6 +278,8 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
         "goniocolour-psi90",
         "de00-orientations",
         "albedo-joint",
+        "params-psi-silk-ward",
+        "params-psi-phong",
     ];
     for name in names {
         let fig = doc

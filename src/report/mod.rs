@@ -19,8 +19,8 @@ use anyhow::Result;
 use crate::color::Weights;
 use data::{FitRecord, SessionData};
 use figures::{
-    Albedo, ConvergencePlot, Curves, Figure, Goniocolour, Metrics, OrientationDifference, Polar, Ranking, Residuals,
-    Spectra, Swatches, Trace, render as draw,
+    Albedo, ConvergencePlot, Curves, Figure, Goniocolour, Metrics, OrientationDifference, ParamsVsPsi, Polar, Ranking,
+    Residuals, Spectra, Swatches, Trace, render as draw,
 };
 
 /// What was written.
@@ -150,6 +150,20 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
             };
             let title = format!("Convergence of the {g} fits: the GA's best per generation, then the polish");
             figs.push(draw(&plot, &dir, &format!("convergence-{}", slug(g)), &title)?);
+        }
+    }
+    // Each model fitted per orientation: its parameters against ψ.
+    let mut per_orientation: Vec<&'static dyn crate::brdf::models::Model> = Vec::new();
+    for f in data.fits.iter().filter(|f| f.group.starts_with("ψ ")) {
+        if !per_orientation.iter().any(|m| m.name() == f.model.name()) {
+            per_orientation.push(f.model);
+        }
+    }
+    for model in per_orientation {
+        let plot = ParamsVsPsi { data: &data, model };
+        if plot.fits().len() > 1 {
+            let title = format!("{}: the per-orientation fits' parameters against ψ", model.name());
+            figs.push(draw(&plot, &dir, &format!("params-psi-{}", model.name()), &title)?);
         }
     }
     for f in &data.joint() {

@@ -62,12 +62,13 @@ var p=document.getElementById(u.getAttribute('aria-controls'));\
 if(on){p.removeAttribute('hidden');}else{p.setAttribute('hidden','hidden');}});});});});";
 
 /// The sections of the page, in order: (id, heading).
-const SECTIONS: [(&str, &str); 10] = [
+const SECTIONS: [(&str, &str); 11] = [
     ("summary", "Summary"),
     ("preview", "Preview"),
     ("ranking", "Model ranking"),
     ("curves", "BRDF in the plane of incidence"),
     ("polar", "Polar plots"),
+    ("orientations", "Parameters against the orientation"),
     ("residuals", "Residuals"),
     ("colour", "Colour at each geometry"),
     ("colour-science", "Colour science"),
@@ -385,6 +386,21 @@ pub fn html(data: &SessionData, figs: &[Figure], panels: &[String], preview_png:
         })
         .collect();
     h.push_str(&tabs("polar", "incidence", &panels));
+
+    h.push_str(&heading("orientations"));
+    let per = named("params-psi-");
+    if per.is_empty() {
+        let _ = writeln!(
+            h,
+            "<p>No model was fitted per orientation at more than one ψ (<code>gonio fit --mode both</code> fits each orientation alone).</p>"
+        );
+    } else {
+        let panels: Vec<(String, Vec<&Figure>)> = per
+            .iter()
+            .map(|f| (f.name.trim_start_matches("params-psi-").to_string(), vec![*f]))
+            .collect();
+        h.push_str(&tabs("orientations", "model", &panels));
+    }
 
     h.push_str(&heading("residuals"));
     let residuals = named("residuals-");

@@ -11,6 +11,7 @@ mod convergence;
 mod curves;
 mod dots;
 mod maps;
+mod params;
 mod polar;
 
 use std::path::Path;
@@ -25,6 +26,7 @@ pub use convergence::{ConvergencePlot, Trace};
 pub use curves::Curves;
 pub use dots::{Metrics, Ranking};
 pub use maps::{Residuals, Swatches};
+pub use params::ParamsVsPsi;
 pub use polar::Polar;
 
 /// A drawn figure.
