@@ -402,10 +402,33 @@ fn the_preview_shows_the_fitted_silk_ward_at_each_pixels_geometry() {
     for (x, y) in [(128, 128), (90, 80), (170, 150), (60, 160), (200, 60)] {
         let (l, v) = pixel(x, y);
         let value = std::f64::consts::PI * m.eval(&p, l, v) * l.z.max(0.0);
-        let want = gonio::report::render::srgb(value, xr, zr);
+        let want = gonio::report::render::toned_srgb(value, xr, zr);
         let got = img.get_pixel(x, y).0;
         for c in 0..3 {
             assert!(got[c].abs_diff(want[c]) <= 1, "pixel ({x}, {y}): {got:?} vs {want:?}");
+        }
+    }
+    // The measured panel (the third) shows the rows interpolated in the sample
+    // frame: at each row's own directions the interpolation gives back its f_r
+    // (to the read-back angles' few hundredths of a degree), and each pixel is
+    // that interpolation at the pixel's geometry.
+    use gonio::units::Vec3;
+    let measured = gonio::report::render::Measured::new(&data.points);
+    for r in data.points.iter().filter(|r| r.fr.is_finite()) {
+        let [ti, pi, to, po] = r.geometry;
+        let got = measured.eval(Vec3::from_polar_deg(ti, pi), Vec3::from_polar_deg(to, po));
+        assert!((got - r.fr).abs() <= 0.02 * r.fr.abs() + 1e-6, "{r:?}: {got}");
+    }
+    for (x, y) in [(128, 128), (90, 80), (170, 150), (60, 160), (200, 60)] {
+        let (l, v) = pixel(x, y);
+        let value = std::f64::consts::PI * measured.eval(l, v) * l.z.max(0.0);
+        let want = gonio::report::render::toned_srgb(value, xr, zr);
+        let got = img.get_pixel(2 * 256 + x, y).0;
+        for c in 0..3 {
+            assert!(
+                got[c].abs_diff(want[c]) <= 1,
+                "measured pixel ({x}, {y}): {got:?} vs {want:?}"
+            );
         }
     }
 }

@@ -216,10 +216,10 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
             p
         })
         .collect();
-    let points = &data.points;
+    let measured = render::Measured::new(&data.points);
     panels.push((
-        "measured (nearest in-plane sample)".into(),
-        Box::new(move |l, v| render::nearest_measured(points, l, v)),
+        format!("{} (interpolated in ψ, θi and θv)", data.word()),
+        Box::new(move |l, v| measured.eval(l, v)),
     ));
     let preview = dir.join("preview.png");
     render::write_preview(&data, white, &panels, &preview)?;

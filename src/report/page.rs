@@ -340,7 +340,7 @@ pub fn html(data: &SessionData, figs: &[Figure], panels: &[String], preview_png:
     let b64 = base64::engine::general_purpose::STANDARD.encode(preview_png);
     let _ = writeln!(
         h,
-        "<figure><img alt=\"rendered spheres\" src=\"data:image/png;base64,{b64}\"/><figcaption>A sphere of the fabric lit by a point light above-left of the camera, warp running left–right; left to right: {}.</figcaption></figure>",
+        "<figure><img alt=\"rendered spheres\" src=\"data:image/png;base64,{b64}\"/><figcaption>A sphere of the fabric lit by a point light above-left of the camera, warp running left–right, tone-mapped (ACES filmic, Narkowicz's fit) so highlights roll off instead of clipping; left to right: {}.</figcaption></figure>",
         esc(&panels.join("; "))
     );
 
