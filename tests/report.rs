@@ -280,6 +280,9 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
         "albedo-joint",
         "params-psi-silk-ward",
         "params-psi-phong",
+        "hemisphere-inc30",
+        "lobe-inc30",
+        "slice-joint",
     ];
     for name in names {
         let fig = doc
@@ -306,6 +309,32 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
             .any(|n| n.is_text() && n.text().is_some_and(|t| t.trim() == m));
         assert!(labelled, "curves-psi0-linear lacks {m}");
     }
+    // The hemispherical map marks every row of its incidence, over the fit drawn as an embedded PNG.
+    let hemi = std::fs::read_to_string(dir.join("hemisphere-inc30.svg")).unwrap();
+    assert!(
+        hemi.contains("href=\"data:image/png;base64,"),
+        "the map's raster is not a PNG data URI"
+    );
+    let hemi = roxmltree::Document::parse(&hemi).unwrap();
+    let dots = hemi
+        .descendants()
+        .filter(|n| {
+            n.tag_name().name() == "circle" && n.attribute("r") == Some("2") && colour(n).as_deref() == Some("#000000")
+        })
+        .count();
+    let rows = std::fs::read_to_string(s.join("measurements.csv")).unwrap();
+    let at30 = rows
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .filter(|l| {
+            l.split(',')
+                .nth(3)
+                .and_then(|v| v.parse::<f64>().ok())
+                .is_some_and(|v| v.round() == 30.0)
+        })
+        .count();
+    assert_eq!(dots, at30, "dots on the θi 30° map against its rows");
     // The spectra are those of the rows nearest the mirror, retro and normal views.
     let data = gonio::report::data::SessionData::load(&s).unwrap();
     let keys = gonio::report::figures::key_geometries(&data, 0.0, 30.0);

@@ -19,8 +19,8 @@ use anyhow::Result;
 use crate::color::Weights;
 use data::{FitRecord, SessionData};
 use figures::{
-    Albedo, ConvergencePlot, Curves, Figure, Goniocolour, Metrics, OrientationDifference, ParamsVsPsi, Polar, Ranking,
-    Residuals, Spectra, Swatches, Trace, render as draw,
+    Albedo, ConvergencePlot, Curves, Figure, Goniocolour, Hemisphere, Lobe, Metrics, OrientationDifference,
+    ParamsVsPsi, Polar, Ranking, Residuals, Slice, Spectra, Swatches, Trace, render as draw,
 };
 
 /// What was written.
@@ -112,6 +112,32 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
             }
         );
         figs.push(draw(&plot, &dir, &format!("polar-inc{:.0}", inc + 0.0), &title)?);
+    }
+    // The views of the best joint fit: the hemisphere and the lobe per incidence, the image slice.
+    if let Some(best) = data.joint().first().copied() {
+        for inc in data.incidences() {
+            let plot = Hemisphere::new(&data, best, inc);
+            let title = format!(
+                "θi {:.0}°: f_r of the joint {} fit over the hemisphere, each orientation, with every {word} geometry",
+                inc + 0.0,
+                best.model.name()
+            );
+            figs.push(draw(&plot, &dir, &format!("hemisphere-inc{:.0}", inc + 0.0), &title)?);
+            let plot = Lobe {
+                data: &data,
+                fit: best,
+                incidence: inc,
+            };
+            let title = format!(
+                "θi {:.0}°: the joint {} fit's lobe in 3-D",
+                inc + 0.0,
+                best.model.name()
+            );
+            figs.push(draw(&plot, &dir, &format!("lobe-inc{:.0}", inc + 0.0), &title)?);
+        }
+        let plot = Slice::new(&data, best);
+        let title = format!("The joint {} fit as a half/difference image slice", best.model.name());
+        figs.push(draw(&plot, &dir, "slice-joint", &title)?);
     }
     let mut groups: Vec<&str> = data.fits.iter().map(|f| f.group.as_str()).collect();
     groups.dedup();

@@ -62,13 +62,14 @@ var p=document.getElementById(u.getAttribute('aria-controls'));\
 if(on){p.removeAttribute('hidden');}else{p.setAttribute('hidden','hidden');}});});});});";
 
 /// The sections of the page, in order: (id, heading).
-const SECTIONS: [(&str, &str); 11] = [
+const SECTIONS: [(&str, &str); 12] = [
     ("summary", "Summary"),
     ("preview", "Preview"),
     ("ranking", "Model ranking"),
     ("curves", "BRDF in the plane of incidence"),
     ("polar", "Polar plots"),
     ("orientations", "Parameters against the orientation"),
+    ("views", "The fit over the hemisphere"),
     ("residuals", "Residuals"),
     ("colour", "Colour at each geometry"),
     ("colour-science", "Colour science"),
@@ -400,6 +401,34 @@ pub fn html(data: &SessionData, figs: &[Figure], panels: &[String], preview_png:
             .map(|f| (f.name.trim_start_matches("params-psi-").to_string(), vec![*f]))
             .collect();
         h.push_str(&tabs("orientations", "model", &panels));
+    }
+
+    h.push_str(&heading("views"));
+    let views: Vec<(String, Vec<&Figure>)> = data
+        .incidences()
+        .iter()
+        .map(|i| {
+            let mine = figs
+                .iter()
+                .filter(|f| {
+                    f.name == format!("hemisphere-inc{:.0}", i + 0.0) || f.name == format!("lobe-inc{:.0}", i + 0.0)
+                })
+                .collect();
+            (format!("θi {:.0}°", i + 0.0), mine)
+        })
+        .filter(|p: &(String, Vec<&Figure>)| !p.1.is_empty())
+        .collect();
+    if views.is_empty() {
+        let _ = writeln!(h, "<p>No joint fits, so no views of one.</p>");
+    } else {
+        let _ = writeln!(
+            h,
+            "<p>The hemispherical maps mark every geometry the sweep measured: the fit is judged by data only along those lines; everywhere else it is the model's extrapolation.</p>"
+        );
+        h.push_str(&tabs("views", "incidence", &views));
+        for f in figs.iter().filter(|f| f.name == "slice-joint") {
+            h.push_str(&figure(f));
+        }
     }
 
     h.push_str(&heading("residuals"));

@@ -5,7 +5,7 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{Entry, Key, LEGEND_WIDTH, Plot, UNMEASURED, err, legend, slot_label, tick, titled};
+use super::{Entry, Key, Plot, UNMEASURED, err, slot_label, tick, titled, with_colour_bar, with_legend};
 use crate::report::data::{FitRecord, Point, SessionData};
 
 /// Full scale of the residual colours: ±20 %.
@@ -99,29 +99,6 @@ fn geometry_map<DB: DrawingBackend>(
     Ok(())
 }
 
-/// The legend column with a colour bar of `steps` (value, colour) from top to bottom.
-fn side<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    entries: &[Entry],
-    bar: &[(String, RGBColor)],
-) -> Result<DrawingArea<DB, Shift>, String> {
-    let (w, _) = root.dim_in_pixel();
-    let (plot, side) = root.split_horizontally(w.saturating_sub(LEGEND_WIDTH));
-    legend(&side, entries, 30)?;
-    let top = 40 + 22 * entries.len() as i32;
-    let font = ("sans-serif", 12).into_font().color(&BLACK);
-    for (i, (label, c)) in bar.iter().enumerate() {
-        let y = top + 14 * i as i32;
-        side.draw(&Rectangle::new([(14, y), (40, y + 14)], c.filled()))
-            .map_err(err)?;
-        if !label.is_empty() {
-            side.draw(&Text::new(label.clone(), (46, y + 1), font.clone()))
-                .map_err(err)?;
-        }
-    }
-    Ok(plot)
-}
-
 /// Relative residual (model − measured)/measured of one fit at every measured geometry.
 pub struct Residuals<'a> {
     /// The session.
@@ -177,7 +154,7 @@ impl Plot for Residuals<'_> {
                 (label, diverging(rel))
             })
             .collect();
-        let plot = side(&root, &entries, &bar)?;
+        let plot = with_colour_bar(&root, &entries, None, &bar, 14)?;
         geometry_map(&plot, self.data, cell)
     }
 }
@@ -220,7 +197,7 @@ impl Plot for Swatches<'_> {
         if points.iter().any(|p| p.flagged) {
             entries.push(Entry::new("flagged row (outlined)", Key::Line(BLACK, 1, None)));
         }
-        let plot = side(&root, &entries, &[])?;
+        let plot = with_legend(&root, &entries)?;
         geometry_map(&plot, self.data, cell)
     }
 }

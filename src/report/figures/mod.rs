@@ -10,6 +10,7 @@ mod colour;
 mod convergence;
 mod curves;
 mod dots;
+mod hemisphere;
 mod maps;
 mod params;
 mod polar;
@@ -25,6 +26,7 @@ pub use colour::{Albedo, Goniocolour, OrientationDifference, Spectra, incidence_
 pub use convergence::{ConvergencePlot, Trace};
 pub use curves::Curves;
 pub use dots::{Metrics, Ranking};
+pub use hemisphere::{Hemisphere, Lobe, Slice, half_difference};
 pub use maps::{Residuals, Swatches};
 pub use params::ParamsVsPsi;
 pub use polar::Polar;
@@ -173,6 +175,37 @@ pub fn with_legend<DB: DrawingBackend>(
     Ok(plot)
 }
 
+/// [`with_legend`] with a colour bar under the entries: `bar` (label, colour) from
+/// the top, each `step` pixels high, under an optional `title`.
+pub fn with_colour_bar<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    entries: &[Entry],
+    title: Option<&str>,
+    bar: &[(String, RGBColor)],
+    step: i32,
+) -> Result<DrawingArea<DB, Shift>, String> {
+    let (w, _) = root.dim_in_pixel();
+    let (plot, side) = root.split_horizontally(w.saturating_sub(LEGEND_WIDTH));
+    legend(&side, entries, 30)?;
+    let mut top = 40 + 22 * entries.len() as i32;
+    let font = ("sans-serif", 12).into_font().color(&BLACK);
+    if let Some(t) = title {
+        side.draw(&Text::new(t.to_string(), (14, top), font.clone()))
+            .map_err(err)?;
+        top += 18;
+    }
+    for (i, (label, c)) in bar.iter().enumerate() {
+        let y = top + step * i as i32;
+        side.draw(&Rectangle::new([(14, y), (40, y + step)], c.filled()))
+            .map_err(err)?;
+        if !label.is_empty() {
+            side.draw(&Text::new(label.clone(), (46, y + step / 2 - 6), font.clone()))
+                .map_err(err)?;
+        }
+    }
+    Ok(plot)
+}
+
 /// Draws `entries` down `area`, the first `top` pixels from its top.
 pub fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[Entry], top: i32) -> Result<(), String> {
     let font = ("sans-serif", 14).into_font().color(&BLACK);
@@ -275,6 +308,9 @@ pub fn render(plot: &impl Plot, dir: &Path, name: &str, title: &str) -> Result<F
         plot.draw(&root).map_err(|e| anyhow!("{name}: {e}"))?;
         root.present().map_err(|e| anyhow!("{}: {e}", png.display()))?;
     }
+    // plotters-svg names an embedded raster's type `data:png`, which browsers
+    // do not show; the MIME type is image/png.
+    let svg = svg.replace("href=\"data:png;base64,", "href=\"data:image/png;base64,");
     let path = dir.join(format!("{name}.svg"));
     std::fs::write(&path, &svg).map_err(crate::session::io_err(&path))?;
     Ok(Figure {
