@@ -365,45 +365,66 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
         assert!(html.contains(want), "the page lacks {want}");
     }
     let preview = image::open(dir.join("preview.png")).unwrap();
-    assert_eq!((preview.width(), preview.height()), (3 * 256, 256));
+    let side = gonio::report::scene::SIZE;
+    assert_eq!((preview.width(), preview.height()), (3 * side, side));
     assert!(html.contains("src=\"data:image/png;base64,"));
     for want in ["GSP-SIM 1.0.0 SN0001", "pressed PTFE", "D65/10°", "run 1"] {
         assert!(html.contains(want), "the metadata lacks {want}");
     }
 }
 
-/// The test's own evaluation of a pixel: orthographic camera on +z, the light above-left,
-/// the warp along the image's x axis projected onto the sphere.
-fn pixel(x: u32, y: u32) -> (gonio::units::Vec3, gonio::units::Vec3) {
+/// The test's own shading of a render pixel: Σ over the lights above the surface
+/// of f_r E cos θ, the body (the specular albedo set to zero) under every light
+/// and the rest under the key light alone, the body times the weave's checker,
+/// coloured (body in the sample's chromaticity, specular neutral), ACES, sRGB.
+fn render_pixel(
+    f: &dyn Fn(&[f64], gonio::units::Vec3, gonio::units::Vec3) -> f64,
+    p: &[f64],
+    spec: Option<usize>,
+    (x, y, psi): (u32, u32, f64),
+    (xr, zr): (f64, f64),
+) -> Option<[u8; 3]> {
+    use gonio::report::scene;
     use gonio::units::Vec3;
-    let size = 256.0;
-    let (u, v) = (
-        (f64::from(x) + 0.5) / size * 2.0 - 1.0,
-        1.0 - (f64::from(y) + 0.5) / size * 2.0,
-    );
-    let n = [u, v, (1.0 - u * u - v * v).sqrt()];
-    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let t = {
-        let t = [1.0 - n[0] * n[0], -n[0] * n[1], -n[0] * n[2]];
-        let k = dot(t, t).sqrt();
-        [t[0] / k, t[1] / k, t[2] / k]
-    };
-    let b = [
-        n[1] * t[2] - n[2] * t[1],
-        n[2] * t[0] - n[0] * t[2],
-        n[0] * t[1] - n[1] * t[0],
+    let (t, b, n) = scene::frame(x, y, psi)?;
+    let local = |d: Vec3| Vec3::new(d.dot(t), d.dot(b), d.dot(n));
+    let v = local(Vec3::new(0.0, 0.0, 1.0));
+    let mut body_p = p.to_vec();
+    if let Some(i) = spec {
+        body_p[i] = 0.0;
+    }
+    let (mut body, mut specular) = (0.0, 0.0);
+    for (k, (d, e)) in scene::lights().into_iter().enumerate() {
+        let l = local(d);
+        if l.z <= 0.0 {
+            continue;
+        }
+        let fb = f(&body_p, l, v);
+        body += fb * e * l.z;
+        if k == 0 {
+            specular += (f(p, l, v) - fb).max(0.0) * e * l.z;
+        }
+    }
+    body *= scene::weave(x, y, psi);
+    let xyz = [
+        body * xr + specular * 0.9505,
+        body + specular,
+        body * zr + specular * 1.089,
     ];
-    let light = {
-        let l = [-0.35, 0.45, 0.82];
-        let k = dot(l, l).sqrt();
-        [l[0] / k, l[1] / k, l[2] / k]
-    };
-    let local = |d: [f64; 3]| Vec3::new(dot(d, t), dot(d, b), dot(d, n));
-    (local(light), local([0.0, 0.0, 1.0]))
+    Some(gonio::report::render::linear_srgb(xyz).map(|c| {
+        let c = c.max(0.0);
+        let c = (c * (2.51 * c + 0.03) / (c * (2.43 * c + 0.59) + 0.14)).clamp(0.0, 1.0);
+        let g = if c <= 0.003_130_8 {
+            12.92 * c
+        } else {
+            1.055 * c.powf(1.0 / 2.4) - 0.055
+        };
+        (g * 255.0).round() as u8
+    }))
 }
 
 #[test]
-fn the_preview_shows_the_fitted_silk_ward_at_each_pixels_geometry() {
+fn the_render_shows_the_fitted_silk_ward_and_the_measurements_at_each_pixels_geometry() {
     let tmp = tempfile::tempdir().unwrap();
     let s = clean(tmp.path());
     run(&["fit", "--models", "silk-ward,lambert", "--mode", "joint"], &s);
@@ -424,17 +445,40 @@ fn the_preview_shows_the_fitted_silk_ward_at_each_pixels_geometry() {
         .iter()
         .map(|q| fit["params"][q.name].as_float().unwrap())
         .collect();
+    let spec = m.params().iter().position(|q| q.name == "rho_s");
     let data = gonio::report::data::SessionData::load(&s).unwrap();
     let white = gonio::color::Weights::new(gonio::color::Colorimetry::default()).white;
-    let (xr, zr) = gonio::report::render::chromaticity(&data.points, [white.x, white.y, white.z]);
+    let chroma = gonio::report::render::chromaticity(&data.points, [white.x, white.y, white.z]);
+    let side = gonio::report::scene::SIZE;
     let img = image::open(s.join("report/preview.png")).unwrap().to_rgb8();
-    for (x, y) in [(128, 128), (90, 80), (170, 150), (60, 160), (200, 60)] {
-        let (l, v) = pixel(x, y);
-        let value = std::f64::consts::PI * m.eval(&p, l, v) * l.z.max(0.0);
-        let want = gonio::report::render::toned_srgb(value, xr, zr);
+    assert_eq!((img.width(), img.height()), (3 * side, side));
+    let rotation = image::open(s.join("report/rotation.png")).unwrap().to_rgb8();
+    assert_eq!((rotation.width(), rotation.height()), (4 * side, side));
+    let model = |q: &[f64], l, v| m.eval(q, l, v);
+    let pixels = [(120, 120), (80, 60), (160, 170), (60, 150), (190, 70)];
+    for (x, y) in pixels {
+        let want = render_pixel(&model, &p, spec, (x, y, 0.0), chroma).unwrap();
         let got = img.get_pixel(x, y).0;
         for c in 0..3 {
             assert!(got[c].abs_diff(want[c]) <= 1, "pixel ({x}, {y}): {got:?} vs {want:?}");
+        }
+    }
+    // The rotation series turns the warp: its panels differ, and the fourth is the model at ψ 90°.
+    let best = data.joint()[0];
+    let bspec = best
+        .model
+        .params()
+        .iter()
+        .position(|q| q.name == "rho_s" || q.name == "ks");
+    let bmodel = |q: &[f64], l, v| best.model.eval(q, l, v);
+    for (x, y) in pixels {
+        let want = render_pixel(&bmodel, &best.params, bspec, (x, y, 90.0), chroma).unwrap();
+        let got = rotation.get_pixel(3 * side + x, y).0;
+        for c in 0..3 {
+            assert!(
+                got[c].abs_diff(want[c]) <= 1,
+                "rotation pixel ({x}, {y}): {got:?} vs {want:?}"
+            );
         }
     }
     // The measured panel (the third) shows the rows interpolated in the sample
@@ -448,11 +492,10 @@ fn the_preview_shows_the_fitted_silk_ward_at_each_pixels_geometry() {
         let got = measured.eval(Vec3::from_polar_deg(ti, pi), Vec3::from_polar_deg(to, po));
         assert!((got - r.fr).abs() <= 0.02 * r.fr.abs() + 1e-6, "{r:?}: {got}");
     }
-    for (x, y) in [(128, 128), (90, 80), (170, 150), (60, 160), (200, 60)] {
-        let (l, v) = pixel(x, y);
-        let value = std::f64::consts::PI * measured.eval(l, v) * l.z.max(0.0);
-        let want = gonio::report::render::toned_srgb(value, xr, zr);
-        let got = img.get_pixel(2 * 256 + x, y).0;
+    let interpolated = |_: &[f64], l, v| measured.eval(l, v);
+    for (x, y) in pixels {
+        let want = render_pixel(&interpolated, &[], None, (x, y, 0.0), chroma).unwrap();
+        let got = img.get_pixel(2 * side + x, y).0;
         for c in 0..3 {
             assert!(
                 got[c].abs_diff(want[c]) <= 1,

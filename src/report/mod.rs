@@ -11,6 +11,7 @@ pub mod export;
 pub mod figures;
 pub mod page;
 pub mod render;
+pub mod scene;
 
 use std::path::{Path, PathBuf};
 
@@ -231,27 +232,47 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
     let white = white(&data);
     let plot = Swatches { data: &data, white };
     figs.push(draw(&plot, &dir, "swatches", "The sample's colour at each geometry")?);
-    let mut panels: Vec<render::Panel<'_>> = previewed(&data)
+    // The render: the fits and the measurements side by side, then a rotation series.
+    let chroma = render::chromaticity(&data.points, white);
+    let mut panels: Vec<scene::Panel<'_>> = previewed(&data)
         .iter()
-        .map(|f| {
-            let f = *f;
-            let p: render::Panel<'_> = (
-                format!("{} (fitted)", f.model.name()),
-                Box::new(move |l, v| f.model.eval(&f.params, l, v)),
-            );
-            p
-        })
+        .map(|f| (format!("{} (fitted)", f.model.name()), scene::split_of(f), 0.0))
         .collect();
     let measured = render::Measured::new(&data.points);
+    let interpolated: scene::Split<'_> = Box::new(move |pairs: &[(crate::units::Vec3, crate::units::Vec3)]| {
+        pairs.iter().map(|(l, v)| (measured.eval(*l, *v), 0.0)).collect()
+    });
     panels.push((
         format!("{} (interpolated in ψ, θi and θv)", data.word()),
-        Box::new(move |l, v| measured.eval(l, v)),
+        interpolated,
+        0.0,
     ));
     let preview = dir.join("preview.png");
-    render::write_preview(&data, white, &panels, &preview)?;
-    let png = std::fs::read(&preview).map_err(crate::session::io_err(&preview))?;
+    scene::write(&panels, chroma, &preview)?;
+    let mut renders = vec![(
+        format!(
+            "A cushion of the fabric, folded, seen from above: warp left–right, a key light from the upper left and a sky (which lights the body; the specular part sees the key light), tone-mapped with ACES filmic (Narkowicz's fit); the body in the sample's mean colour, the specular part neutral where the model separates them; a ±4 % checker at the threads' scale shows the weave. Left to right: {}.",
+            panels.iter().map(|p| p.0.as_str()).collect::<Vec<_>>().join("; ")
+        ),
+        std::fs::read(&preview).map_err(crate::session::io_err(&preview))?,
+    )];
+    if let Some(f) = data.joint().first().copied() {
+        let series: Vec<scene::Panel<'_>> = [0.0, 30.0, 60.0, 90.0]
+            .into_iter()
+            .map(|psi| (format!("ψ {psi:.0}°"), scene::split_of(f), psi))
+            .collect();
+        let rotation = dir.join("rotation.png");
+        scene::write(&series, chroma, &rotation)?;
+        renders.push((
+            format!(
+                "The same cushion with the best joint fit, {}, the warp turned by ψ = 0°, 30°, 60° and 90° (left to right): the anisotropic sheen moves with the weave.",
+                f.model.name()
+            ),
+            std::fs::read(&rotation).map_err(crate::session::io_err(&rotation))?,
+        ));
+    }
     let names: Vec<String> = panels.iter().map(|p| p.0.clone()).collect();
-    let html = page::html(&data, &figs, &names, &png);
+    let html = page::html(&data, &figs, &renders);
     let index = dir.join("index.html");
     std::fs::write(&index, html).map_err(crate::session::io_err(&index))?;
     Ok(Written {

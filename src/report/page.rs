@@ -316,7 +316,7 @@ fn truth_table(data: &SessionData) -> String {
 }
 
 /// The whole page.
-pub fn html(data: &SessionData, figs: &[Figure], panels: &[String], preview_png: &[u8]) -> String {
+pub fn html(data: &SessionData, figs: &[Figure], renders: &[(String, Vec<u8>)]) -> String {
     let m = &data.manifest;
     let mut h = String::new();
     let _ = write!(
@@ -338,12 +338,14 @@ pub fn html(data: &SessionData, figs: &[Figure], panels: &[String], preview_png:
     h.push_str("</ol></nav>\n");
 
     h.push_str(&heading("preview"));
-    let b64 = base64::engine::general_purpose::STANDARD.encode(preview_png);
-    let _ = writeln!(
-        h,
-        "<figure><img alt=\"rendered spheres\" src=\"data:image/png;base64,{b64}\"/><figcaption>A sphere of the fabric lit by a point light above-left of the camera, warp running left–right, tone-mapped (ACES filmic, Narkowicz's fit) so highlights roll off instead of clipping; left to right: {}.</figcaption></figure>",
-        esc(&panels.join("; "))
-    );
+    for (caption, png) in renders {
+        let b64 = base64::engine::general_purpose::STANDARD.encode(png);
+        let _ = writeln!(
+            h,
+            "<figure><img alt=\"rendered cloth\" src=\"data:image/png;base64,{b64}\"/><figcaption>{}</figcaption></figure>",
+            esc(caption)
+        );
+    }
 
     let named = |prefix: &str| -> Vec<&Figure> { figs.iter().filter(|f| f.name.starts_with(prefix)).collect() };
     h.push_str(&heading("ranking"));
