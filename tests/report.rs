@@ -455,7 +455,8 @@ fn the_render_shows_the_fitted_silk_ward_and_the_measurements_at_each_pixels_geo
     let rotation = image::open(s.join("report/rotation.png")).unwrap().to_rgb8();
     assert_eq!((rotation.width(), rotation.height()), (4 * side, side));
     let model = |q: &[f64], l, v| m.eval(q, l, v);
-    let pixels = [(120, 120), (80, 60), (160, 170), (60, 150), (190, 70)];
+    // On the nodes of the sky's grid, where the render is exact.
+    let pixels = [(100, 100), (68, 52), (132, 140), (52, 120), (160, 60)];
     for (x, y) in pixels {
         let want = render_pixel(&model, &p, spec, (x, y, 0.0), chroma).unwrap();
         let got = img.get_pixel(x, y).0;

@@ -24,6 +24,9 @@ pub struct Curves<'a> {
     pub occlusion: f64,
 }
 
+/// A model's curve segments at one incidence.
+type Curve<'a> = (&'a FitRecord, f64, Vec<Vec<(f64, f64)>>);
+
 /// Columns of the grid of panels.
 const COLUMNS: usize = 3;
 
@@ -56,17 +59,16 @@ impl Curves<'_> {
         spans(&views)
             .into_iter()
             .map(|span| {
-                across(span, 0.5)
-                    .into_iter()
-                    .map(|v| {
-                        let (l, d) = sample_directions(inc, v, 0.0, self.orientation);
-                        (v, f.model.eval(&f.params, l, d))
-                    })
-                    .collect()
+                let views = across(span, 0.5);
+                let pairs = views.iter().map(|v| sample_directions(inc, *v, 0.0, self.orientation));
+                // One batched evaluation per span (a cloth model's set-up is paid once).
+                let fr = crate::brdf::models::eval_pairs(f.model, &f.params, pairs);
+                views.into_iter().zip(fr).collect()
             })
             .collect()
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn panel<DB: DrawingBackend, Y>(
         &self,
         area: &DrawingArea<DB, Shift>,
@@ -74,6 +76,7 @@ impl Curves<'_> {
         y: Y,
         lo: f64,
         hi: f64,
+        curves: &[Curve<'_>],
     ) -> Result<(), String>
     where
         Y: AsRangedCoord<Value = f64>,
@@ -121,7 +124,11 @@ impl Curves<'_> {
             .map_err(err)?;
         for f in &self.models {
             let c = model_color(f.model.name());
-            for segment in self.curve(f, inc) {
+            for segment in curves
+                .iter()
+                .filter(|c| std::ptr::eq(c.0, *f) && c.1 == inc)
+                .flat_map(|c| &c.2)
+            {
                 // Within the axis only: a run leaves off where the curve leaves it.
                 for run in segment.split(|(_, y)| !(lo..=hi).contains(y)).filter(|r| r.len() > 1) {
                     chart
@@ -161,12 +168,16 @@ impl Plot for Curves<'_> {
             .map(|p| p.fr * (1.0 + p.u_rel.max(0.0)))
             .collect();
         let incidences = self.data.incidences();
-        // One scale for every panel, high enough for the data and every curve's peak.
-        let peaks = incidences
+        // Every model's curves at every incidence, once for the figure.
+        let curves: Vec<Curve<'_>> = incidences
             .iter()
-            .flat_map(|i| self.models.iter().flat_map(move |f| self.curve(f, *i)))
-            .flatten()
-            .map(|(_, y)| y)
+            .flat_map(|i| self.models.iter().map(move |f| (*f, *i, self.curve(f, *i))))
+            .collect();
+        // One scale for every panel, high enough for the data and every curve's peak.
+        let peaks = curves
+            .iter()
+            .flat_map(|c| c.2.iter().flatten())
+            .map(|(_, y)| *y)
             .filter(|y| y.is_finite());
         let top = values.iter().copied().chain(peaks).fold(0.0, f64::max).max(1e-3);
         let rows = incidences.len().div_ceil(COLUMNS).max(1);
@@ -176,10 +187,10 @@ impl Plot for Curves<'_> {
                 let low = values.iter().copied().fold(f64::INFINITY, f64::min).min(top) / 1.5;
                 let r = decades(low, top);
                 let (lo, hi) = (r.start, r.end);
-                self.panel(area, *inc, r.log_scale(), lo, hi)?;
+                self.panel(area, *inc, r.log_scale(), lo, hi, &curves)?;
             } else {
                 let hi = top * 1.1;
-                self.panel(area, *inc, 0.0..hi, 0.0, hi)?;
+                self.panel(area, *inc, 0.0..hi, 0.0, hi, &curves)?;
             }
         }
         Ok(())

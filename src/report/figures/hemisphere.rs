@@ -150,7 +150,7 @@ pub struct Hemisphere<'a> {
 }
 
 /// Cells across a hemispherical map's grid.
-const DISC_CELLS: usize = 120;
+const DISC_CELLS: usize = 90;
 
 impl<'a> Hemisphere<'a> {
     /// The map of `fit` at `incidence` over each orientation of `data`.
@@ -293,29 +293,38 @@ impl Plot for Lobe<'_> {
         let project = |p: Vec3| (p.x * ca - p.y * sa, (p.x * sa + p.y * ca) * se + p.z * ce);
         for (o, area) in orientations.iter().zip(&cells) {
             let (l, _) = sample_directions(self.incidence, 0.0, 0.0, *o);
-            let surface = |theta: f64, phi: f64| {
-                let d = Vec3::from_polar_deg(theta, phi);
-                let r = f.model.eval(&f.params, l, d).max(0.0);
-                Vec3::new(d.x * r, d.y * r, d.z * r)
-            };
             // Up to the largest measured angle: beyond it the model is unconstrained
             // and some models diverge at grazing.
             let top = self.data.max_theta();
-            let meridians: Vec<Vec<(f64, f64)>> = (0..24)
+            let lines: Vec<Vec<(f64, f64)>> = (0..24)
                 .map(|k| {
                     (0..=30)
-                        .map(|t| project(surface(f64::from(t) / 30.0 * top, f64::from(k) * 15.0)))
+                        .map(|t| (f64::from(t) / 30.0 * top, f64::from(k) * 15.0))
                         .collect()
                 })
-                .collect();
-            let parallels: Vec<Vec<(f64, f64)>> = (1..=8)
-                .map(|t| {
+                .chain((1..=8).map(|t| {
                     (0..=72)
-                        .map(|k| project(surface(f64::from(t) / 8.0 * top, f64::from(k) * 5.0)))
+                        .map(|k| (f64::from(t) / 8.0 * top, f64::from(k) * 5.0))
                         .collect()
-                })
+                }))
                 .collect();
-            let all = meridians.iter().chain(&parallels).flatten();
+            // Every vertex in one batched evaluation.
+            let dirs: Vec<Vec3> = lines
+                .iter()
+                .flatten()
+                .map(|(t, p)| Vec3::from_polar_deg(*t, *p))
+                .collect();
+            let fr = crate::brdf::models::eval_pairs(f.model, &f.params, dirs.iter().map(|d| (l, *d)));
+            let mut vertex = dirs.iter().zip(fr).map(|(d, r)| {
+                let r = r.max(0.0);
+                project(Vec3::new(d.x * r, d.y * r, d.z * r))
+            });
+            let wire: Vec<Vec<(f64, f64)>> = lines
+                .iter()
+                .map(|line| vertex.by_ref().take(line.len()).collect())
+                .collect();
+            let (meridians, parallels) = wire.split_at(24);
+            let all = meridians.iter().chain(parallels).flatten();
             let extent = all.fold(1e-9f64, |m, p| m.max(p.0.abs()).max(p.1.abs()));
             let (w, h) = area.dim_in_pixel();
             let scale = f64::from(w.min(h.saturating_sub(30))) / 2.0 / extent * 0.9;
@@ -328,7 +337,7 @@ impl Plot for Lobe<'_> {
             };
             area.draw(&Text::new(format!("ψ {o:.0}°"), (w as i32 / 2 - 20, 4), font.clone()))
                 .map_err(err)?;
-            for line in meridians.iter().chain(&parallels) {
+            for line in meridians.iter().chain(parallels) {
                 area.draw(&PathElement::new(
                     line.iter().map(|p| px(*p)).collect::<Vec<_>>(),
                     c.stroke_width(1),
