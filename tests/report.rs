@@ -309,6 +309,33 @@ fn the_report_is_well_formed_self_contained_and_has_every_figure() {
             .any(|n| n.is_text() && n.text().is_some_and(|t| t.trim() == m));
         assert!(labelled, "curves-psi0-linear lacks {m}");
     }
+    // convergence.csv carries the final polish after the GA, down to the fit's cost.
+    let conv = std::fs::read_to_string(s.join("fit/convergence.csv")).unwrap();
+    let polish: Vec<f64> = conv
+        .lines()
+        .filter(|l| l.starts_with("joint,silk-ward,") && l.ends_with(",polish"))
+        .map(|l| l.split(',').nth(3).unwrap().parse().unwrap())
+        .collect();
+    assert!(
+        polish.len() >= 2 && polish.windows(2).all(|w| w[1] < w[0]),
+        "{polish:?}"
+    );
+    let summary: toml::Table = std::fs::read_to_string(s.join("fit/summary.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let log = summary["fits"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["model"].as_str() == Some("silk-ward") && f["group"].as_str() == Some("joint"))
+        .unwrap()["log"]
+        .as_float()
+        .unwrap();
+    assert!(
+        (polish.last().unwrap() - log).abs() <= 1e-9 * log,
+        "{polish:?} against {log}"
+    );
     // The hemispherical map marks every row of its incidence, over the fit drawn as an embedded PNG.
     let hemi = std::fs::read_to_string(dir.join("hemisphere-inc30.svg")).unwrap();
     assert!(

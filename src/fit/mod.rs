@@ -659,6 +659,8 @@ pub struct Fit {
     pub runs: Vec<Run>,
     /// Best cost per generation of the best restart's GA.
     pub convergence: Vec<Generation>,
+    /// The final polish on every sample: its cost at the start and after each accepted step.
+    pub polish: Vec<f64>,
     /// Cost evaluations in all.
     pub evaluations: usize,
     /// The per-channel parameters and metrics of an XYZ fit.
@@ -766,7 +768,9 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         .unwrap_or_default();
     let runs: Vec<Run> = restarts.into_iter().map(|r| r.0).collect();
     // The best restart polished on every sample (an XYZ fit then on every channel).
-    let (mut best_genes, _, e) = polish::levenberg_marquardt(full, &sub_genes, cfg.polish_evals, polish::FINE);
+    let mut polish_trace = Vec::new();
+    let (mut best_genes, _, e) =
+        polish::levenberg_marquardt_traced(full, &sub_genes, cfg.polish_evals, polish::FINE, &mut polish_trace);
     evaluations += e;
     if problem.is_xyz() {
         let (g, _, e) = polish::levenberg_marquardt(
@@ -866,6 +870,7 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         pinned,
         runs,
         convergence,
+        polish: polish_trace,
         evaluations,
         xyz,
     }

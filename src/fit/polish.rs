@@ -79,6 +79,17 @@ pub fn levenberg_marquardt(
     max_evals: usize,
     tolerance: f64,
 ) -> (Vec<f64>, f64, usize) {
+    levenberg_marquardt_traced(problem, start, max_evals, tolerance, &mut Vec::new())
+}
+
+/// [`levenberg_marquardt`], pushing onto `trace` the cost at the start and after each accepted step.
+pub fn levenberg_marquardt_traced(
+    problem: &impl LeastSquares,
+    start: &[f64],
+    max_evals: usize,
+    tolerance: f64,
+    trace: &mut Vec<f64>,
+) -> (Vec<f64>, f64, usize) {
     let n = problem.dim();
     let finite = |c: f64| if c.is_finite() { c } else { f64::INFINITY };
     let mut x: Vec<f64> = start.iter().map(|v| v.clamp(0.0, 1.0)).collect();
@@ -96,6 +107,9 @@ pub fn levenberg_marquardt(
         c = finite(normal.cost);
         if !c.is_finite() {
             break;
+        }
+        if trace.is_empty() {
+            trace.push(c);
         }
         let a = DMatrix::from_row_slice(n, n, &normal.jtj);
         let g = DVector::from_column_slice(&normal.jtr);
@@ -129,6 +143,7 @@ pub fn levenberg_marquardt(
                 let gain = (c - ct) / c.max(f64::MIN_POSITIVE);
                 let moved = trial.iter().zip(&x).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
                 (x, c) = (trial, ct);
+                trace.push(c);
                 lambda = (lambda / 10.0).max(1e-12);
                 if gain < tolerance || moved < 1e-12 {
                     break 'outer;
@@ -144,6 +159,19 @@ pub fn levenberg_marquardt(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_trace_falls_from_the_start_to_the_final_cost() {
+        let p = Residuals(2, |x: &[f64], r: &mut Vec<f64>| {
+            r.clear();
+            r.extend([10.0 * (x[1] - x[0] * x[0]), 0.4 - x[0]]);
+        });
+        let mut trace = Vec::new();
+        let (_, c, _) = levenberg_marquardt_traced(&p, &[0.9, 0.9], 1000, 1e-12, &mut trace);
+        assert!(trace.len() > 2, "{trace:?}");
+        assert!(trace.windows(2).all(|w| w[1] < w[0]), "{trace:?}");
+        assert_eq!(*trace.last().unwrap(), c);
+    }
 
     #[test]
     fn levenberg_marquardt_solves_rosenbrock_and_stops_at_a_bound() {

@@ -305,7 +305,9 @@ pub fn write_results(
         ranking.push_str(&line);
         ranking.push('\n');
     }
-    let mut conv = String::from("group,model,generation,best,mean,diversity\n");
+    // The GA's generations, then the final polish's accepted steps (mean and
+    // diversity are the population's, so empty there).
+    let mut conv = String::from("group,model,generation,best,mean,diversity,stage\n");
     for f in fits {
         let m = models::any_model(f.fit.model)?;
         let names: Vec<&str> = m.params().iter().map(|p| p.name).collect();
@@ -369,7 +371,7 @@ pub fn write_results(
         for g in &f.fit.convergence {
             let _ = writeln!(
                 conv,
-                "{},{},{},{},{},{}",
+                "{},{},{},{},{},{},ga",
                 group(f),
                 f.fit.model,
                 g.n,
@@ -377,6 +379,10 @@ pub fn write_results(
                 g.mean,
                 g.diversity
             );
+        }
+        let after = f.fit.convergence.len();
+        for (k, c) in f.fit.polish.iter().enumerate() {
+            let _ = writeln!(conv, "{},{},{},{c},,,polish", group(f), f.fit.model, after + k);
         }
     }
     if let Some(source) = source {

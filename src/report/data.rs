@@ -88,6 +88,9 @@ pub struct Convergence {
     pub model: String,
     /// Best cost of each generation.
     pub best: Vec<f64>,
+    /// The final polish's cost at its start and after each accepted step (empty in
+    /// files written before it was recorded).
+    pub polish: Vec<f64>,
 }
 
 /// A session as the report sees it.
@@ -411,13 +414,23 @@ fn read_convergence(path: &Path) -> Result<Vec<Convergence>> {
         let rec = rec?;
         let (group, model) = (rec.get(0).unwrap_or_default(), rec.get(1).unwrap_or_default());
         let best: f64 = rec.get(3).and_then(|s| s.parse().ok()).unwrap_or(f64::NAN);
-        match out.iter_mut().find(|c| c.group == group && c.model == model) {
-            Some(c) => c.best.push(best),
-            None => out.push(Convergence {
-                group: group.to_string(),
-                model: model.to_string(),
-                best: vec![best],
-            }),
+        let polish = rec.get(6) == Some("polish");
+        let c = match out.iter_mut().position(|c| c.group == group && c.model == model) {
+            Some(i) => &mut out[i],
+            None => {
+                out.push(Convergence {
+                    group: group.to_string(),
+                    model: model.to_string(),
+                    ..Convergence::default()
+                });
+                let last = out.len() - 1;
+                &mut out[last]
+            }
+        };
+        if polish {
+            c.polish.push(best);
+        } else {
+            c.best.push(best);
         }
     }
     Ok(out)

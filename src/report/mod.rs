@@ -164,10 +164,15 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
             .map(|c| Trace {
                 model: c.model.as_str(),
                 ga: c.best.as_slice(),
-                polished: fits
-                    .iter()
-                    .find(|f| f.model.name() == c.model)
-                    .map_or(f64::NAN, |f| f.log),
+                polish: if c.polish.is_empty() {
+                    fits.iter()
+                        .find(|f| f.model.name() == c.model)
+                        .map(|f| f.log)
+                        .into_iter()
+                        .collect()
+                } else {
+                    c.polish.clone()
+                },
             })
             .collect();
         if !traces.is_empty() {

@@ -12,8 +12,9 @@ pub struct Trace<'a> {
     pub model: &'a str,
     /// Best cost of each GA generation (the best restart).
     pub ga: &'a [f64],
-    /// The cost after the final polish on every sample.
-    pub polished: f64,
+    /// The final polish on every sample: its cost at the start and after each
+    /// accepted step; or, from files that did not record it, the final cost alone.
+    pub polish: Vec<f64>,
 }
 
 /// Every model of a group.
@@ -36,7 +37,7 @@ impl ConvergencePlot<'_> {
         if let Some(t) = self.traces.first() {
             e.push(Entry::new(
                 "polish, on every sample (dashed)",
-                Key::Line(model_color(t.model), 1, Some((4, 4))),
+                Key::Line(model_color(t.model), 2, Some((4, 3))),
             ));
         }
         e
@@ -50,12 +51,13 @@ impl Plot for ConvergencePlot<'_> {
         let all = self
             .traces
             .iter()
-            .flat_map(|t| t.ga.iter().copied().chain(std::iter::once(t.polished)))
+            .flat_map(|t| t.ga.iter().copied().chain(t.polish.iter().copied()))
             .filter(|v| *v > 0.0 && v.is_finite());
         let (lo, hi) = all.fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
         let gens = self.traces.iter().map(|t| t.ga.len()).max().unwrap_or(1).max(2);
-        // The polish is drawn as one more step after the last generation.
-        let end = gens as f64 + 1.0;
+        // The polish's steps follow the last generation.
+        let steps = self.traces.iter().map(|t| t.polish.len()).max().unwrap_or(0);
+        let end = (gens + steps) as f64;
         let mut chart = ChartBuilder::on(&area)
             .margin(12)
             .x_label_area_size(40)
@@ -64,7 +66,7 @@ impl Plot for ConvergencePlot<'_> {
             .map_err(err)?;
         chart
             .configure_mesh()
-            .x_desc("GA generation; the last step is the polish on every sample")
+            .x_desc("GA generation, then the polish's accepted steps on every sample (dashed)")
             .y_desc("best objective")
             .x_label_formatter(&tick)
             .y_label_formatter(&tick)
@@ -82,22 +84,25 @@ impl Plot for ConvergencePlot<'_> {
             chart
                 .draw_series(LineSeries::new(ga.clone(), c.stroke_width(2)))
                 .map_err(err)?;
-            if let Some(last) = ga
-                .last()
-                .copied()
-                .filter(|_| t.polished > 0.0 && t.polished.is_finite())
-            {
+            // The polish continues from the GA's last generation, one step per accepted move.
+            let start = ga.last().map_or(0.0, |p| p.0);
+            let mut polish: Vec<(f64, f64)> = ga.last().copied().into_iter().collect();
+            polish.extend(
+                t.polish
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| **v > 0.0 && v.is_finite())
+                    .map(|(k, v)| (start + 1.0 + k as f64, *v)),
+            );
+            if polish.len() > 1 {
                 chart
-                    .draw_series(DashedLineSeries::new(
-                        vec![last, (end - 0.5, t.polished)],
-                        4,
-                        4,
-                        c.stroke_width(1),
-                    ))
+                    .draw_series(DashedLineSeries::new(polish.clone(), 4, 3, c.stroke_width(2)))
                     .map_err(err)?;
-                chart
-                    .draw_series(std::iter::once(Circle::new((end - 0.5, t.polished), 4, c.filled())))
-                    .map_err(err)?;
+                if let Some(end) = polish.last() {
+                    chart
+                        .draw_series(std::iter::once(Circle::new(*end, 4, c.filled())))
+                        .map_err(err)?;
+                }
             }
         }
         Ok(())
