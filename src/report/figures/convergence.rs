@@ -36,7 +36,7 @@ impl ConvergencePlot<'_> {
         // The polish is drawn dashed in each model's colour; the key shows the first.
         if let Some(t) = self.traces.first() {
             e.push(Entry::new(
-                "polish, on every sample (dashed)",
+                "polish (dashed): the best restart's, then on every sample",
                 Key::Line(model_color(t.model), 2, Some((4, 3))),
             ));
         }
@@ -66,7 +66,7 @@ impl Plot for ConvergencePlot<'_> {
             .map_err(err)?;
         chart
             .configure_mesh()
-            .x_desc("GA generation, then the polish's accepted steps on every sample (dashed)")
+            .x_desc("GA generation, then the polish's accepted steps (dashed)")
             .y_desc("best objective")
             .x_label_formatter(&tick)
             .y_label_formatter(&tick)
