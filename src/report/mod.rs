@@ -1,8 +1,9 @@
 //! `gonio report`: one self-contained HTML page per session (inline SVG, the
-//! preview as an embedded PNG, no network), and every figure also as SVG and PNG.
+//! renders as embedded PNG, no network), and every figure also as SVG and PNG.
 //!
 //! Edge layer: reads the session's files (`data`), draws the plots
-//! (`figures`), renders the preview (`render`) and writes the page (`page`).
+//! (`figures`), renders the cloth (`scene`, with `render`'s colour and
+//! interpolation of the measurements) and writes the page (`page`).
 //! Whatever is missing — fits, orientations, the end of an interrupted sweep —
 //! is said on the page instead of failing.
 
