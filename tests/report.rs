@@ -159,7 +159,7 @@ fn polar_plots_have_equal_scales_and_mark_the_source_and_mirror_directions() {
             );
         }
         // The source at −θi, the mirror at +θi, from the origin.
-        for (c, want) in [("#FFCD00", -inc), ("#3C3C3C", inc)] {
+        for (c, want) in [("#E60000", -inc), ("#3C3C3C", inc)] {
             let seg = doc
                 .descendants()
                 .filter(|n| matches!(n.tag_name().name(), "polyline" | "line"))

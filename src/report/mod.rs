@@ -96,22 +96,22 @@ pub fn write(session: &Path, out: Option<&Path>) -> Result<Written> {
             figs.push(draw(&plot, &dir, &format!("curves-psi{o:.0}-{scale}"), &title)?);
         }
     }
-    let silk = data.joint().into_iter().find(|f| f.model.name() == "silk-ward");
+    // The polar plots carry the best joint fit.
+    let best = data.joint().first().copied();
     for inc in data.incidences() {
         let plot = Polar {
             data: &data,
             incidence: inc,
-            model: silk,
+            model: best,
             occlusion,
         };
         let title = format!(
             "θi {:.0}°: polar plot of {word} f_r at every orientation{}",
             inc + 0.0,
-            if silk.is_some() {
-                ", with the joint silk-ward fit"
-            } else {
-                ""
-            }
+            best.map_or(String::new(), |f| format!(
+                ", with the best joint fit, {}",
+                f.model.name()
+            ))
         );
         figs.push(draw(&plot, &dir, &format!("polar-inc{:.0}", inc + 0.0), &title)?);
     }

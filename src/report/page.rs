@@ -44,7 +44,7 @@ fn inline(f: &Figure) -> &str {
 const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:2em auto;max-width:1240px;color:#222;padding:0 1em}\
 h1{font-weight:500}h2{font-weight:500;border-bottom:1px solid #ccc;margin-top:2em}\
 table{border-collapse:collapse;font-size:0.9em}td,th{padding:2px 8px;border-bottom:1px solid #eee;text-align:right;vertical-align:top}\
-td.l,th.l{text-align:left}.note{background:#fff6e0;padding:0.6em 1em;border-left:4px solid #e6a000}\
+td.l,th.l{text-align:left}td:not(.l){white-space:nowrap}.note{background:#fff6e0;padding:0.6em 1em;border-left:4px solid #e6a000}\
 .summary{background:#f4f7fb;border:1px solid #c9d6e6;padding:0.8em 1.2em;border-radius:4px}.summary h2{margin-top:0.2em;border:none}\
 nav ol{columns:2;font-size:0.95em}\
 [role=tablist]{display:flex;flex-wrap:wrap;gap:4px;margin:0.6em 0}\
@@ -485,7 +485,17 @@ pub fn html(data: &SessionData, figs: &[Figure], renders: &[(String, Vec<u8>)]) 
     } else {
         let panels: Vec<(String, Vec<&Figure>)> = conv
             .iter()
-            .map(|f| (f.name.trim_start_matches("convergence-").to_string(), vec![*f]))
+            .map(|f| {
+                let slug = f.name.trim_start_matches("convergence-");
+                // The group as the rest of the page names it (ψ 0°, joint).
+                let group = data
+                    .fits
+                    .iter()
+                    .map(|g| g.group.as_str())
+                    .find(|g| super::slug(g) == slug)
+                    .unwrap_or(slug);
+                (group.to_string(), vec![*f])
+            })
             .collect();
         h.push_str(&tabs("convergence", "fit group", &panels));
     }
@@ -509,8 +519,14 @@ fn figure(f: &Figure) -> String {
 fn ranking_table(data: &SessionData) -> String {
     let mut groups: Vec<&str> = data.fits.iter().map(|f| f.group.as_str()).collect();
     groups.dedup();
-    let mut h = String::from(
-        "<table><tr><th class=\"l\">group</th><th>#</th><th class=\"l\">model</th><th>log metric</th><th>RMS (cos)</th><th>RMS (∛)</th><th>max error</th><th>ΔE00</th><th class=\"l\">parameters</th></tr>\n",
+    // In a Y fit ΔE00 compares lightness alone (the model borrows the measured chromaticity).
+    let de = if data.fits.iter().any(|f| f.xyz) {
+        ""
+    } else {
+        " (L* only)"
+    };
+    let mut h = format!(
+        "<table><tr><th class=\"l\">group</th><th>#</th><th class=\"l\">model</th><th>log metric</th><th>RMS (cos, 1/sr)</th><th>RMS (∛)</th><th>max error (1/sr)</th><th>ΔE00{de}</th><th class=\"l\">parameters</th></tr>\n",
     );
     for g in groups {
         let mut fits: Vec<_> = data.fits.iter().filter(|f| f.group == g).collect();

@@ -175,6 +175,13 @@ fn chroma_hue(l: &Lab) -> (f64, f64) {
     (l.a.hypot(l.b), l.b.atan2(l.a).to_degrees().rem_euclid(360.0))
 }
 
+/// The signed aspecular angle of an in-plane row, degrees: from the mirror
+/// direction, positive towards the source (ASTM E2194's 15°, 45°, 110° …),
+/// negative beyond the mirror towards grazing.
+pub fn signed_aspecular(p: &Point) -> f64 {
+    p.inc.round() - p.rcv
+}
+
 /// L*, C*, h against the aspecular angle and the a*b* path, per incidence, at one orientation.
 pub struct Goniocolour<'a> {
     /// The session.
@@ -214,7 +221,7 @@ impl Plot for Goniocolour<'_> {
                     .iter()
                     .filter(|p| p.orientation == self.orientation && p.inc.round() == *inc && p.lab[0].is_finite())
                     .collect();
-                v.sort_by(|a, b| a.aspecular.total_cmp(&b.aspecular));
+                v.sort_by(|a, b| signed_aspecular(a).total_cmp(&signed_aspecular(b)));
                 v
             })
             .collect();
@@ -239,6 +246,13 @@ impl Plot for Goniocolour<'_> {
                 .1
             }),
         ];
+        let asp = rows.iter().flatten().map(|p| signed_aspecular(p));
+        let (amin, amax) = asp.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+        let (amin, amax) = if amin < amax {
+            (amin - 5.0, amax + 5.0)
+        } else {
+            (-90.0, 180.0)
+        };
         for ((name, q), area) in quantities.iter().zip(&panels) {
             let values = rows.iter().flatten().map(|p| q(p)).filter(|v| v.is_finite());
             let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
@@ -252,11 +266,11 @@ impl Plot for Goniocolour<'_> {
                 .margin(8)
                 .x_label_area_size(34)
                 .y_label_area_size(50)
-                .build_cartesian_2d(0f64..180f64, lo..hi)
+                .build_cartesian_2d(amin..amax, lo..hi)
                 .map_err(err)?;
             chart
                 .configure_mesh()
-                .x_desc("aspecular angle (°), from the mirror direction")
+                .x_desc("aspecular angle (°): + towards the source, − beyond the mirror")
                 .x_label_formatter(&tick)
                 .y_desc(*name)
                 .y_label_formatter(&tick)
@@ -266,7 +280,10 @@ impl Plot for Goniocolour<'_> {
             for (k, r) in rows.iter().enumerate() {
                 let c = incidence_color(k, n);
                 chart
-                    .draw_series(r.iter().map(|p| Circle::new((p.aspecular, q(p)), 2, c.filled())))
+                    .draw_series(
+                        r.iter()
+                            .map(|p| Circle::new((signed_aspecular(p), q(p)), 2, c.filled())),
+                    )
                     .map_err(err)?;
             }
         }

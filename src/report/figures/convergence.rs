@@ -36,7 +36,7 @@ impl ConvergencePlot<'_> {
         // The polish is drawn dashed in each model's colour; the key shows the first.
         if let Some(t) = self.traces.first() {
             e.push(Entry::new(
-                "polish (dashed): the best restart's, then on every sample",
+                "polish (dashed)",
                 Key::Line(model_color(t.model), 2, Some((4, 3))),
             ));
         }

@@ -17,14 +17,14 @@ pub struct Polar<'a> {
     pub data: &'a SessionData,
     /// Incidence, degrees.
     pub incidence: f64,
-    /// The model drawn (the joint silk-ward, when fitted).
+    /// The model drawn (the best joint fit).
     pub model: Option<&'a FitRecord>,
     /// Half-width of the cone about the source the detector cannot enter, degrees.
     pub occlusion: f64,
 }
 
 /// Colour of the source (and retro) direction.
-pub const SOURCE: RGBColor = RGBColor(255, 205, 0);
+pub const SOURCE: RGBColor = RGBColor(230, 0, 0);
 /// Colour of the mirror direction.
 pub const MIRROR: RGBColor = RGBColor(60, 60, 60);
 /// Colour of the rings and spokes.
