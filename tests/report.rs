@@ -421,7 +421,7 @@ fn render_pixel(
         body_p[i] = 0.0;
     }
     let (mut body, mut specular) = (0.0, 0.0);
-    for (k, (d, e)) in scene::lights().into_iter().enumerate() {
+    for (k, (d, e)) in scene::lights().iter().copied().enumerate() {
         let l = local(d);
         if l.z <= 0.0 {
             continue;

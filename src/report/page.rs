@@ -348,6 +348,8 @@ pub fn html(data: &SessionData, figs: &[Figure], renders: &[(String, Vec<u8>)]) 
     }
 
     let named = |prefix: &str| -> Vec<&Figure> { figs.iter().filter(|f| f.name.starts_with(prefix)).collect() };
+    // Exact names: a prefix would take polar-inc50 for polar-inc5.
+    let exact = |names: &[String]| -> Vec<&Figure> { figs.iter().filter(|f| names.contains(&f.name)).collect() };
     h.push_str(&heading("ranking"));
     if data.fits.is_empty() {
         let _ = writeln!(h, "<p>No fits.</p>");
@@ -373,7 +375,12 @@ pub fn html(data: &SessionData, figs: &[Figure], renders: &[(String, Vec<u8>)]) 
     let panels: Vec<(String, Vec<&Figure>)> = data
         .orientations()
         .iter()
-        .map(|o| (format!("ψ {o:.0}°"), named(&format!("curves-psi{o:.0}-"))))
+        .map(|o| {
+            (
+                format!("ψ {o:.0}°"),
+                exact(&[format!("curves-psi{o:.0}-linear"), format!("curves-psi{o:.0}-log")]),
+            )
+        })
         .collect();
     h.push_str(&tabs("curves", "orientation", &panels));
 
@@ -384,7 +391,7 @@ pub fn html(data: &SessionData, figs: &[Figure], renders: &[(String, Vec<u8>)]) 
         .map(|i| {
             (
                 format!("θi {:.0}°", i + 0.0),
-                named(&format!("polar-inc{:.0}", i + 0.0)),
+                exact(&[format!("polar-inc{:.0}", i + 0.0)]),
             )
         })
         .collect();
@@ -460,7 +467,7 @@ pub fn html(data: &SessionData, figs: &[Figure], renders: &[(String, Vec<u8>)]) 
         .map(|i| {
             (
                 format!("β(λ), θi {:.0}°", i + 0.0),
-                named(&format!("spectra-inc{:.0}", i + 0.0)),
+                exact(&[format!("spectra-inc{:.0}", i + 0.0)]),
             )
         })
         .collect();
@@ -468,7 +475,7 @@ pub fn html(data: &SessionData, figs: &[Figure], renders: &[(String, Vec<u8>)]) 
     let gonio: Vec<(String, Vec<&Figure>)> = data
         .orientations()
         .iter()
-        .map(|o| (format!("CIELAB, ψ {o:.0}°"), named(&format!("goniocolour-psi{o:.0}"))))
+        .map(|o| (format!("CIELAB, ψ {o:.0}°"), exact(&[format!("goniocolour-psi{o:.0}")])))
         .collect();
     h.push_str(&tabs("goniocolour", "orientation", &gonio));
     for f in figs

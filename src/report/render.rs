@@ -9,15 +9,18 @@ pub use crate::color::linear_srgb;
 
 /// sRGB (0–255) of luminance factor `y` (1 = white) with chromaticity ratios X/Y and Z/Y.
 pub fn srgb(y: f64, x_over_y: f64, z_over_y: f64) -> [u8; 3] {
-    linear_srgb([y * x_over_y, y, y * z_over_y]).map(|c| {
-        let c = c.clamp(0.0, 1.0);
-        let g = if c <= 0.003_130_8 {
-            12.92 * c
-        } else {
-            1.055 * c.powf(1.0 / 2.4) - 0.055
-        };
-        (g * 255.0).round() as u8
-    })
+    linear_srgb([y * x_over_y, y, y * z_over_y]).map(encode)
+}
+
+/// The sRGB transfer function of a linear channel, clamped to [0, 1], as 0–255.
+pub fn encode(c: f64) -> u8 {
+    let c = c.clamp(0.0, 1.0);
+    let g = if c <= 0.003_130_8 {
+        12.92 * c
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    };
+    (g * 255.0).round() as u8
 }
 
 /// The sample's mean chromaticity as X/Y and Z/Y, adapted from the session's white

@@ -20,7 +20,7 @@ use anyhow::{Result, anyhow};
 use rayon::prelude::*;
 
 use super::data::FitRecord;
-use super::render::{aces, linear_srgb};
+use super::render::{aces, encode, linear_srgb};
 use crate::units::Vec3;
 
 /// Pixels per panel side.
@@ -68,7 +68,13 @@ pub fn frame(px: u32, py: u32, psi_deg: f64) -> Option<(Vec3, Vec3, Vec3)> {
 /// sky's samples). The key light comes from the upper left at 42° elevation;
 /// the sky is 16 samples, two rings of eight, brighter towards the zenith (it
 /// lights only the body, which varies slowly over the sky).
-pub fn lights() -> Vec<(Vec3, f64)> {
+pub fn lights() -> &'static [(Vec3, f64)] {
+    static LIGHTS: std::sync::LazyLock<Vec<(Vec3, f64)>> = std::sync::LazyLock::new(make_lights);
+    &LIGHTS
+}
+
+/// The lights of [`lights`], computed once.
+fn make_lights() -> Vec<(Vec3, f64)> {
     let mut v = vec![(Vec3::new(-0.55, 0.5, 0.67).normalized(), 3.0)];
     for (ring, theta) in [15.0f64, 45.0, 75.0].into_iter().enumerate() {
         let band =
@@ -125,15 +131,7 @@ pub fn weave(px: u32, py: u32, psi_deg: f64) -> f64 {
 /// chromaticity (X/Y, Z/Y), the specular part in D65's, through [`aces`].
 pub fn colour(body: f64, spec: f64, xr: f64, zr: f64) -> [u8; 3] {
     let xyz = [body * xr + spec * 0.9505, body + spec, body * zr + spec * 1.089];
-    linear_srgb(xyz).map(|c| {
-        let c = aces(c);
-        let g = if c <= 0.003_130_8 {
-            12.92 * c
-        } else {
-            1.055 * c.powf(1.0 / 2.4) - 0.055
-        };
-        (g * 255.0).round() as u8
-    })
+    linear_srgb(xyz).map(|c| encode(aces(c)))
 }
 
 /// The key light's (body, specular) at pixel (`px`, `py`) of a panel at
@@ -159,9 +157,9 @@ pub fn sky_term(split: &Split<'_>, px: u32, py: u32, psi_deg: f64) -> Option<f64
     let fr = frame(px, py, psi_deg)?;
     let v = local(Vec3::new(0.0, 0.0, 1.0), fr);
     let lit: Vec<(Vec3, f64)> = lights()
-        .into_iter()
+        .iter()
         .skip(1)
-        .map(|(d, e)| (local(d, fr), e))
+        .map(|(d, e)| (local(*d, fr), *e))
         .filter(|(l, _)| l.z > 0.0)
         .collect();
     let pairs: Vec<(Vec3, Vec3)> = lit.iter().map(|(l, _)| (*l, v)).collect();

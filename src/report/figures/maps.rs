@@ -180,9 +180,10 @@ impl Plot for Swatches<'_> {
             }
             let (xr, zr) = crate::report::render::chromaticity(std::slice::from_ref(p), self.white);
             let y = p.xyz[1] / 100.0;
-            let [r, g, b] = crate::report::render::srgb(y, xr, zr);
-            let c = RGBColor(r, g, b);
+            // The linear colour once: encoded for the cell, compared with white for the mark.
             let lin = crate::color::linear_srgb([y * xr, y, y * zr]);
+            let [r, g, b] = lin.map(crate::report::render::encode);
+            let c = RGBColor(r, g, b);
             Some(if lin.iter().any(|v| *v > 1.0) {
                 Cell::Marked(c)
             } else {
