@@ -398,3 +398,37 @@ fn replay_speed_needs_fit_and_a_positive_factor() {
     assert_eq!(zero.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&zero.stderr).contains("--speed must be a positive number"));
 }
+
+#[test]
+fn an_adaptive_session_replays_byte_for_byte_with_the_same_rounds() {
+    let tmp = tempfile::tempdir().unwrap();
+    let plan = tmp.path().join("plan.toml");
+    std::fs::write(
+        &plan,
+        "[adaptive]\nenabled = true\nmodels = [\"silk-ward\"]\nmax_points = 110\nbatch = 10\nrestarts = 2\n",
+    )
+    .unwrap();
+    let s = tmp.path().join("s");
+    let st = gonio()
+        .args(["sweep", "--seed", "4", "--config"])
+        .arg(&plan)
+        .arg("--out")
+        .arg(&s)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let r = tmp.path().join("r");
+    let out = replay(&s, &r);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in ["measurements.csv", "adaptive.csv"] {
+        let (a, b) = (std::fs::read(s.join(f)).unwrap(), std::fs::read(r.join(f)).unwrap());
+        assert!(a == b, "{f} differs");
+    }
+    let rounds = std::fs::read_to_string(s.join("adaptive.csv")).unwrap();
+    assert!(
+        rounds.contains("# round 3:") && rounds.contains("# stopped: the point budget is spent"),
+        "{rounds}"
+    );
+}

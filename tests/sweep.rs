@@ -343,6 +343,7 @@ async fn a_stop_request_ends_after_the_current_point_and_the_rest_resumes() {
         done: plan.steps.iter().take(7).map(|s| s.point.key()).collect(),
         next_seq: 8,
         next_ref: 100,
+        ..Progress::default()
     };
     let mut rest = Collect::default();
     let n = sweep_with(
@@ -358,4 +359,50 @@ async fn a_stop_request_ends_after_the_current_point_and_the_rest_resumes() {
     let seqs: Vec<u64> = points(&rest.0).iter().map(|(_, m)| m.seq).collect();
     assert_eq!(seqs.first(), Some(&8));
     assert!(matches!(rest.0.last(), Some(SweepEvent::Finished { .. })));
+}
+
+/// The rounds an adaptive sweep emitted.
+fn rounds(events: &[SweepEvent]) -> Vec<&gonio::sweep::adaptive::Round> {
+    events
+        .iter()
+        .filter_map(|e| match e {
+            SweepEvent::Round(r) => Some(r.as_ref()),
+            _ => None,
+        })
+        .collect()
+}
+
+#[tokio::test(start_paused = true)]
+async fn an_adaptive_sweep_measures_what_its_rounds_choose_and_stops_at_the_target() {
+    use gonio::sweep::adaptive::{Decision, StopReason};
+    let sim = SimConfig {
+        sample: SampleConfig::silk_ward(),
+        ..SimConfig::default()
+    };
+    let mut cfg = SweepConfig::default();
+    cfg.adaptive.enabled = true;
+    cfg.adaptive.models = vec!["silk-ward".into()];
+    cfg.adaptive.restarts = 2;
+    let events = sweep(sim, &cfg).await;
+    let rs = rounds(&events);
+    // The points measured are the rounds' picks, in order, each once.
+    let mut chosen = Vec::new();
+    for r in &rs {
+        if let Decision::Measure(p) = &r.decision {
+            chosen.extend(p.iter().map(|p| p.point));
+        }
+    }
+    let measured: Vec<_> = points(&events)
+        .iter()
+        .map(|(_, m)| (m.orientation, m.pose.inc.round(), m.pose.rcv.round()))
+        .collect();
+    let picked: Vec<_> = chosen.iter().map(|p| (p.orientation, p.inc, p.rcv)).collect();
+    assert_eq!(measured, picked);
+    let last = rs.last().unwrap();
+    assert_eq!(last.decision, Decision::Stop(StopReason::Target), "{:?}", last.assessed);
+    let (_, worst) = last.assessed[0].worst().unwrap();
+    assert!(worst <= 0.02 && last.fits, "{:?}", last.assessed);
+    // Far fewer points than the grid's 1 146.
+    assert!(measured.len() < 400, "{}", measured.len());
+    assert!(matches!(events.last(), Some(SweepEvent::Finished { .. })));
 }

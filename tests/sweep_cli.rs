@@ -126,6 +126,38 @@ fn angles_outside_the_travel_exit_2_naming_the_key() {
 }
 
 #[test]
+fn adaptive_settings_out_of_their_domain_exit_2_naming_file_line_and_key() {
+    for (toml, line, key, says) in [
+        (
+            "[adaptive]\nenabled = true\nmodels = [\"silk-ward\", \"nope\"]\n",
+            3,
+            "adaptive.models",
+            "unknown model \"nope\"",
+        ),
+        ("[adaptive]\n\nbatch = 0\n", 3, "adaptive.batch", "[1, 1000], not 0"),
+        (
+            "[adaptive]\ntarget_rel_uncertainty = 2.0\n",
+            2,
+            "adaptive.target_rel_uncertainty",
+            "not 2",
+        ),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("sweep.toml");
+        std::fs::write(&path, toml).unwrap();
+        let out = gonio().args(["plan", "--config"]).arg(&path).output().unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(&format!("{}:{line}:", path.display()))
+                && err.contains(&format!("`{key}`"))
+                && err.contains(says),
+            "{err}"
+        );
+    }
+}
+
+#[test]
 fn a_plan_with_only_occluded_points_exits_2() {
     let out = plan_with("[geometry]\nincidence_deg = [20.0]\nview_deg = [-20.0, -18.0]\norientation_deg = [0.0]\n");
     assert_eq!(out.status.code(), Some(2));
@@ -328,5 +360,102 @@ fn a_vanished_instrument_stops_the_sweep_with_every_finished_row_on_disk() {
     assert_eq!(after.len(), 1146);
     for (k, v) in &before {
         assert_eq!(after[k], *v, "a finished row changed");
+    }
+}
+
+/// An adaptive plan that runs a few rounds on the default (woven) sample: `silk-ward`
+/// does not fit it, so the rounds fill the grid by residual until the point budget.
+const ADAPTIVE_PLAN: &str =
+    "[adaptive]\nenabled = true\nmodels = [\"silk-ward\"]\nmax_points = 129\nbatch = 12\nrestarts = 2\n";
+
+/// A simulator without noise or drift: a point measured after a resume reads what it
+/// would have read in an uninterrupted run.
+const QUIET_SIM: &str = "[detector]\nread_noise = 0.0\nelectrons_per_count = 1e6\ndark_rate = 0.0\n\
+    [lamp]\nflicker = 0.0\ndrift_per_hour = 0.0\nwarmup_depth = 0.0\n[motion]\nreadback_sigma_deg = 0.0\n";
+
+/// The chosen points of `adaptive.csv` (round, order, orientation, incidence, view, reason).
+fn chosen(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("adaptive.csv"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .map(|l| l.split(',').take(6).collect::<Vec<_>>().join(","))
+        .collect()
+}
+
+#[test]
+fn a_killed_adaptive_sweep_resumes_to_the_points_an_uninterrupted_one_chooses() {
+    let base = tempfile::tempdir().unwrap();
+    let (plan, sim) = (base.path().join("plan.toml"), base.path().join("sim.toml"));
+    std::fs::write(&plan, ADAPTIVE_PLAN).unwrap();
+    std::fs::write(&sim, QUIET_SIM).unwrap();
+    let sweep = |dir: &Path| {
+        let mut c = gonio();
+        c.arg("sweep")
+            .arg("--config")
+            .arg(&plan)
+            .arg("--sim-config")
+            .arg(&sim)
+            .arg("--out")
+            .arg(dir);
+        c.stdout(Stdio::null()).stderr(Stdio::null());
+        c
+    };
+    let said = gonio().args(["plan", "--config"]).arg(&plan).output().unwrap();
+    let said = String::from_utf8_lossy(&said.stdout);
+    assert!(
+        said.contains("a coarse pass of 81 points") && said.contains("or at 129 points"),
+        "{said}"
+    );
+    let full_dir = base.path().join("full");
+    assert!(sweep(&full_dir).status().unwrap().success());
+    let full = rows(&full_dir.join("measurements.csv"));
+    assert_eq!(full.len(), 129);
+    let picks = chosen(&full_dir);
+    assert_eq!(picks.len(), 129);
+    assert!(
+        picks[0].ends_with(",coarse") && picks[128].ends_with(",residual"),
+        "{picks:?}"
+    );
+    let manifest = std::fs::read_to_string(full_dir.join("manifest.toml")).unwrap();
+    assert!(
+        manifest.contains("adaptive sweep stopped: the point budget is spent"),
+        "{manifest}"
+    );
+    // Killed in the coarse pass, and in the middle of round 2 (points 94–105).
+    for (k, kill_at) in [40usize, 99].into_iter().enumerate() {
+        let dir = base.path().join(format!("killed{k}"));
+        let meas = dir.join("measurements.csv");
+        let mut child = sweep(&dir).spawn().unwrap();
+        loop {
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "the sweep finished before it could be killed"
+            );
+            if data_rows(&meas) >= kill_at {
+                child.kill().unwrap();
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        child.wait().unwrap();
+        let kept = rows(&meas).len();
+        assert!(kept < 129, "{kept}");
+        let out = gonio().args(["sweep", "--resume"]).arg(&dir).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let resumed = rows(&meas);
+        assert_eq!(
+            resumed.keys().collect::<Vec<_>>(),
+            full.keys().collect::<Vec<_>>(),
+            "killed at {kept}"
+        );
+        assert_eq!(chosen(&dir), picks, "killed at {kept}");
+        let again = gonio().args(["sweep", "--resume"]).arg(&dir).output().unwrap();
+        assert!(
+            String::from_utf8_lossy(&again.stderr).contains("is complete"),
+            "{}",
+            String::from_utf8_lossy(&again.stderr)
+        );
     }
 }

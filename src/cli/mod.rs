@@ -321,6 +321,30 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
         "estimate     {} of instrument time, with exposures and references, after the warm-up",
         hms(plan.total_s)
     );
+    if cfg.adaptive.enabled {
+        let a = &cfg.adaptive;
+        let chooser =
+            crate::sweep::adaptive::Chooser::new(cfg, &plan).map_err(|e| UsageError(format!("sweep plan: {e}")))?;
+        let coarse = chooser.coarse();
+        let points: Vec<_> = match &coarse.decision {
+            crate::sweep::adaptive::Decision::Measure(p) => p.iter().map(|p| p.point).collect(),
+            crate::sweep::adaptive::Decision::Stop(_) => vec![],
+        };
+        let mut budget = vec![format!("{} points", chooser.point_budget())];
+        if a.max_time_s > 0.0 {
+            budget.push(hms(a.max_time_s));
+        }
+        outln!(
+            "adaptive     the grid above is the candidates: a coarse pass of {} points ({}), then rounds of {} fitting {}; \
+             stops when every parameter is within {} % or at {}",
+            points.len(),
+            hms(chooser.estimate_s(&points)),
+            a.batch,
+            a.models.join(", "),
+            100.0 * a.target_rel_uncertainty,
+            budget.join(" or ")
+        );
+    }
     Ok(())
 }
 

@@ -51,6 +51,11 @@ pub struct SweepArgs {
     /// Settings of the built-in simulator (TOML).
     #[arg(long)]
     pub sim_config: Option<PathBuf>,
+    /// Choose the points as the sweep goes (the plan's `[adaptive]`): a coarse
+    /// pass, then rounds where the fit learns most, until every parameter is
+    /// known to the target or a budget is spent.
+    #[arg(long, conflicts_with = "resume")]
+    pub adaptive: bool,
     /// Continue the interrupted session in this directory.
     #[arg(long, value_name = "DIR")]
     pub resume: Option<PathBuf>,
@@ -206,9 +211,51 @@ impl Sink for Display {
                     None => {}
                 }
             }
+            SweepEvent::Round(r) => {
+                let line = round_line(r);
+                match &self.bar {
+                    Some(b) => b.suspend(|| eprintln!("{line}")),
+                    None => eprintln!("{line}"),
+                }
+                if let crate::sweep::adaptive::Decision::Measure(p) = &r.decision {
+                    self.total = self.total.max(self.done + p.len());
+                }
+            }
             SweepEvent::Reference(_) | SweepEvent::StopRequested => {}
         }
         Ok(())
+    }
+}
+
+/// One line saying what an adaptive round found and chose.
+fn round_line(r: &crate::sweep::adaptive::Round) -> String {
+    use crate::sweep::adaptive::Decision;
+    let judged = r.assessed.first().map_or(String::new(), |a| {
+        let worst = a
+            .worst()
+            .map_or(String::new(), |(n, u)| format!(", {n} ±{:.1} %", 100.0 * u));
+        format!("{} χ²/ν {:.2}{worst}; ", a.model, a.chi2_red)
+    });
+    match &r.decision {
+        Decision::Measure(picks) if r.index == 0 => format!("adaptive round 0: coarse pass of {} points", picks.len()),
+        Decision::Measure(picks) => {
+            let mut counts: Vec<(&str, usize)> = Vec::new();
+            for p in picks {
+                let name = p.reason.describe().0;
+                match counts.iter_mut().find(|(n, _)| *n == name) {
+                    Some(c) => c.1 += 1,
+                    None => counts.push((name, 1)),
+                }
+            }
+            let by: Vec<String> = counts.iter().map(|(n, c)| format!("{c} {n}")).collect();
+            format!(
+                "adaptive round {}: {judged}{} points ({})",
+                r.index,
+                picks.len(),
+                by.join(", ")
+            )
+        }
+        Decision::Stop(why) => format!("adaptive round {}: {judged}stopping: {why}", r.index),
     }
 }
 
@@ -669,6 +716,7 @@ impl Run<'_> {
                 device: true,
             }
             .into()),
+            Err(RunError::Plan(e)) => Err(UsageError(format!("sweep plan: {e}")).into()),
             Err(RunError::Sink(e)) => {
                 Err(anyhow::Error::new(e).context(format!("the sweep stopped; finished rows are in {}", dir.display())))
             }
@@ -727,6 +775,12 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
                     reason: format!("the last run's instrument profile: {e}"),
                 })?);
             }
+            if m.status == Status::Complete && m.config.adaptive.enabled {
+                bail!(UsageError(format!(
+                    "{} is complete (its adaptive sweep stopped by itself): nothing to resume",
+                    dir.display()
+                )));
+            }
             if m.status == Status::Complete {
                 let (_, rows) = crate::session::measurements::read_keys(&dir.join(MEASUREMENTS))?;
                 if rows.len() >= m.points_planned {
@@ -763,7 +817,8 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
             (m.config, dir.clone(), true, sim)
         }
         None => {
-            let cfg = sweep_config(args.config.as_deref())?;
+            let mut cfg = sweep_config(args.config.as_deref())?;
+            cfg.adaptive.enabled |= args.adaptive;
             let sim = sim_config(args.sim_config.as_deref(), None)?;
             let dir = match args.out.clone() {
                 Some(d) => d,

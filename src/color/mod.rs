@@ -147,6 +147,14 @@ impl Weights {
         Weights { wx, wy, wz, white }
     }
 
+    /// The relative standard uncertainty of Y over that of one channel, when
+    /// every channel has the same relative noise and channels are independent:
+    /// √(Σ ȳ²)/Σ ȳ of the weights (about 1/4 for D65/10°).
+    pub fn y_noise_factor(&self) -> f64 {
+        let sum: f64 = self.wy.iter().sum();
+        self.wy.iter().map(|w| w * w).sum::<f64>().sqrt() / sum
+    }
+
     /// XYZ of a radiance-factor spectrum on the grid (41 values).
     pub fn xyz(&self, beta: &[f64]) -> Xyz {
         let dot = |w: &[f64]| w.iter().zip(beta).map(|(a, b)| a * b).sum::<f64>();

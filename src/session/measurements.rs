@@ -132,6 +132,12 @@ pub struct RowKey {
     pub inc: f64,
     /// Read-back view.
     pub rcv: f64,
+    /// Sample-frame θi, φi, θo, φo, degrees (NaN in a file without them).
+    pub angles: [f64; 4],
+    /// f_r from Y, sr⁻¹ (NaN when unmeasured or absent).
+    pub fr: f64,
+    /// Relative counting uncertainty of β (NaN when absent).
+    pub u_rel: f64,
 }
 
 /// The `# key: value` header lines of a file.
@@ -203,6 +209,13 @@ pub fn parse_keys(path: &Path, text: &str) -> Result<(Meta, Vec<RowKey>), Sessio
         });
     };
     let width = headers.len();
+    // Every cell was checked to be a number below; a column the file lacks reads as NaN.
+    let optional = |rec: &csv::StringRecord, name: &str| {
+        col(name)
+            .and_then(|i| rec.get(i))
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
     let mut rows = Vec::new();
     for rec in r.records() {
         let rec = rec.map_err(|e| SessionError::Corrupt {
@@ -251,6 +264,9 @@ pub fn parse_keys(path: &Path, text: &str) -> Result<(Meta, Vec<RowKey>), Sessio
             orientation: num(co, "orientation_deg")?,
             inc: num(ci, "pos_inc_deg")?,
             rcv: num(cr, "pos_rcv_deg")?,
+            angles: ["theta_i_deg", "phi_i_deg", "theta_o_deg", "phi_o_deg"].map(|n| optional(&rec, n)),
+            fr: optional(&rec, "brdf_Y_sr"),
+            u_rel: optional(&rec, "u_beta_rel"),
         });
     }
     Ok((meta, rows))

@@ -6,8 +6,10 @@
 //! holds the program's log lines, and `session.lock` (see [`lock`]) keeps a
 //! second process out while one writes. Rows are flushed as they are written and synced to disk at least every
 //! [`SYNC_EVERY`], so a crash loses at most the line being written, which
-//! [`repair_torn_tail`] removes on resume.
+//! [`repair_torn_tail`] removes on resume. An adaptive sweep also writes
+//! `adaptive.csv` ([`adaptive`]), why each point was chosen.
 
+pub mod adaptive;
 pub mod lock;
 pub mod manifest;
 pub mod measurements;

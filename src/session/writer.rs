@@ -32,6 +32,10 @@ pub struct SessionWriter {
     /// The built-in simulator's settings for the next run, when it is simulated.
     next_sim: Option<toml::Table>,
     next_profile: Option<toml::Table>,
+    /// `adaptive.csv`, opened (anew) at this run's first round.
+    adaptive: Option<BufWriter<File>>,
+    /// Why this run's adaptive sweep stopped, once a round has said.
+    adaptive_stop: Option<String>,
 }
 
 fn open_append(path: &Path) -> Result<BufWriter<File>, SessionError> {
@@ -76,6 +80,8 @@ impl SessionWriter {
             last_sync: std::time::Instant::now(),
             next_sim: None,
             next_profile: None,
+            adaptive: None,
+            adaptive_stop: None,
         };
         let h = if meta.is_empty() {
             None
@@ -132,6 +138,12 @@ impl SessionWriter {
                     && (s.point.rcv - r.rcv).abs() < 0.5
             }) {
                 progress.done.insert(s.point.key());
+                progress.observed.push(crate::sweep::adaptive::Observation {
+                    point: s.point,
+                    angles: r.angles,
+                    fr: r.fr,
+                    u_rel: r.u_rel,
+                });
             }
         }
         let earlier: usize = manifest.runs.iter().rev().skip(1).map(|r| r.measured).sum();
@@ -154,6 +166,8 @@ impl SessionWriter {
             last_sync: std::time::Instant::now(),
             next_sim: None,
             next_profile: None,
+            adaptive: None,
+            adaptive_stop: None,
         };
         Ok((w, progress))
     }
@@ -281,7 +295,30 @@ impl Sink for SessionWriter {
                     .map_err(fail)
             }
             SweepEvent::Stopped { reason } => self.end_run(Status::Interrupted, Some(reason.clone())),
-            SweepEvent::Finished { .. } => self.end_run(Status::Complete, Some("every planned point measured".into())),
+            SweepEvent::Round(r) => {
+                if let crate::sweep::adaptive::Decision::Stop(why) = &r.decision {
+                    self.adaptive_stop = Some(format!("adaptive sweep stopped: {why}"));
+                }
+                let path = self.dir.join(super::adaptive::FILE);
+                let f = match &mut self.adaptive {
+                    Some(f) => f,
+                    None => {
+                        let mut f = File::create(&path).map(BufWriter::new).map_err(fail)?;
+                        f.write_all(super::adaptive::header().as_bytes()).map_err(fail)?;
+                        self.adaptive.insert(f)
+                    }
+                };
+                f.write_all(super::adaptive::round(r).as_bytes())
+                    .and_then(|()| f.flush())
+                    .map_err(fail)
+            }
+            SweepEvent::Finished { .. } => {
+                let because = self
+                    .adaptive_stop
+                    .clone()
+                    .unwrap_or_else(|| "every planned point measured".into());
+                self.end_run(Status::Complete, Some(because))
+            }
         }
     }
 }

@@ -191,7 +191,9 @@ pub enum SweepEvent {
         /// Why.
         reason: String,
     },
-    /// Every point of the plan is measured.
+    /// An adaptive sweep's round: the fits it judged by and what it chose.
+    Round(Box<super::adaptive::Round>),
+    /// Every point of the plan is measured (of an adaptive sweep: it stopped for a reason of its own).
     Finished {
         /// Points measured in this run.
         measured: usize,

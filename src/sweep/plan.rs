@@ -361,6 +361,8 @@ pub struct SweepConfig {
     pub timing: TimingModel,
     /// Output.
     pub output: OutputPlan,
+    /// Adaptive sweeps: off unless enabled.
+    pub adaptive: super::adaptive::AdaptiveConfig,
 }
 
 /// A plan that cannot be carried out.
@@ -403,6 +405,8 @@ pub struct Progress {
     pub next_seq: u64,
     /// Next reference id.
     pub next_ref: u64,
+    /// The rows already in the session, as an adaptive sweep's choices need them.
+    pub observed: Vec<super::adaptive::Observation>,
 }
 
 /// One geometry to measure.
@@ -679,6 +683,7 @@ impl Validate for SweepConfig {
             ],
         )?;
         DURATION_MS.check("timing.readout_ms", t.readout_ms)?;
+        self.adaptive.validate()?;
         Ok(())
     }
 }

@@ -13,6 +13,7 @@ use std::time::Duration;
 
 use tokio::time::Instant;
 
+use super::adaptive::{Chooser, Decision, Observation, StopReason};
 use super::event::{Flag, RawScan, ScanKind, Sink, SinkError, SweepEvent};
 use super::plan::{ExposureMode, HOME, Plan, Point, SweepConfig, WarmupPolicy, route};
 use super::reduce::{self, WhiteRef};
@@ -35,6 +36,9 @@ pub enum RunError {
     /// The user asked to stop.
     #[error("stopped on request after the current point; resume to finish")]
     Stopped,
+    /// The plan's `[adaptive]` settings cannot be carried out.
+    #[error("sweep plan: {0}")]
+    Plan(#[from] crate::domain::OutOfDomain),
 }
 
 pub use super::plan::Progress;
@@ -303,7 +307,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         Ok(white)
     }
 
-    async fn measure(&mut self, p: Point) -> Result<(), RunError> {
+    async fn measure(&mut self, p: Point) -> Result<Observation, RunError> {
         let key = (p.inc * 1000.0).round() as i64;
         let recheck = self.cfg.references.white_recheck_s;
         let now = self.t();
@@ -341,10 +345,17 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
             &self.weights,
             flags,
         );
+        let a = m.angles;
+        let seen = Observation {
+            point: p,
+            angles: [a.theta_i, a.phi_i, a.theta_o, a.phi_o],
+            fr: m.brdf_y,
+            u_rel: m.u_beta_rel,
+        };
         self.emit(SweepEvent::Point { raw, m: Box::new(m) })?;
         self.seq += 1;
         self.measured += 1;
-        Ok(())
+        Ok(seen)
     }
 
     async fn park(&mut self) {
@@ -357,18 +368,28 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
     pub async fn run(&mut self, progress: &Progress) -> Result<usize, RunError> {
         self.seq = progress.next_seq.max(1);
         self.next_ref = progress.next_ref.max(1);
-        let todo: Vec<Point> = self
-            .plan
-            .steps
-            .iter()
-            .map(|s| s.point)
-            .filter(|p| !progress.done.contains(&p.key()))
-            .collect();
-        self.emit(SweepEvent::Started {
-            total: self.plan.steps.len(),
-            remaining: todo.len(),
-        })?;
-        let r = self.run_points(&todo).await;
+        let r = if self.cfg.adaptive.enabled {
+            let chooser = Chooser::new(self.cfg, self.plan)?;
+            let total = chooser.point_budget();
+            self.emit(SweepEvent::Started {
+                total,
+                remaining: total.saturating_sub(progress.done.len()),
+            })?;
+            self.run_adaptive(progress, &chooser).await
+        } else {
+            let todo: Vec<Point> = self
+                .plan
+                .steps
+                .iter()
+                .map(|s| s.point)
+                .filter(|p| !progress.done.contains(&p.key()))
+                .collect();
+            self.emit(SweepEvent::Started {
+                total: self.plan.steps.len(),
+                remaining: todo.len(),
+            })?;
+            self.run_points(&todo).await
+        };
         match &r {
             Ok(_) => {
                 self.park().await;
@@ -388,12 +409,69 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
                 }
                 self.emit(SweepEvent::Stopped { reason: e.to_string() })?;
             }
-            Err(RunError::Sink(_)) => {}
+            Err(RunError::Sink(_) | RunError::Plan(_)) => {}
         }
         r.map(|()| self.measured)
     }
 
     async fn run_points(&mut self, todo: &[Point]) -> Result<(), RunError> {
+        self.prepare().await?;
+        for p in todo {
+            self.measure_point(*p).await?;
+        }
+        Ok(())
+    }
+
+    /// An adaptive sweep: the coarse pass, then each round chosen from the
+    /// rows of the rounds before it. A resumed run goes through the rounds
+    /// again from the rows on disk, measuring only the points they lack, so
+    /// it chooses what the interrupted run chose.
+    async fn run_adaptive(&mut self, progress: &Progress, chooser: &Chooser<'_>) -> Result<(), RunError> {
+        self.prepare().await?;
+        let mut observed: Vec<Observation> = progress.observed.clone();
+        let mut chosen: Vec<Point> = Vec::new();
+        let mut round = chooser.coarse();
+        loop {
+            if let Decision::Measure(picks) = &round.decision
+                && picks.is_empty()
+            {
+                round.decision = Decision::Stop(StopReason::Grid);
+            }
+            self.emit(SweepEvent::Round(Box::new(round.clone())))?;
+            let Decision::Measure(picks) = &round.decision else {
+                return Ok(());
+            };
+            for pick in picks {
+                chosen.push(pick.point);
+                if !progress.done.contains(&pick.point.key()) {
+                    observed.push(self.measure_point(pick.point).await?);
+                }
+            }
+            round = chooser.next(round.index + 1, &chosen, &observed);
+        }
+    }
+
+    /// Measures `p`, re-homing after a reset; sees a stop request first.
+    async fn measure_point(&mut self, p: Point) -> Result<Observation, RunError> {
+        if self.stop.requested() {
+            self.emit(SweepEvent::StopRequested)?;
+            return Err(RunError::Stopped);
+        }
+        let mut resets = 0;
+        loop {
+            match self.measure(p).await {
+                Err(RunError::Device(e)) if e.is_reset() && resets < RESET_RETRIES => {
+                    resets += 1;
+                    self.emit(SweepEvent::Note(format!("{}: re-homing", e.reset_context())))?;
+                    self.home().await?;
+                }
+                other => return other,
+            }
+        }
+    }
+
+    /// Homes, lights the lamp and waits for it as the plan says.
+    async fn prepare(&mut self) -> Result<(), RunError> {
         self.home().await?;
         self.d.lamp_on().await?;
         match self.cfg.references.warmup {
@@ -425,26 +503,6 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
                 self.emit(SweepEvent::Note(
                     "not waiting for the lamp: points are flagged WARMUP".into(),
                 ))?;
-            }
-        }
-        for p in todo {
-            if self.stop.requested() {
-                self.emit(SweepEvent::StopRequested)?;
-                return Err(RunError::Stopped);
-            }
-            let mut resets = 0;
-            loop {
-                match self.measure(*p).await {
-                    Err(RunError::Device(e)) if e.is_reset() && resets < RESET_RETRIES => {
-                        resets += 1;
-                        self.emit(SweepEvent::Note(format!("{}: re-homing", e.reset_context())))?;
-                        self.home().await?;
-                    }
-                    other => {
-                        other?;
-                        break;
-                    }
-                }
             }
         }
         Ok(())
