@@ -18,6 +18,9 @@
 //! uncertainty (|Δ|/u; at most 1 everywhere is "the same accuracy within the
 //! reported uncertainty"), and for silk-ward the same against the truth.
 //!
+//! First, the full grid over a 38 400-baud link, fetching each spectrum after
+//! the next move and during it (`[pipeline] fetch_during_move`).
+//!
 //! Instrument time is read from each session's transcript (the time of its
 //! last entry, and of its first scan command, on the simulator's clock), so it
 //! is what the instrument would spend, not the program's wall time.
@@ -69,7 +72,7 @@ fn table(text: &str, name: &str) -> Vec<(String, f64)> {
     out
 }
 
-fn measure(dir: &Path, seed: u64, sim: Option<&Path>, plan: Option<&Path>, adaptive: bool, model: &str) -> Run {
+fn measure(dir: &Path, seed: u64, sim: Option<&Path>, plan: Option<&Path>, adaptive: bool, model: Option<&str>) -> Run {
     let mut c = gonio();
     c.arg("sweep").arg("--seed").arg(seed.to_string()).arg("--out").arg(dir);
     if let Some(s) = sim {
@@ -82,7 +85,9 @@ fn measure(dir: &Path, seed: u64, sim: Option<&Path>, plan: Option<&Path>, adapt
         c.arg("--adaptive");
     }
     run(&mut c);
-    run(gonio().arg("fit").arg(dir).args(["--models", model, "--mode", "joint"]));
+    if let Some(model) = model {
+        run(gonio().arg("fit").arg(dir).args(["--models", model, "--mode", "joint"]));
+    }
     let transcript = std::fs::read_to_string(dir.join("transcript.log")).expect("a transcript");
     let total_s = transcript.lines().filter_map(entry_s).fold(0.0, f64::max);
     let first_scan = transcript
@@ -104,7 +109,7 @@ fn measure(dir: &Path, seed: u64, sim: Option<&Path>, plan: Option<&Path>, adapt
         .filter(|l| !l.starts_with('#'))
         .count()
         - 1;
-    let summary = std::fs::read_to_string(dir.join("fit/summary.toml")).expect("a fit");
+    let summary = std::fs::read_to_string(dir.join("fit/summary.toml")).unwrap_or_default();
     Run {
         total_s,
         measuring_s: total_s - first_scan,
@@ -198,6 +203,30 @@ fn main() {
     let silk_sim = base.join("silk-ward.toml");
     std::fs::write(&silk_sim, "[sample]\nmodel = \"silk-ward\"\n").expect("writable");
     let truth = silk_ward_truth();
+    // The full grid over a link at GSP's default 38 400 baud (the built-in
+    // simulator's link is ideal unless told), fetching each spectrum after the
+    // next move and during it.
+    let link = base.join("link.toml");
+    std::fs::write(&link, "[link]\nbaud = 38400\n").expect("writable");
+    let after = base.join("after.toml");
+    std::fs::write(&after, "[pipeline]\nfetch_during_move = false\n").expect("writable");
+    let plain = measure(&base.join("fetch-after"), 1, Some(&link), Some(&after), false, None);
+    let overlapped = measure(&base.join("fetch-during"), 1, Some(&link), None, false, None);
+    println!("full grid at 38 400 baud, seed 1");
+    for (label, r) in [("fetch after the move", &plain), ("fetch during the move", &overlapped)] {
+        println!(
+            "  {label:<22} {:>5} points  {:>9} ({:>9} after warm-up)",
+            r.points,
+            minutes(r.total_s),
+            minutes(r.measuring_s)
+        );
+    }
+    println!(
+        "  saved {:.1} s, {:.3} s a point, {:.1} % of the measuring time",
+        plain.measuring_s - overlapped.measuring_s,
+        (plain.measuring_s - overlapped.measuring_s) / plain.points as f64,
+        100.0 * (1.0 - overlapped.measuring_s / plain.measuring_s)
+    );
     for seed in seeds {
         println!("seed {seed}");
         for (name, sim, model) in [
@@ -206,10 +235,10 @@ fn main() {
         ] {
             println!(" sample {name}, fitted with {model}");
             let dir = base.join(format!("{name}-{seed}"));
-            let full = measure(&dir.join("full"), seed, sim, None, false, model);
+            let full = measure(&dir.join("full"), seed, sim, None, false, Some(model));
             let t = (name == "silk-ward").then_some(truth.as_slice());
             show("full grid", &full, &full, t);
-            let adaptive = measure(&dir.join("adaptive"), seed, sim, None, true, model);
+            let adaptive = measure(&dir.join("adaptive"), seed, sim, None, true, Some(model));
             show("adaptive", &adaptive, &full, t);
             if name != "silk-ward" {
                 let plan = dir.join("third.toml");
@@ -222,7 +251,7 @@ fn main() {
                     ),
                 )
                 .expect("writable");
-                let third = measure(&dir.join("third"), seed, sim, Some(&plan), true, model);
+                let third = measure(&dir.join("third"), seed, sim, Some(&plan), true, Some(model));
                 show("adaptive, 1/3 budget", &third, &full, t);
             }
         }

@@ -406,3 +406,41 @@ async fn an_adaptive_sweep_measures_what_its_rounds_choose_and_stops_at_the_targ
     assert!(measured.len() < 400, "{}", measured.len());
     assert!(matches!(events.last(), Some(SweepEvent::Finished { .. })));
 }
+
+#[tokio::test(start_paused = true)]
+async fn fetching_during_the_next_move_saves_instrument_time_and_changes_no_value() {
+    // A link at GSP's default rate, so a spectrum takes time to fetch, and a lamp
+    // and detector that do not drift, so the same scans read the same at any time.
+    let mut sim = SimConfig::default();
+    sim.link.baud = 38_400;
+    sim.lamp.drift_per_hour = 0.0;
+    sim.lamp.warmup_depth = 0.0;
+    sim.detector.temp_rise_c = 0.0;
+    let run = |overlap: bool| {
+        let mut cfg = small_plan();
+        cfg.pipeline.fetch_during_move = overlap;
+        let sim = sim.clone();
+        async move {
+            let start = tokio::time::Instant::now();
+            let events = sweep(sim, &cfg).await;
+            (events, start.elapsed().as_secs_f64())
+        }
+    };
+    let (plain, plain_s) = run(false).await;
+    let (overlapped, overlapped_s) = run(true).await;
+    let (a, b) = (points(&plain), points(&overlapped));
+    assert_eq!(a.len(), 24);
+    assert_eq!(a.len(), b.len());
+    for ((ra, ma), (rb, mb)) in a.iter().zip(&b) {
+        assert_eq!(ra.counts, rb.counts, "point {}", ma.seq);
+        assert_eq!(
+            (ma.pose, &ma.beta, ma.brdf_y),
+            (mb.pose, &mb.beta, mb.brdf_y),
+            "point {}",
+            ma.seq
+        );
+    }
+    // Each overlapped point saves most of a spectrum's transfer (some 0.1 s at 38 400 baud).
+    let saved = (plain_s - overlapped_s) / a.len() as f64;
+    assert!(saved > 0.05, "{plain_s} s against {overlapped_s} s");
+}

@@ -832,6 +832,33 @@ impl<T: Transport> Driver<T> {
     pub async fn scan(&mut self, nominal: Duration) -> Result<Scan, DriverError> {
         let id = self.start_scan().await?;
         self.wait_scan(id, nominal).await?;
+        self.fetch_scan_of(id).await
+    }
+
+    /// Takes one scan and, once its exposure has ended unsaturated and without
+    /// a lamp fault, starts the move to `next` before fetching it, so the axes
+    /// travel while the spectrum crosses the link. Returns the scan and
+    /// whether the move was started ([`Driver::wait_started_move`] waits for it).
+    pub async fn scan_then_start_move(&mut self, nominal: Duration, next: Pose) -> Result<(Scan, bool), DriverError> {
+        let id = self.start_scan().await?;
+        let warning = self.wait_scan(id, nominal).await?;
+        let clean = !matches!(warning, Some(Warning::WS | Warning::FL));
+        if clean {
+            self.start_move(next).await?;
+        }
+        Ok((self.fetch_scan_of(id).await?, clean))
+    }
+
+    /// Waits for the move [`Driver::start_move`] started, if one is under way.
+    pub async fn wait_started_move(&mut self) -> Result<(), DriverError> {
+        match self.started {
+            Some((id, _, _)) => self.wait_motion(id).await,
+            None => Ok(()),
+        }
+    }
+
+    /// Fetches scan `id`, the one just taken, refusing another's and a lamp fault.
+    async fn fetch_scan_of(&mut self, id: u8) -> Result<Scan, DriverError> {
         let scan = self.fetch_scan().await?;
         if scan.scan_id != id {
             return Err(DriverError::BadResponse {

@@ -56,6 +56,19 @@ impl<T: Transport> Instrument for Driver<T> {
         Ok(reading(Driver::scan(self, nominal).await?))
     }
 
+    async fn scan_then_start_move(
+        &mut self,
+        nominal: Duration,
+        next: Pose,
+    ) -> Result<(Reading, bool), InstrumentError> {
+        let (s, moving) = Driver::scan_then_start_move(self, nominal, next).await?;
+        Ok((reading(s), moving))
+    }
+
+    async fn finish_move(&mut self) -> Result<(), InstrumentError> {
+        Ok(self.wait_started_move().await?)
+    }
+
     async fn dark(&mut self, nominal: Duration) -> Result<Option<Reading>, InstrumentError> {
         self.shutter(false).await?;
         let s = Driver::scan(self, nominal).await;

@@ -120,6 +120,24 @@ pub trait Instrument {
     async fn set_exposure(&mut self, int_ms: u32, avg: u32, range: u8) -> Result<(), InstrumentError>;
     /// Takes one spectrum of what is in the beam; `nominal` is its expected duration.
     async fn scan(&mut self, nominal: Duration) -> Result<Reading, InstrumentError>;
+    /// Takes one spectrum as [`Instrument::scan`] does and, where the
+    /// instrument can, starts the move to `next` once the exposure is over (and
+    /// unsaturated), so the axes travel while the spectrum is fetched. Returns
+    /// the reading and whether the move was started, which
+    /// [`Instrument::finish_move`] then waits for; the caller routes round the
+    /// source. By default nothing overlaps: the scan alone, and no move.
+    async fn scan_then_start_move(
+        &mut self,
+        nominal: Duration,
+        next: Pose,
+    ) -> Result<(Reading, bool), InstrumentError> {
+        let _ = next;
+        Ok((self.scan(nominal).await?, false))
+    }
+    /// Waits for the move [`Instrument::scan_then_start_move`] started.
+    async fn finish_move(&mut self) -> Result<(), InstrumentError> {
+        Ok(())
+    }
     /// Takes a dark spectrum at the current exposure, `None` if the detector
     /// subtracts its own dark and needs none.
     async fn dark(&mut self, nominal: Duration) -> Result<Option<Reading>, InstrumentError>;

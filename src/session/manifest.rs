@@ -115,7 +115,17 @@ impl Manifest {
             });
         }
         check_version(path, FORMAT, &head.version, 1)?;
-        toml::from_str(&text).map_err(corrupt)
+        let mut m: Manifest = toml::from_str(&text).map_err(corrupt)?;
+        // A session from before `[pipeline]` existed was measured without it.
+        let raw: toml::Table = toml::from_str(&text).map_err(corrupt)?;
+        if !raw
+            .get("config")
+            .and_then(toml::Value::as_table)
+            .is_some_and(|c| c.contains_key("pipeline"))
+        {
+            m.config.pipeline.fetch_during_move = false;
+        }
+        Ok(m)
     }
 
     /// Writes it atomically (temporary file, sync, rename).

@@ -24,6 +24,8 @@ pub struct SimConfig {
     pub sample: SampleConfig,
     /// Injected faults.
     pub faults: FaultConfig,
+    /// The serial link.
+    pub link: LinkConfig,
 }
 
 impl Default for SimConfig {
@@ -36,7 +38,27 @@ impl Default for SimConfig {
             detector: DetectorConfig::default(),
             sample: SampleConfig::default(),
             faults: FaultConfig::default(),
+            link: LinkConfig::default(),
         }
+    }
+}
+
+/// The serial link between host and instrument.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkConfig {
+    /// Baud rate (8N1: ten bit times a byte) at which the instrument's
+    /// replies cross the link, and after which a host's line counts as
+    /// heard; 0 delivers every byte at once.
+    pub baud: u32,
+}
+
+impl Default for LinkConfig {
+    /// An ideal link: the golden sessions and the tests that hold measured
+    /// values to a clean run's were recorded on one; `baud = 38400` is GSP
+    /// ASCII v1's default rate.
+    fn default() -> Self {
+        LinkConfig { baud: 0 }
     }
 }
 
@@ -456,6 +478,10 @@ impl Validate for SimConfig {
         Interval::closed(0.0, 86_400.0).check("lamp.warmup_s", l.warmup_s)?;
         AGE_S.check("lamp.warmup_tau_s", l.warmup_tau_s)?;
         Interval::PROBABILITY.check("lamp.warmup_depth", l.warmup_depth)?;
+        if self.link.baud != 0 {
+            // GSP ASCII v1's rates; 0 is an ideal link.
+            Interval::closed(9600.0, 115_200.0).check("link.baud", f64::from(self.link.baud))?;
+        }
         // ±10 %/h: beyond that the lamp would go dark, or double, within a long sweep.
         Interval::closed(-0.1, 0.1).check("lamp.drift_per_hour", l.drift_per_hour)?;
         Interval::PROBABILITY.check("lamp.flicker", l.flicker)?;

@@ -81,8 +81,14 @@ pub struct Simulator {
     last_update: f64,
     idle: bool,
     recovering: bool,
-    /// A completion alert was lost and the host may still be waiting for it.
-    alert_lost: bool,
+    /// When the device's transmitter is next free, on the clock: at the
+    /// link's baud rate each line takes ten bit times a byte (8N1).
+    link_free: f64,
+    /// When the host's last line has arrived whole, on the clock.
+    heard_at: f64,
+    /// A completion alert of the goniometer (0) or the spectrometer (1) was
+    /// lost and the host may still be waiting for it.
+    alert_lost: [bool; 2],
     out: Vec<(f64, Vec<u8>)>,
 }
 
@@ -118,7 +124,9 @@ impl Simulator {
             last_update: 0.0,
             idle: true,
             recovering: false,
-            alert_lost: false,
+            link_free: 0.0,
+            heard_at: 0.0,
+            alert_lost: [false; 2],
             out: Vec::new(),
             cfg,
         }
@@ -147,7 +155,7 @@ impl Simulator {
     /// True while the physics clock stands still: the instrument idles and the
     /// host is still recovering from a message the simulator damaged or dropped.
     fn paused(&self) -> bool {
-        self.idle && (self.recovering || self.alert_lost)
+        self.idle && (self.recovering || self.alert_lost.contains(&true))
     }
 
     fn update_idle(&mut self) {
@@ -304,13 +312,14 @@ impl Simulator {
     /// in time, the host waits for it, which a clean run never does: until the
     /// host shows it has moved on, that wait is not instrument time.
     fn emit_alert(&mut self, now: f64, alert: Alert) {
+        let slot = dev_index(alert.device);
         let bytes = DeviceMessage::Alert(alert).encode().into_bytes();
         let fault = self.send_bytes(now, bytes);
         if matches!(
             fault,
             Some(FaultKind::Timeout | FaultKind::Garble | FaultKind::Truncate | FaultKind::Late)
         ) {
-            self.alert_lost = true;
+            self.alert_lost[slot] = true;
         }
     }
 
@@ -319,8 +328,21 @@ impl Simulator {
         if fault.is_some() {
             self.recovering = true;
         }
+        let byte_s = match self.cfg.link.baud {
+            0 => 0.0,
+            b => 10.0 / f64::from(b),
+        };
         for w in self.faults.apply(fault, bytes) {
-            self.out.push((now + w.delay, w.bytes));
+            let wire = w.bytes.len() as f64 * byte_s;
+            let at = if w.delay > 0.0 {
+                // A late copy comes out of its own delay, not in the line's turn.
+                now + w.delay + wire
+            } else {
+                let end = now.max(self.heard_at).max(self.link_free) + wire;
+                self.link_free = end;
+                end
+            };
+            self.out.push((at, w.bytes));
         }
         fault
     }
@@ -328,6 +350,10 @@ impl Simulator {
     /// Handles one complete line from the host at `now`.
     pub fn receive(&mut self, now: f64, line: &str) {
         self.advance(now);
+        // The line arrived whole only after its bytes crossed the link; its reply waits for that.
+        if self.cfg.link.baud > 0 {
+            self.heard_at = now + (line.len() + 1) as f64 * 10.0 / f64::from(self.cfg.link.baud);
+        }
         let to_gonio = line.get(1..3) == Some("01");
         let line = match self.faults.on_command(to_gonio) {
             Some(FaultKind::Reset) => {
@@ -377,8 +403,10 @@ impl Simulator {
             self.recovering = false;
             if req.words != "get pos" {
                 // Reading positions is how a host checks a motion it is unsure
-                // of, so it may still await the alert; anything else moves on.
-                self.alert_lost = false;
+                // of, so it may still await the alert; anything else to the same
+                // device moves on. A command to the other one does not: a host
+                // fetching a spectrum while the axes move still awaits their alert.
+                self.alert_lost[slot] = false;
             }
             let req = Request { device, ..req.clone() };
             let lines = self.execute(now, &req);

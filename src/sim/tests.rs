@@ -3,6 +3,15 @@
 use super::*;
 use crate::protocol::DeviceMessage;
 
+/// The default settings on an ideal link (every byte at once): these tests are of the
+/// protocol's semantics, each reply read at the instant of its command.
+fn ideal() -> SimConfig {
+    SimConfig {
+        link: config::LinkConfig { baud: 0 },
+        ..SimConfig::default()
+    }
+}
+
 fn lines(sim: &mut Simulator, now: f64) -> Vec<DeviceMessage> {
     sim.take_due(now)
         .into_iter()
@@ -42,7 +51,7 @@ fn run_until_idle(sim: &mut Simulator, mut now: f64) -> (f64, Vec<DeviceMessage>
 
 #[test]
 fn identity_answers_with_model_version_and_serial() {
-    let mut sim = Simulator::new(SimConfig::default());
+    let mut sim = Simulator::new(ideal());
     let r = send(&mut sim, 0.0, "/01 0 01 get id");
     let r = reply(&r);
     assert_eq!(
@@ -54,7 +63,7 @@ fn identity_answers_with_model_version_and_serial() {
 
 #[test]
 fn homing_ends_with_an_alert_and_clears_not_homed() {
-    let mut sim = Simulator::new(SimConfig::default());
+    let mut sim = Simulator::new(ideal());
     let r = send(&mut sim, 0.0, "/01 0 01 home");
     assert!(reply(&r).busy);
     let (t, out) = run_until_idle(&mut sim, 0.0);
@@ -66,7 +75,7 @@ fn homing_ends_with_an_alert_and_clears_not_homed() {
 
 #[test]
 fn every_rejection_reason_is_reachable() {
-    let mut sim = Simulator::new(SimConfig::default());
+    let mut sim = Simulator::new(ideal());
     let why = |m: Vec<DeviceMessage>| reply(&m).rejection();
     assert_eq!(why(send(&mut sim, 0.0, "/01 0 01 jump")), Some(Rejection::BadCommand));
     assert_eq!(
@@ -100,7 +109,7 @@ fn every_rejection_reason_is_reachable() {
 
 #[test]
 fn a_repeated_message_id_is_answered_again_without_acting_again() {
-    let mut sim = Simulator::new(SimConfig::default());
+    let mut sim = Simulator::new(ideal());
     let first = send(&mut sim, 0.0, "/01 0 01 home");
     let again = send(&mut sim, 0.5, "/01 0 01 home");
     assert_eq!(first, again, "same reply, not STATUSBUSY");
@@ -110,7 +119,7 @@ fn a_repeated_message_id_is_answered_again_without_acting_again() {
 
 #[test]
 fn scan_takes_integration_time_and_fetches_41_channels() {
-    let mut cfg = SimConfig::default();
+    let mut cfg = ideal();
     cfg.lamp.warmup_s = 0.0;
     let mut sim = Simulator::new(cfg);
     send(&mut sim, 0.0, "/02 0 01 lamp on");
@@ -138,6 +147,7 @@ fn dropping(at: u64) -> SimConfig {
             }],
             ..Default::default()
         },
+        link: config::LinkConfig { baud: 0 },
         ..SimConfig::default()
     }
 }
@@ -174,7 +184,7 @@ fn physics_clock_stops_while_the_host_awaits_a_lost_completion_alert() {
 
 #[test]
 fn help_keeps_every_line_within_80_bytes_with_and_without_a_message_id() {
-    let mut sim = Simulator::new(SimConfig::default());
+    let mut sim = Simulator::new(ideal());
     let mut topics = 0;
     for device in ["01", "02", "00"] {
         for id in ["", " 00", " 07", " 42", " 99"] {
@@ -196,5 +206,33 @@ fn help_keeps_every_line_within_80_bytes_with_and_without_a_message_id() {
         topics,
         5 * (2 * (5 + 4)),
         "every topic of both devices, answered every time"
+    );
+}
+
+#[test]
+fn replies_cross_the_link_at_its_baud_rate() {
+    let mut sim = Simulator::new(SimConfig {
+        link: config::LinkConfig { baud: 38_400 },
+        ..SimConfig::default()
+    });
+    let cmd = Request::decode("/01 0 07 get id").unwrap().encode();
+    let cmd = cmd.trim_end();
+    sim.receive(0.0, cmd);
+    assert!(lines(&mut sim, 0.0).is_empty(), "nothing has crossed the link yet");
+    let due = sim.next_wake().unwrap();
+    let out = sim.take_due(due);
+    let bytes: usize = out.iter().map(Vec::len).sum();
+    // The command's bytes and its line end, then the reply's, ten bit times each at 38 400 baud.
+    let want = (cmd.len() + 1 + bytes) as f64 * 10.0 / 38_400.0;
+    assert!((due - want).abs() < 1e-9, "{due} vs {want}");
+    // Two replies queue behind each other on the one transmitter.
+    sim.receive(due, cmd);
+    sim.receive(due, cmd);
+    let first = sim.next_wake().unwrap();
+    sim.take_due(first);
+    let second = sim.next_wake().unwrap();
+    assert!(
+        (second - first - bytes as f64 * 10.0 / 38_400.0).abs() < 1e-9,
+        "{first} {second}"
     );
 }

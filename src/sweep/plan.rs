@@ -310,6 +310,9 @@ pub struct TimingModel {
     pub rot_settle_ms: f64,
     /// Spectrometer readout per exposure, ms.
     pub readout_ms: f64,
+    /// Baud rate of the instrument's serial link, for the time its exchanges
+    /// take on the wire (0: an ideal link, as the built-in simulator's by default).
+    pub link_baud: u32,
 }
 
 impl Default for TimingModel {
@@ -323,6 +326,28 @@ impl Default for TimingModel {
             arm_settle_ms: n::ARM_SETTLE_MS,
             rot_settle_ms: n::ROT_SETTLE_MS,
             readout_ms: n::READOUT_MS,
+            link_baud: 0,
+        }
+    }
+}
+
+/// How the steps of consecutive points overlap.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PipelinePlan {
+    /// Once a point's exposure is over (and unsaturated), start the move to
+    /// the next point and fetch the spectrum while the axes travel, where the
+    /// next point needs no white first and no detour round the source. A GSP
+    /// instrument overlaps them; a rig of separate controllers measures and
+    /// moves in turn. A session recorded before this setting existed reads as
+    /// `false`, as it was measured.
+    pub fetch_during_move: bool,
+}
+
+impl Default for PipelinePlan {
+    fn default() -> Self {
+        PipelinePlan {
+            fetch_during_move: true,
         }
     }
 }
@@ -359,6 +384,8 @@ pub struct SweepConfig {
     pub white: crate::brdf::PtfeWhite,
     /// Timing for the estimate.
     pub timing: TimingModel,
+    /// Overlap of consecutive points' steps.
+    pub pipeline: PipelinePlan,
     /// Output.
     pub output: OutputPlan,
     /// Adaptive sweeps: off unless enabled.
@@ -590,7 +617,7 @@ impl SweepConfig {
         let scan_s = f64::from(e.avg) * (f64::from(e.int_ms) + self.timing.readout_ms) / 1000.0;
         // Per orientation: a dark and a white per incidence, each with a move.
         let refs = orients.len() * (1 + incs_sorted.len());
-        let total_s = motion_s + scan_s * (steps.len() + refs) as f64 + refs as f64 * 3.0;
+        let total_s = motion_s + scan_s * (steps.len() + refs) as f64 + refs as f64 * 3.0 + self.wire_s(&steps);
         Ok(Plan {
             steps,
             skipped,
@@ -600,6 +627,37 @@ impl SweepConfig {
             naive_motion_s,
             total_s,
         })
+    }
+}
+
+/// Bytes a point's exchanges put on a GSP ASCII v1 link (move, read-back,
+/// scan and its alert, the fetched 41 values), as GSP-SIM's transcripts count them.
+const POINT_BYTES: f64 = 660.0;
+/// Of those, the bytes whose time fetching during the next move saves, as
+/// measured on GSP-SIM at 38 400 baud (0.149 s a point).
+const OVERLAPPED_BYTES: f64 = 570.0;
+
+impl SweepConfig {
+    /// Seconds the points' exchanges take on the link, less what fetching
+    /// during the next move hides (at most that move's duration, and none
+    /// where the move goes round the source).
+    fn wire_s(&self, steps: &[Step]) -> f64 {
+        if self.timing.link_baud == 0 {
+            return 0.0;
+        }
+        let byte_s = 10.0 / f64::from(self.timing.link_baud);
+        let hidden: f64 = if self.pipeline.fetch_during_move {
+            steps
+                .windows(2)
+                .filter(|w| w[1].via.is_empty())
+                .map(|w| {
+                    (OVERLAPPED_BYTES * byte_s).min(move_time(&self.timing, &w[0].point.pose(), &w[1].point.pose()))
+                })
+                .sum()
+        } else {
+            0.0
+        };
+        steps.len() as f64 * POINT_BYTES * byte_s - hidden
     }
 }
 
@@ -683,6 +741,9 @@ impl Validate for SweepConfig {
             ],
         )?;
         DURATION_MS.check("timing.readout_ms", t.readout_ms)?;
+        if t.link_baud != 0 {
+            Interval::closed(9600.0, 115_200.0).check("timing.link_baud", f64::from(t.link_baud))?;
+        }
         self.adaptive.validate()?;
         Ok(())
     }
@@ -749,6 +810,25 @@ mod tests {
         assert_eq!(plan.steps.len(), 3 * (5 * 81 - occluded_per_orientation));
         assert!(plan.skipped.iter().any(|s| s.point.inc == 0.0 && s.point.rcv == 0.0));
         assert!(plan.motion_s < plan.naive_motion_s);
+    }
+
+    #[test]
+    fn the_estimate_counts_the_link_and_what_fetching_during_moves_hides() {
+        let ideal = SweepConfig::default().plan().unwrap();
+        let mut c = SweepConfig::default();
+        c.timing.link_baud = 38_400;
+        c.pipeline.fetch_during_move = false;
+        let plain = c.plan().unwrap();
+        let byte_s = 10.0 / 38_400.0;
+        let want = ideal.total_s + plain.steps.len() as f64 * POINT_BYTES * byte_s;
+        assert!((plain.total_s - want).abs() < 1e-6, "{} vs {want}", plain.total_s);
+        c.pipeline.fetch_during_move = true;
+        let overlapped = c.plan().unwrap();
+        let hidden = plain.total_s - overlapped.total_s;
+        // Every point but those after a detour (and the first) hides its fetch.
+        let detours = plain.steps[1..].iter().filter(|s| !s.via.is_empty()).count();
+        let most = (plain.steps.len() - 1 - detours) as f64 * OVERLAPPED_BYTES * byte_s;
+        assert!(hidden > 0.9 * most && hidden <= most + 1e-6, "{hidden} of {most}");
     }
 
     #[test]

@@ -72,6 +72,10 @@ impl From<Arc<AtomicBool>> for StopSignal {
     }
 }
 
+/// A white this close to its re-check age when a move to its incidence would
+/// start is not counted on: the point might have to leave for a new one.
+const WHITE_MARGIN_S: f64 = 60.0;
+
 /// Resets survived before a step is given up.
 const RESET_RETRIES: u32 = 3;
 
@@ -87,6 +91,8 @@ pub struct Runner<'a, I, S> {
     start: Instant,
     clock: Option<WireClock>,
     at: [f64; 4],
+    /// Where a move started during the last fetch is going (`fetch_during_move`).
+    moving: Option<[f64; 4]>,
     exposure: (u32, u8),
     darks: HashMap<u32, RawScan>,
     whites: HashMap<i64, WhiteRef>,
@@ -116,6 +122,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
             start: Instant::now(),
             clock: None,
             at: HOME,
+            moving: None,
             exposure: (0, u8::MAX),
             darks: HashMap::new(),
             whites: HashMap::new(),
@@ -150,8 +157,16 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         Ok(self.sink.emit(&e)?)
     }
 
-    /// Moves to `target`, round the source if the straight path would pass it.
+    /// Moves to `target`, round the source if the straight path would pass it
+    /// (first finishing a move started during a fetch, which may be there already).
     async fn go(&mut self, target: [f64; 4]) -> Result<(), InstrumentError> {
+        if let Some(m) = self.moving.take() {
+            self.d.finish_move().await?;
+            self.at = m;
+            if m == target {
+                return Ok(());
+            }
+        }
         for w in route(&self.at, &target, self.clear(), self.cfg.geometry.detour_tilt_deg) {
             self.d.move_to(Pose::from_array(w)).await?;
             self.at = w;
@@ -162,6 +177,8 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
     }
 
     async fn home(&mut self) -> Result<(), InstrumentError> {
+        // Homing supersedes a move under way.
+        self.moving = None;
         let mut tries = 0;
         loop {
             match self.d.home().await {
@@ -237,14 +254,32 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
 
     /// Scans with the configured exposure, shortening it (then lowering the
     /// gain) while the scan saturates, in auto mode. Returns the scan, its dark
-    /// and whether it is still saturated.
-    async fn auto_scan(&mut self) -> Result<(Reading, RawScan, bool), RunError> {
+    /// and whether it is still saturated. With `next`, each scan starts the
+    /// move there once its exposure is over, and a scan that clipped after all
+    /// comes back for another.
+    async fn auto_scan(&mut self, next: Option<[f64; 4]>) -> Result<(Reading, RawScan, bool), RunError> {
         let e = &self.cfg.exposure;
         let (mut int_ms, mut range, min_int, auto) = (e.int_ms, e.range, e.min_int_ms, e.mode == ExposureMode::Auto);
         loop {
             let dark = self.dark(int_ms, range).await?;
             self.set_exposure(int_ms, range).await?;
-            let s = self.d.scan(self.nominal(int_ms)).await?;
+            let here = self.at;
+            let s = match next {
+                Some(n) => {
+                    let (s, moving) = self
+                        .d
+                        .scan_then_start_move(self.nominal(int_ms), Pose::from_array(n))
+                        .await?;
+                    if moving {
+                        self.moving = Some(n);
+                        if s.saturated > 0 && auto && (int_ms > min_int || range < 2) {
+                            self.go(here).await?;
+                        }
+                    }
+                    s
+                }
+                None => self.d.scan(self.nominal(int_ms)).await?,
+            };
             if s.saturated == 0 || !auto {
                 let sat = s.saturated > 0;
                 return Ok((s, dark, sat));
@@ -274,7 +309,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         let target = [inc, self.white_view(inc), 0.0, orientation];
         self.go(target).await?;
         self.d.holder(HolderSlot::White).await?;
-        let r = self.auto_scan().await;
+        let r = self.auto_scan(None).await;
         self.d.holder(HolderSlot::Sample).await?;
         let (s, dark, _) = r?;
         let pose = self.d.positions().await?;
@@ -307,7 +342,20 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         Ok(white)
     }
 
-    async fn measure(&mut self, p: Point) -> Result<Observation, RunError> {
+    /// Whether the move to `n` may start while `p`'s spectrum is fetched: the
+    /// plan allows it, the path needs no detour, and `n` will find its white fresh.
+    fn overlaps(&self, p: &Point, n: &Point) -> bool {
+        let fresh = self
+            .whites
+            .get(&((n.inc * 1000.0).round() as i64))
+            .is_some_and(|w| self.t() + WHITE_MARGIN_S - w.white.t_s <= self.cfg.references.white_recheck_s);
+        self.cfg.pipeline.fetch_during_move
+            && fresh
+            && route(&p.pose(), &n.pose(), self.clear(), self.cfg.geometry.detour_tilt_deg).is_empty()
+    }
+
+    /// Measures `p`; `next` is the point to be measured after it, if known.
+    async fn measure(&mut self, p: Point, next: Option<Point>) -> Result<Observation, RunError> {
         let key = (p.inc * 1000.0).round() as i64;
         let recheck = self.cfg.references.white_recheck_s;
         let now = self.t();
@@ -318,7 +366,8 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         };
         self.go(p.pose()).await?;
         let pose = self.d.positions().await?;
-        let (s, dark, saturated) = self.auto_scan().await?;
+        let next = next.filter(|n| self.overlaps(&p, n)).map(|n| n.pose());
+        let (s, dark, saturated) = self.auto_scan(next).await?;
         let raw = self.raw(self.seq, ScanKind::Sample, pose, &s);
         let mut flags = reduce::scan_flags(
             &raw,
@@ -416,8 +465,8 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
 
     async fn run_points(&mut self, todo: &[Point]) -> Result<(), RunError> {
         self.prepare().await?;
-        for p in todo {
-            self.measure_point(*p).await?;
+        for (k, p) in todo.iter().enumerate() {
+            self.measure_point(*p, todo.get(k + 1).copied()).await?;
         }
         Ok(())
     }
@@ -441,25 +490,28 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
             let Decision::Measure(picks) = &round.decision else {
                 return Ok(());
             };
-            for pick in picks {
-                chosen.push(pick.point);
-                if !progress.done.contains(&pick.point.key()) {
-                    observed.push(self.measure_point(pick.point).await?);
-                }
+            chosen.extend(picks.iter().map(|p| p.point));
+            let todo: Vec<Point> = picks
+                .iter()
+                .map(|p| p.point)
+                .filter(|p| !progress.done.contains(&p.key()))
+                .collect();
+            for (k, p) in todo.iter().enumerate() {
+                observed.push(self.measure_point(*p, todo.get(k + 1).copied()).await?);
             }
             round = chooser.next(round.index + 1, &chosen, &observed);
         }
     }
 
-    /// Measures `p`, re-homing after a reset; sees a stop request first.
-    async fn measure_point(&mut self, p: Point) -> Result<Observation, RunError> {
+    /// Measures `p` (then `next`), re-homing after a reset; sees a stop request first.
+    async fn measure_point(&mut self, p: Point, next: Option<Point>) -> Result<Observation, RunError> {
         if self.stop.requested() {
             self.emit(SweepEvent::StopRequested)?;
             return Err(RunError::Stopped);
         }
         let mut resets = 0;
         loop {
-            match self.measure(p).await {
+            match self.measure(p, next).await {
                 Err(RunError::Device(e)) if e.is_reset() && resets < RESET_RETRIES => {
                     resets += 1;
                     self.emit(SweepEvent::Note(format!("{}: re-homing", e.reset_context())))?;
