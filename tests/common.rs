@@ -139,3 +139,24 @@ pub fn assert_replays(session: &std::path::Path, out: &std::path::Path) {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+/// An adaptive sweep on the built-in simulator into `out`: `silk-ward` fitted
+/// each round (fast), `max_points` in batches of `batch`, with `args` added.
+pub fn adaptive_session(out: &std::path::Path, max_points: usize, batch: usize, args: &[&str]) {
+    let plan = out.with_extension("plan.toml");
+    std::fs::write(
+        &plan,
+        format!("[adaptive]\nenabled = true\nmodels = [\"silk-ward\"]\nmax_points = {max_points}\nbatch = {batch}\nrestarts = 2\n"),
+    )
+    .unwrap();
+    let done = std::process::Command::new(env!("CARGO_BIN_EXE_gonio"))
+        .arg("sweep")
+        .args(args)
+        .arg("--config")
+        .arg(&plan)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+}

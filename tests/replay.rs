@@ -402,23 +402,8 @@ fn replay_speed_needs_fit_and_a_positive_factor() {
 #[test]
 fn an_adaptive_session_replays_byte_for_byte_with_the_same_rounds() {
     let tmp = tempfile::tempdir().unwrap();
-    let plan = tmp.path().join("plan.toml");
-    std::fs::write(
-        &plan,
-        "[adaptive]\nenabled = true\nmodels = [\"silk-ward\"]\nmax_points = 110\nbatch = 10\nrestarts = 2\n",
-    )
-    .unwrap();
     let s = tmp.path().join("s");
-    let st = gonio()
-        .args(["sweep", "--seed", "4", "--config"])
-        .arg(&plan)
-        .arg("--out")
-        .arg(&s)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(st.success());
+    crate::common::adaptive_session(&s, 110, 10, &["--seed", "4"]);
     let r = tmp.path().join("r");
     let out = replay(&s, &r);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -694,3 +694,35 @@ fn a_damaged_row_is_named_by_its_line() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("measurements.csv:20:"), "{err}");
 }
+
+#[test]
+fn an_adaptive_session_reports_how_its_points_were_chosen() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = tmp.path().join("s");
+    crate::common::adaptive_session(&s, 100, 10, &[]);
+    run(&["report"], &s);
+    let page = std::fs::read_to_string(s.join("report/index.html")).unwrap();
+    xhtml(&page);
+    assert!(
+        page.contains(
+            "a coarse pass, then 2 rounds (81 coarse, 19 residual); stopped because the point budget is spent"
+        ),
+        "{}",
+        page.lines()
+            .find(|l| l.contains("coarse pass"))
+            .unwrap_or("no adaptive line")
+    );
+    // A damaged record is named by file and line rather than reported around.
+    let record = s.join("adaptive.csv");
+    let text = std::fs::read_to_string(&record)
+        .unwrap()
+        .replacen(",coarse,", ",coarse,,,", 1);
+    std::fs::write(&record, text).unwrap();
+    let out = gonio().arg("report").arg(&s).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("adaptive.csv:5:"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

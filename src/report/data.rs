@@ -114,6 +114,8 @@ pub struct SessionData {
     pub convergence: Vec<Convergence>,
     /// Flags seen, with how many rows carry each.
     pub flags: FlagCounts,
+    /// An adaptive sweep's record (`adaptive.csv`), when the session has one.
+    pub adaptive: Option<crate::session::adaptive::Record>,
 }
 
 impl SessionData {
@@ -138,6 +140,12 @@ impl SessionData {
         } = read_points(&path, whole)?;
         let fits = read_fits(&dir.join("fit/summary.toml"))?;
         let convergence = read_convergence(&dir.join("fit/convergence.csv"))?;
+        let record = dir.join(crate::session::adaptive::FILE);
+        let adaptive = if record.exists() {
+            Some(crate::session::adaptive::read(&record)?)
+        } else {
+            None
+        };
         Ok(SessionData {
             dir: dir.to_path_buf(),
             manifest,
@@ -148,6 +156,7 @@ impl SessionData {
             fits,
             convergence,
             flags,
+            adaptive,
         })
     }
 

@@ -243,6 +243,19 @@ fn summary(data: &SessionData) -> String {
             ),
         ),
     ];
+    if let Some(a) = &data.adaptive {
+        let by: Vec<String> = a.by_reason.iter().map(|(r, n)| format!("{n} {r}")).collect();
+        rows.push((
+            "adaptive".into(),
+            format!(
+                "chosen as the sweep went: a coarse pass, then {} round{} ({}){}; why each point was chosen is in adaptive.csv",
+                a.rounds,
+                if a.rounds == 1 { "" } else { "s" },
+                by.join(", "),
+                a.stopped.as_ref().map_or(String::new(), |w| format!("; stopped because {}", esc(w)))
+            ),
+        ));
+    }
     if !data.fits.is_empty() {
         rows.push(("fit channel".into(), channel_words(data)));
     }

@@ -8,6 +8,9 @@
 //! an uninterrupted run writes. `pandas.read_csv(path, comment="#")` reads it.
 
 use std::fmt::Write as _;
+use std::path::Path;
+
+use super::SessionError;
 
 use crate::sweep::adaptive::{Decision, Round};
 
@@ -66,4 +69,78 @@ pub fn round(r: &Round) -> String {
         }
     }
     s
+}
+
+/// What `adaptive.csv` says of a sweep, read back.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Record {
+    /// Rounds after the coarse pass that chose points.
+    pub rounds: usize,
+    /// Points chosen for each reason, in order of first appearance.
+    pub by_reason: Vec<(String, usize)>,
+    /// Why it stopped, if it has.
+    pub stopped: Option<String>,
+}
+
+/// Reads `path`; a row that is not `round,order,…` with numbers where they belong is an error naming its line.
+pub fn read(path: &Path) -> Result<Record, SessionError> {
+    let text = super::read_text(path)?;
+    let mut rec = Record::default();
+    let mut rounds = std::collections::BTreeSet::new();
+    for (i, line) in text.lines().enumerate() {
+        if let Some(why) = line.strip_prefix("# stopped: ") {
+            rec.stopped = Some(why.to_string());
+        }
+        if line.starts_with('#') || line == COLUMNS {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').collect();
+        let bad = |reason: String| SessionError::Corrupt {
+            path: path.to_path_buf(),
+            line: i + 1,
+            reason,
+        };
+        if f.len() != 8 {
+            return Err(bad(format!("{} fields where {COLUMNS} has 8", f.len())));
+        }
+        let round: usize = f[0]
+            .parse()
+            .map_err(|_| bad(format!("round is {:?}, not a whole number", f[0])))?;
+        for (k, name) in [(2, "orientation_deg"), (3, "inc_deg"), (4, "rcv_deg"), (7, "score")] {
+            f[k].parse::<f64>()
+                .map_err(|_| bad(format!("{name} is {:?}, not a number", f[k])))?;
+        }
+        if round > 0 {
+            rounds.insert(round);
+        }
+        match rec.by_reason.iter_mut().find(|(r, _)| r == f[5]) {
+            Some(c) => c.1 += 1,
+            None => rec.by_reason.push((f[5].to_string(), 1)),
+        }
+    }
+    rec.rounds = rounds.len();
+    Ok(rec)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_record_reads_back_and_a_damaged_row_names_its_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(FILE);
+        let text = format!(
+            "{}# round 0: coarse pass\n0,1,0,0,80,coarse,,0.0\n0,2,0,0,60,coarse,,0.0\n# round 1: x\n1,1,0,30,12,information,silk-ward,0.5\n# round 2: x\n# stopped: the point budget is spent\n",
+            header()
+        );
+        std::fs::write(&path, &text).unwrap();
+        let r = read(&path).unwrap();
+        assert_eq!(r.rounds, 1);
+        assert_eq!(r.by_reason, [("coarse".to_string(), 2), ("information".to_string(), 1)]);
+        assert_eq!(r.stopped.as_deref(), Some("the point budget is spent"));
+        std::fs::write(&path, text.replace("0,2,0,0,60", "0,2,0,x,60")).unwrap();
+        let e = read(&path).unwrap_err().to_string();
+        assert!(e.contains(":6:") && e.contains("inc_deg"), "{e}");
+    }
 }
