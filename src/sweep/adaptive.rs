@@ -50,8 +50,9 @@ pub struct AdaptiveConfig {
     pub target_rel_uncertainty: f64,
     /// Stop after this many points (0: the whole grid).
     pub max_points: usize,
-    /// Stop once the points chosen would take this long by the plan's timing
-    /// model, s (0: no limit).
+    /// Spend at most this long by the plan's timing model, s (0: no limit):
+    /// a batch is cut where it would pass the budget, and the sweep stops when
+    /// nothing more fits.
     pub max_time_s: f64,
     /// Points per round after the coarse pass.
     pub batch: usize,
@@ -588,6 +589,18 @@ impl<'a> Chooser<'a> {
             _ => self.residual(fits.first(), &observed, n, &mut batch),
         };
         self.order(&mut picks, &at);
+        if self.cfg.max_time_s > 0.0 {
+            // The batch ends where the budget does.
+            let mut all = chosen.to_vec();
+            all.extend(picks.iter().map(|p| p.point));
+            while !picks.is_empty() && self.estimate_s(&all) > self.cfg.max_time_s {
+                picks.pop();
+                all.pop();
+            }
+            if picks.is_empty() {
+                return round(Decision::Stop(StopReason::Time));
+            }
+        }
         round(Decision::Measure(picks))
     }
 
@@ -1083,6 +1096,14 @@ mod tests {
             ch.next(1, &coarse, &observed).decision,
             Decision::Stop(StopReason::Time)
         );
+        // A budget 20 s beyond the coarse pass: the batch is cut where it would pass it.
+        c.adaptive.max_time_s = ch.estimate_s(&coarse) + 20.0;
+        let ch = Chooser::new(&c, &plan).unwrap();
+        let cut = points(&ch.next(1, &coarse, &observed));
+        assert!(!cut.is_empty() && cut.len() < 24, "{}", cut.len());
+        let mut all = coarse.clone();
+        all.extend(&cut);
+        assert!(ch.estimate_s(&all) <= c.adaptive.max_time_s);
         // A point budget beyond the coarse pass cuts the last batch to what is left.
         c.adaptive.max_time_s = 0.0;
         c.adaptive.max_points = coarse.len() + 5;
