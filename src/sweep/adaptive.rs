@@ -30,7 +30,7 @@ use std::collections::BTreeSet;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::plan::{HOME, Plan, Point, SweepConfig, TimingModel, move_time, route};
+use super::plan::{HOME, Plan, Point, REFERENCE_S, SweepConfig, TimingModel, move_time, route};
 use crate::brdf::models::{Model, any_model};
 use crate::domain::{Interval, OutOfDomain};
 use crate::fit::{self, FitConfig, Row, Spec, Tie};
@@ -279,6 +279,10 @@ struct Fitted {
     /// Free, unpinned parameters and the scale each is judged against.
     free: Vec<(usize, f64)>,
     chi2: f64,
+    /// The Fisher information of the rows fitted, in the free parameters (scaled).
+    info: DMatrix<f64>,
+    /// Each row fitted: its point and |r/σ|.
+    z: Vec<(Point, f64)>,
     assessment: Assessment,
 }
 
@@ -355,9 +359,6 @@ pub struct Chooser<'a> {
     max_theta: f64,
 }
 
-/// Seconds a white (or dark) reference costs beyond its scan, as the plan's estimate counts it.
-const REFERENCE_S: f64 = 3.0;
-
 impl<'a> Chooser<'a> {
     /// A chooser for `plan`, made from `sweep` (whose `[adaptive]` is checked).
     pub fn new(sweep: &'a SweepConfig, plan: &'a Plan) -> Result<Chooser<'a>, OutOfDomain> {
@@ -368,13 +369,12 @@ impl<'a> Chooser<'a> {
             .iter()
             .map(|m| any_model(m).map_err(|e| OutOfDomain::new("adaptive.models", e.to_string())))
             .collect::<Result<_, _>>()?;
-        let e = &sweep.exposure;
         Ok(Chooser {
             cfg,
             plan,
             timing: &sweep.timing,
             models,
-            scan_s: f64::from(e.avg) * (f64::from(e.int_ms) + sweep.timing.readout_ms) / 1000.0,
+            scan_s: sweep.scan_s(),
             y_noise: crate::color::Weights::new(sweep.colorimetry).y_noise_factor(),
             clear: sweep.geometry.occlusion_min_deg + sweep.geometry.occlusion_margin_deg,
             tilt: sweep.geometry.detour_tilt_deg,
@@ -446,11 +446,7 @@ impl<'a> Chooser<'a> {
         let mut t = 0.0;
         let mut refs = BTreeSet::new();
         for p in points {
-            for w in route(&at, &p.pose(), self.clear, self.tilt) {
-                t += move_time(self.timing, &at, &w);
-                at = w;
-            }
-            t += move_time(self.timing, &at, &p.pose()) + self.scan_s;
+            t += self.travel_s(&at, &p.pose()) + self.scan_s;
             at = p.pose();
             refs.insert(p.key().0);
             refs.insert(key2(p));
@@ -580,7 +576,7 @@ impl<'a> Chooser<'a> {
                     .get(1)
                     .filter(|second| second.chi2 - best.chi2 < DECIDED_CHI2 && self.cfg.discriminate_share > 0.0);
                 let n_disc = undecided.map_or(0, |_| ((n as f64) * self.cfg.discriminate_share).round() as usize);
-                let mut picks = self.information(best, &observed, &noise, n - n_disc, &mut batch);
+                let mut picks = self.information(best, &noise, n - n_disc, &mut batch);
                 if let Some(second) = undecided {
                     picks.extend(self.discriminate(best, second, &noise, n_disc, &mut batch));
                 }
@@ -620,7 +616,7 @@ impl<'a> Chooser<'a> {
 
     /// Fits `m` to `observed` and judges its parameters' uncertainty; None with too few rows.
     fn fit(&self, m: &'static dyn Model, observed: &[Observation], seed: u64) -> Option<Fitted> {
-        let rows: Vec<(fit::Sample, f64)> = observed
+        let rows: Vec<(Point, fit::Sample, f64)> = observed
             .iter()
             .filter_map(|o| {
                 let row = Row {
@@ -630,7 +626,7 @@ impl<'a> Chooser<'a> {
                     xyz: None,
                 };
                 match fit::Dataset::entry(row, self.max_theta) {
-                    fit::Entry::Kept(s) => Some((s, o.u_rel)),
+                    fit::Entry::Kept(s) => Some((o.point, s, o.u_rel)),
                     _ => None,
                 }
             })
@@ -645,7 +641,7 @@ impl<'a> Chooser<'a> {
         if rows.len() <= n_free {
             return None;
         }
-        let samples: Vec<fit::Sample> = rows.iter().map(|r| r.0).collect();
+        let samples: Vec<fit::Sample> = rows.iter().map(|r| r.1).collect();
         let fcfg = FitConfig {
             restarts: self.cfg.restarts,
             ..FitConfig::default()
@@ -656,13 +652,14 @@ impl<'a> Chooser<'a> {
             .map(|i| (i, judged_against(&ps[i], f.params[i])))
             .collect();
         let mut info = DMatrix::<f64>::zeros(free.len(), free.len());
-        let mut chi2 = 0.0;
-        for (s, u) in &rows {
+        let mut z = Vec::with_capacity(rows.len());
+        for (point, s, u) in &rows {
             let (r, g, sigma) = self.residual_row(m, &f.params, &free, s.l, s.v, Some(s.y), *u);
-            chi2 += (r / sigma).powi(2);
+            z.push((*point, (r / sigma).abs()));
             let g = DVector::from_vec(g) / sigma;
             info += &g * g.transpose();
         }
+        let chi2: f64 = z.iter().map(|(_, z)| z * z).sum();
         let dof = (rows.len() - free.len()).max(1) as f64;
         let chi2_red = chi2 / dof;
         let cov = pseudo_inverse(&info) * chi2_red.max(1.0);
@@ -676,6 +673,8 @@ impl<'a> Chooser<'a> {
             params: f.params,
             free,
             chi2,
+            info,
+            z,
             assessment: Assessment {
                 model: m.name(),
                 n: rows.len(),
@@ -730,23 +729,8 @@ impl<'a> Chooser<'a> {
 
     /// Greedy D-optimal picks: the largest gain in log det of the Fisher
     /// information per second, the information updated after each pick.
-    fn information(
-        &self,
-        best: &Fitted,
-        observed: &[Observation],
-        noise: &dyn Fn(&Cand) -> f64,
-        n: usize,
-        batch: &mut Batch,
-    ) -> Vec<Pick> {
-        let k = best.free.len();
-        let mut info = DMatrix::<f64>::zeros(k, k);
-        for o in observed {
-            let (l, v) = o.directions();
-            let (_, g, s) = self.residual_row(best.model, &best.params, &best.free, l, v, Some(o.fr), o.u_rel);
-            let g = DVector::from_vec(g) / s;
-            info += &g * g.transpose();
-        }
-        let mut inv = pseudo_inverse(&info);
+    fn information(&self, best: &Fitted, noise: &dyn Fn(&Cand) -> f64, n: usize, batch: &mut Batch) -> Vec<Pick> {
+        let mut inv = pseudo_inverse(&best.info);
         let rows: Vec<DVector<f64>> = batch
             .cands
             .iter()
@@ -817,17 +801,11 @@ impl<'a> Chooser<'a> {
     /// distance from it, per second; a pick counts as a row with its neighbour's
     /// residual, so the next fills another gap.
     fn residual(&self, best: Option<&Fitted>, observed: &[Observation], n: usize, batch: &mut Batch) -> Vec<Pick> {
-        let mut known: Vec<(Point, f64)> = observed
-            .iter()
-            .map(|o| {
-                let z = best.map_or(1.0, |b| {
-                    let (l, v) = o.directions();
-                    let (r, _, s) = self.residual_row(b.model, &b.params, &[], l, v, Some(o.fr), o.u_rel);
-                    (r / s).abs()
-                });
-                (o.point, z)
-            })
-            .collect();
+        // Without a fit (too few rows), every row counts alike.
+        let mut known: Vec<(Point, f64)> = match best {
+            Some(b) => b.z.clone(),
+            None => observed.iter().map(|o| (o.point, 1.0)).collect(),
+        };
         let mut picks = Vec::new();
         for _ in 0..n {
             // The nearest row to each open candidate: its distance and residual.
@@ -1015,7 +993,7 @@ mod tests {
         let cands = ch.candidates(&chosen_keys);
         let noise = |c: &Cand| nearest(&observed, &c.point).map_or(0.01, |o| o.u_rel);
         let mut batch = Batch::new(&ch, &cands, &[], &HOME);
-        let got = ch.information(&best, &observed, &noise, 5, &mut batch);
+        let got = ch.information(&best, &noise, 5, &mut batch);
         assert_eq!(got.len(), 5);
         // The information, row by row, as a plain sum; the gain of each pick is the
         // change of its log determinant.

@@ -566,7 +566,6 @@ impl SweepConfig {
             .map(|o| o.rem_euclid(360.0))
             .collect();
         let clear = g.occlusion_min_deg + g.occlusion_margin_deg;
-        let e = &self.exposure;
         let mut incs_sorted = incs.clone();
         incs_sorted.sort_by(f64::total_cmp);
         let mut views_sorted = views.clone();
@@ -614,10 +613,10 @@ impl SweepConfig {
         } else {
             (naive_steps, naive_motion_s)
         };
-        let scan_s = f64::from(e.avg) * (f64::from(e.int_ms) + self.timing.readout_ms) / 1000.0;
+        let scan_s = self.scan_s();
         // Per orientation: a dark and a white per incidence, each with a move.
         let refs = orients.len() * (1 + incs_sorted.len());
-        let total_s = motion_s + scan_s * (steps.len() + refs) as f64 + refs as f64 * 3.0 + self.wire_s(&steps);
+        let total_s = motion_s + scan_s * (steps.len() + refs) as f64 + refs as f64 * REFERENCE_S + self.wire_s(&steps);
         Ok(Plan {
             steps,
             skipped,
@@ -637,7 +636,18 @@ const POINT_BYTES: f64 = 660.0;
 /// measured on GSP-SIM at 38 400 baud (0.149 s a point).
 const OVERLAPPED_BYTES: f64 = 570.0;
 
+/// Seconds a white (or dark) reference costs beyond its scan (the move, the
+/// holder), as the estimate counts it.
+pub const REFERENCE_S: f64 = 3.0;
+
 impl SweepConfig {
+    /// Seconds one scan takes at the configured exposure: its averages, each an
+    /// integration and a readout.
+    pub fn scan_s(&self) -> f64 {
+        let e = &self.exposure;
+        f64::from(e.avg) * (f64::from(e.int_ms) + self.timing.readout_ms) / 1000.0
+    }
+
     /// Seconds the points' exchanges take on the link, less what fetching
     /// during the next move hides (at most that move's duration, and none
     /// where the move goes round the source).

@@ -72,6 +72,11 @@ impl From<Arc<AtomicBool>> for StopSignal {
     }
 }
 
+/// Whites are kept per incidence, to 1 mdeg.
+fn white_key(inc: f64) -> i64 {
+    (inc * 1000.0).round() as i64
+}
+
 /// A white this close to its re-check age when a move to its incidence would
 /// start is not counted on: the point might have to leave for a new one.
 const WHITE_MARGIN_S: f64 = 60.0;
@@ -314,7 +319,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         let (s, dark, _) = r?;
         let pose = self.d.positions().await?;
         let raw = self.raw(self.next_ref, ScanKind::White, pose, &s);
-        let key = (inc * 1000.0).round() as i64;
+        let key = white_key(inc);
         if let Some(old) = self.whites.get(&key) {
             // Signal summed over the spectrum, per unit of gain and time: one channel alone is too noisy.
             let signal = |w: &RawScan, d: &RawScan| {
@@ -347,7 +352,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
     fn overlaps(&self, p: &Point, n: &Point) -> bool {
         let fresh = self
             .whites
-            .get(&((n.inc * 1000.0).round() as i64))
+            .get(&white_key(n.inc))
             .is_some_and(|w| self.t() + WHITE_MARGIN_S - w.white.t_s <= self.cfg.references.white_recheck_s);
         self.cfg.pipeline.fetch_during_move
             && fresh
@@ -356,7 +361,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
 
     /// Measures `p`; `next` is the point to be measured after it, if known.
     async fn measure(&mut self, p: Point, next: Option<Point>) -> Result<Observation, RunError> {
-        let key = (p.inc * 1000.0).round() as i64;
+        let key = white_key(p.inc);
         let recheck = self.cfg.references.white_recheck_s;
         let now = self.t();
         let cached = self.whites.get(&key).filter(|w| now - w.white.t_s <= recheck).cloned();
