@@ -444,3 +444,70 @@ async fn fetching_during_the_next_move_saves_instrument_time_and_changes_no_valu
     let saved = (plain_s - overlapped_s) / a.len() as f64;
     assert!(saved > 0.05, "{plain_s} s against {overlapped_s} s");
 }
+
+#[tokio::test(start_paused = true)]
+async fn whites_in_passes_save_instrument_time_and_the_plan_estimates_it() {
+    use gonio::sweep::event::ScanKind;
+    use gonio::sweep::references::{Clock, ReferenceSchedule};
+    let run = |schedule: ReferenceSchedule| async move {
+        let mut cfg = SweepConfig::default();
+        cfg.references.schedule = schedule;
+        let events = sweep(SimConfig::default(), &cfg).await;
+        (cfg, events)
+    };
+    let mut seconds = Vec::new();
+    for schedule in [ReferenceSchedule::Passes, ReferenceSchedule::OnDemand] {
+        let (cfg, events) = run(schedule).await;
+        let refs: Vec<&RawScan> = events
+            .iter()
+            .filter_map(|e| match e {
+                SweepEvent::Reference(r) => Some(r),
+                _ => None,
+            })
+            .collect();
+        let pts = points(&events);
+        assert_eq!(pts.len(), 1146);
+        // Measuring time: from the end of the warm-up (the first dark, at the
+        // first white's pose, less its move and scan) to the last point.
+        let clock = Clock::new(&cfg);
+        let dark = refs[0];
+        assert_eq!(dark.kind, ScanKind::Dark);
+        let pose = [dark.pose.inc, dark.pose.rcv, dark.pose.tilt, dark.pose.rot];
+        let t0 = dark.t_s - clock.travel_s(&gonio::sweep::plan::HOME, &pose) - clock.scan_s();
+        let measured_s = pts.last().unwrap().0.t_s - t0;
+        let estimate_s = cfg.plan().unwrap().total_s;
+        assert!(
+            (measured_s / estimate_s - 1.0).abs() < 0.01,
+            "{schedule:?}: measured {measured_s} s, estimated {estimate_s} s"
+        );
+        // Which point each white came before.
+        let whites: Vec<(f64, usize)> = refs
+            .iter()
+            .filter(|r| r.kind == ScanKind::White)
+            .map(|w| (w.t_s, pts.iter().filter(|(r, _)| r.t_s < w.t_s).count()))
+            .collect();
+        match schedule {
+            ReferenceSchedule::Passes => {
+                // Every white is taken just before an orientation's first point, never inside a run.
+                for &(_, before) in &whites {
+                    assert!(before % 382 == 0, "a white after point {before}");
+                }
+                // All five at ψ 0°; at ψ 90° those that would pass 15 min before their last point.
+                assert_eq!(whites.iter().filter(|w| w.1 == 0).count(), 5);
+                assert!(whites.iter().any(|w| w.1 == 764));
+            }
+            ReferenceSchedule::OnDemand => {
+                // One per incidence, each where its incidence begins at ψ 0°.
+                assert_eq!(whites.len(), 5);
+                assert!(whites.iter().all(|w| w.1 < 382));
+            }
+        }
+        seconds.push(measured_s);
+    }
+    assert!(
+        seconds[0] + 20.0 < seconds[1],
+        "passes {} s, on demand {} s",
+        seconds[0],
+        seconds[1]
+    );
+}

@@ -321,6 +321,16 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
         "estimate     {} of instrument time, with exposures and references, after the warm-up",
         hms(plan.total_s)
     );
+    let (whites, darks) = plan.references;
+    outln!(
+        "references   {whites} whites and {darks} dark{}, {}",
+        if darks == 1 { "" } else { "s" },
+        match cfg.references.schedule {
+            crate::sweep::references::ReferenceSchedule::Passes =>
+                "the whites each orientation's run needs taken in one pass before it",
+            crate::sweep::references::ReferenceSchedule::OnDemand => "each white where its incidence is first reached",
+        }
+    );
     if cfg.adaptive.enabled {
         let a = &cfg.adaptive;
         let chooser =

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{SessionError, check_version, io_err};
 use crate::sweep::plan::SweepConfig;
+use crate::sweep::references::ReferenceSchedule;
 
 /// Format name of the manifest.
 pub const FORMAT: &str = "gonio-session";
@@ -116,14 +117,16 @@ impl Manifest {
         }
         check_version(path, FORMAT, &head.version, 1)?;
         let mut m: Manifest = toml::from_str(&text).map_err(corrupt)?;
-        // A session from before `[pipeline]` existed was measured without it.
+        // A session from before `[pipeline]`, or `[references] schedule`,
+        // existed was measured without it.
         let raw: toml::Table = toml::from_str(&text).map_err(corrupt)?;
-        if !raw
-            .get("config")
-            .and_then(toml::Value::as_table)
-            .is_some_and(|c| c.contains_key("pipeline"))
-        {
+        let config = raw.get("config").and_then(toml::Value::as_table);
+        if !config.is_some_and(|c| c.contains_key("pipeline")) {
             m.config.pipeline.fetch_during_move = false;
+        }
+        let references = config.and_then(|c| c.get("references")).and_then(toml::Value::as_table);
+        if !references.is_some_and(|r| r.contains_key("schedule")) {
+            m.config.references.schedule = ReferenceSchedule::OnDemand;
         }
         Ok(m)
     }

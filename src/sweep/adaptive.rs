@@ -30,7 +30,8 @@ use std::collections::BTreeSet;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::plan::{HOME, Plan, Point, REFERENCE_S, SweepConfig, TimingModel, move_time, route};
+use super::plan::{HOME, Plan, Point, REFERENCE_S, SweepConfig};
+use super::references::{Clock, Timeline};
 use crate::brdf::models::{Model, any_model};
 use crate::domain::{Interval, OutOfDomain};
 use crate::fit::{self, FitConfig, Row, Spec, Tie};
@@ -349,13 +350,12 @@ impl<'c> Batch<'c> {
 pub struct Chooser<'a> {
     cfg: &'a AdaptiveConfig,
     plan: &'a Plan,
-    timing: &'a TimingModel,
+    sweep: &'a SweepConfig,
+    clock: Clock<'a>,
     models: Vec<&'static dyn Model>,
     scan_s: f64,
     /// u(Y)/u(β at the luminance peak).
     y_noise: f64,
-    clear: f64,
-    tilt: f64,
     max_theta: f64,
 }
 
@@ -372,12 +372,11 @@ impl<'a> Chooser<'a> {
         Ok(Chooser {
             cfg,
             plan,
-            timing: &sweep.timing,
+            sweep,
+            clock: Clock::new(sweep),
             models,
             scan_s: sweep.scan_s(),
             y_noise: crate::color::Weights::new(sweep.colorimetry).y_noise_factor(),
-            clear: sweep.geometry.occlusion_min_deg + sweep.geometry.occlusion_margin_deg,
-            tilt: sweep.geometry.detour_tilt_deg,
             max_theta: 85.0,
         })
     }
@@ -440,29 +439,16 @@ impl<'a> Chooser<'a> {
 
     /// Instrument seconds `points`, measured in order from home, take by the
     /// plan's timing model: moves (round the source where needed), scans, and
-    /// a white per incidence and orientation and a dark per orientation, as the plan counts them.
+    /// the darks and whites the plan's reference schedule takes ([`Timeline`]).
     pub fn estimate_s(&self, points: &[Point]) -> f64 {
-        let mut at = HOME;
-        let mut t = 0.0;
-        let mut refs = BTreeSet::new();
-        for p in points {
-            t += self.travel_s(&at, &p.pose()) + self.scan_s;
-            at = p.pose();
-            refs.insert(p.key().0);
-            refs.insert(key2(p));
-        }
-        t + refs.len() as f64 * (self.scan_s + REFERENCE_S)
+        let mut t = Timeline::new(self.sweep);
+        t.measure(points);
+        t.t
     }
 
     /// Seconds of motion from `a` to `b`, round the source where the straight path would pass it.
     fn travel_s(&self, a: &[f64; 4], b: &[f64; 4]) -> f64 {
-        let mut t = 0.0;
-        let mut from = *a;
-        for w in route(a, b, self.clear, self.tilt) {
-            t += move_time(self.timing, &from, &w);
-            from = w;
-        }
-        t + move_time(self.timing, &from, b)
+        self.clock.travel_s(a, b)
     }
 
     /// Puts a batch in an order that never doubles back: orientations in

@@ -12,6 +12,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
+use super::references::{ReferenceSchedule, Timeline};
 use crate::color::Colorimetry;
 use crate::domain::{AGE_S, DURATION_MS, Interval, OCCLUSION_MIN_DEG, OutOfDomain, Validate, check_axis_dynamics};
 use crate::units::{Trapezoid, closest_approach, phase_angle};
@@ -278,6 +279,10 @@ pub struct ReferencePlan {
     pub white_recheck_s: f64,
     /// Viewing angle at which whites are measured (moved off the source if occluded), degrees.
     pub white_view_deg: f64,
+    /// When darks and whites are taken: `passes` (the whites each run of one
+    /// orientation needs, together before it) or `on-demand` (each when a
+    /// point first needs it, as sessions recorded before this setting were measured).
+    pub schedule: ReferenceSchedule,
 }
 
 impl Default for ReferencePlan {
@@ -288,6 +293,7 @@ impl Default for ReferencePlan {
             dark_max_age_s: 1800.0,
             white_recheck_s: 900.0,
             white_view_deg: 0.0,
+            schedule: ReferenceSchedule::Passes,
         }
     }
 }
@@ -495,6 +501,8 @@ pub struct Plan {
     pub naive_motion_s: f64,
     /// Estimated total instrument time (motion, exposures, references), s.
     pub total_s: f64,
+    /// Whites and darks the estimate takes, by the reference schedule.
+    pub references: (usize, usize),
 }
 
 /// Seconds to move from pose `a` to pose `b` under `t` (arms synchronised; rotation alongside).
@@ -613,10 +621,9 @@ impl SweepConfig {
         } else {
             (naive_steps, naive_motion_s)
         };
-        let scan_s = self.scan_s();
-        // Per orientation: a dark and a white per incidence, each with a move.
-        let refs = orients.len() * (1 + incs_sorted.len());
-        let total_s = motion_s + scan_s * (steps.len() + refs) as f64 + refs as f64 * REFERENCE_S + self.wire_s(&steps);
+        let mut timeline = Timeline::new(self);
+        timeline.measure(&steps.iter().map(|s| s.point).collect::<Vec<_>>());
+        let total_s = timeline.t + self.wire_s(&steps);
         Ok(Plan {
             steps,
             skipped,
@@ -625,6 +632,7 @@ impl SweepConfig {
             motion_s,
             naive_motion_s,
             total_s,
+            references: (timeline.whites_taken, timeline.darks_taken),
         })
     }
 }
@@ -636,8 +644,8 @@ const POINT_BYTES: f64 = 660.0;
 /// measured on GSP-SIM at 38 400 baud (0.149 s a point).
 const OVERLAPPED_BYTES: f64 = 570.0;
 
-/// Seconds a white (or dark) reference costs beyond its scan (the move, the
-/// holder), as the estimate counts it.
+/// Seconds a white at an incidence not yet visited adds beyond its scan (its
+/// stop in a pass: the move, the holder), as an adaptive candidate's cost counts it.
 pub const REFERENCE_S: f64 = 3.0;
 
 impl SweepConfig {

@@ -17,6 +17,7 @@ use super::adaptive::{Chooser, Decision, Observation, StopReason};
 use super::event::{Flag, RawScan, ScanKind, Sink, SinkError, SweepEvent};
 use super::plan::{ExposureMode, HOME, Plan, Point, SweepConfig, WarmupPolicy, route};
 use super::reduce::{self, WhiteRef};
+use super::references::{AGE_MARGIN_S, Clock, ReferenceSchedule, runs, white_key, whites_due};
 use crate::brdf::PtfeWhite;
 use crate::color::Weights;
 use crate::instrument::{Instrument, InstrumentError, Reading};
@@ -72,15 +73,6 @@ impl From<Arc<AtomicBool>> for StopSignal {
     }
 }
 
-/// Whites are kept per incidence, to 1 mdeg.
-fn white_key(inc: f64) -> i64 {
-    (inc * 1000.0).round() as i64
-}
-
-/// A white this close to its re-check age when a move to its incidence would
-/// start is not counted on: the point might have to leave for a new one.
-const WHITE_MARGIN_S: f64 = 60.0;
-
 /// Resets survived before a step is given up.
 const RESET_RETRIES: u32 = 3;
 
@@ -88,6 +80,7 @@ const RESET_RETRIES: u32 = 3;
 pub struct Runner<'a, I, S> {
     d: &'a mut I,
     cfg: &'a SweepConfig,
+    clock_model: Clock<'a>,
     plan: &'a Plan,
     sink: &'a mut S,
     stop: StopSignal,
@@ -119,6 +112,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         Runner {
             d,
             cfg,
+            clock_model: Clock::new(cfg),
             plan,
             sink,
             stop: stop.into(),
@@ -148,7 +142,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
     }
 
     fn clear(&self) -> f64 {
-        self.cfg.geometry.occlusion_min_deg + self.cfg.geometry.occlusion_margin_deg.max(0.0)
+        self.clock_model.clear()
     }
 
     fn t(&self) -> f64 {
@@ -300,23 +294,54 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         }
     }
 
-    fn white_view(&self, inc: f64) -> f64 {
-        let v = self.cfg.references.white_view_deg;
-        if phase_angle(inc, v, 0.0) >= self.clear() + 1.0 {
-            v
-        } else {
-            // Just past the source on the specular side.
-            (-inc + self.clear() + 5.0).min(85.0)
-        }
-    }
-
+    /// Takes the white for `inc` where it is measured, putting the standard in the beam and back.
     async fn take_white(&mut self, inc: f64, orientation: f64) -> Result<WhiteRef, RunError> {
-        let target = [inc, self.white_view(inc), 0.0, orientation];
-        self.go(target).await?;
+        self.go(self.clock_model.white_pose(inc, orientation)).await?;
         self.d.holder(HolderSlot::White).await?;
         let r = self.auto_scan(None).await;
         self.d.holder(HolderSlot::Sample).await?;
         let (s, dark, _) = r?;
+        self.keep_white(inc, s, dark).await
+    }
+
+    /// The whites `run` needs, taken together before it in one pass along
+    /// the incidences, the standard put in the beam once ([`ReferenceSchedule::Passes`]).
+    async fn white_pass(&mut self, run: &[Point]) -> Result<(), RunError> {
+        let now = self.t();
+        let whites = &self.whites;
+        let due = whites_due(&self.clock_model, self.at, run, now, |k| {
+            whites.get(&k).map(|w| w.white.t_s)
+        });
+        let orientation = run[0].orientation;
+        let first = due
+            .first()
+            .map_or(run[0].pose(), |&inc| self.clock_model.white_pose(inc, orientation));
+        if due.is_empty() {
+            return Ok(());
+        }
+        self.go(first).await?;
+        self.d.holder(HolderSlot::White).await?;
+        let r = self.white_stops(&due, orientation).await;
+        self.d.holder(HolderSlot::Sample).await?;
+        r
+    }
+
+    /// With the standard in the beam, the white of each of `incs` in turn.
+    async fn white_stops(&mut self, incs: &[f64], orientation: f64) -> Result<(), RunError> {
+        for &inc in incs {
+            let pose = self.clock_model.white_pose(inc, orientation);
+            if self.at != pose {
+                self.go(pose).await?;
+            }
+            let (s, dark, _) = self.auto_scan(None).await?;
+            self.keep_white(inc, s, dark).await?;
+        }
+        Ok(())
+    }
+
+    /// Records white scan `s` (with its `dark`), just taken at `inc`, and
+    /// keeps it as that incidence's white, noting lamp drift since the last.
+    async fn keep_white(&mut self, inc: f64, s: Reading, dark: RawScan) -> Result<WhiteRef, RunError> {
         let pose = self.d.positions().await?;
         let raw = self.raw(self.next_ref, ScanKind::White, pose, &s);
         let key = white_key(inc);
@@ -353,7 +378,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         let fresh = self
             .whites
             .get(&white_key(n.inc))
-            .is_some_and(|w| self.t() + WHITE_MARGIN_S - w.white.t_s <= self.cfg.references.white_recheck_s);
+            .is_some_and(|w| self.t() + AGE_MARGIN_S - w.white.t_s <= self.cfg.references.white_recheck_s);
         self.cfg.pipeline.fetch_during_move
             && fresh
             && route(&p.pose(), &n.pose(), self.clear(), self.cfg.geometry.detour_tilt_deg).is_empty()
@@ -470,10 +495,22 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
 
     async fn run_points(&mut self, todo: &[Point]) -> Result<(), RunError> {
         self.prepare().await?;
-        for (k, p) in todo.iter().enumerate() {
-            self.measure_point(*p, todo.get(k + 1).copied()).await?;
-        }
+        self.measure_points(todo).await?;
         Ok(())
+    }
+
+    /// Measures `todo` in order, each run of one orientation after its white pass where the plan takes passes.
+    async fn measure_points(&mut self, todo: &[Point]) -> Result<Vec<Observation>, RunError> {
+        let mut seen = Vec::with_capacity(todo.len());
+        let mut k = 0;
+        for run in runs(todo) {
+            for (j, p) in run.iter().enumerate() {
+                let first = (j == 0).then_some(run);
+                seen.push(self.measure_point(*p, todo.get(k + 1).copied(), first).await?);
+                k += 1;
+            }
+        }
+        Ok(seen)
     }
 
     /// An adaptive sweep: the coarse pass, then each round chosen from the
@@ -501,30 +538,58 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
                 .map(|p| p.point)
                 .filter(|p| !progress.done.contains(&p.key()))
                 .collect();
-            for (k, p) in todo.iter().enumerate() {
-                observed.push(self.measure_point(*p, todo.get(k + 1).copied()).await?);
-            }
+            observed.extend(self.measure_points(&todo).await?);
             round = chooser.next(round.index + 1, &chosen, &observed);
         }
     }
 
-    /// Measures `p` (then `next`), re-homing after a reset; sees a stop request first.
-    async fn measure_point(&mut self, p: Point, next: Option<Point>) -> Result<Observation, RunError> {
+    /// Measures `p` (then `next`), re-homing after a reset; sees a stop
+    /// request first. The first point of a `run` takes the run's white pass before it.
+    async fn measure_point(
+        &mut self,
+        p: Point,
+        next: Option<Point>,
+        run: Option<&[Point]>,
+    ) -> Result<Observation, RunError> {
         if self.stop.requested() {
             self.emit(SweepEvent::StopRequested)?;
             return Err(RunError::Stopped);
+        }
+        if let Some(run) = run
+            && self.cfg.references.schedule == ReferenceSchedule::Passes
+        {
+            // A pass is many steps: its reset budget starts again with each reference it keeps.
+            let mut resets = 0;
+            loop {
+                let kept = self.next_ref;
+                match self.white_pass(run).await {
+                    Err(RunError::Device(e)) if e.is_reset() && (resets < RESET_RETRIES || self.next_ref > kept) => {
+                        resets = if self.next_ref > kept { 1 } else { resets + 1 };
+                        self.re_home(&e).await?;
+                    }
+                    other => {
+                        other?;
+                        break;
+                    }
+                }
+            }
         }
         let mut resets = 0;
         loop {
             match self.measure(p, next).await {
                 Err(RunError::Device(e)) if e.is_reset() && resets < RESET_RETRIES => {
                     resets += 1;
-                    self.emit(SweepEvent::Note(format!("{}: re-homing", e.reset_context())))?;
-                    self.home().await?;
+                    self.re_home(&e).await?;
                 }
                 other => return other,
             }
         }
+    }
+
+    /// After reset `e`: says so, and homes again.
+    async fn re_home(&mut self, e: &InstrumentError) -> Result<(), RunError> {
+        self.emit(SweepEvent::Note(format!("{}: re-homing", e.reset_context())))?;
+        Ok(self.home().await?)
     }
 
     /// Homes, lights the lamp and waits for it as the plan says.

@@ -1,0 +1,302 @@
+//! When darks and whites are taken, and what they cost.
+//!
+//! Pure (layer 1, beside the plan). A white belongs to an incidence and is
+//! good for `white_recheck_s`; a dark belongs to an integration time and is
+//! good for `dark_max_age_s`. A dark needs only the shutter, so it costs its
+//! scan wherever it is taken, and is taken when a scan first needs it. (Taken
+//! during a move it would hide its scan, but when it was taken would then
+//! depend on the link's retries, and so would what it measures.) A white
+//! needs a move and the standard in the beam; `[references] schedule` says
+//! when whites are taken:
+//!
+//! - **passes** (the default): before each run of points of one orientation,
+//!   the whites the run will need (none yet, or one that would pass its age
+//!   before the run's last point at that incidence) are taken together, in
+//!   one pass along the incidences with the white standard put in the beam
+//!   once, instead of each on its own detour from wherever the sweep is when
+//!   its incidence comes up. A white that still expires inside a run is
+//!   taken when its point comes, as on demand.
+//! - **on-demand**: each white when a point at its incidence finds none
+//!   fresh; as sessions recorded before the setting existed were measured.
+//!
+//! The runner takes its passes from [`whites_due`] at the instrument's clock; [`Timeline`] plays the same policy on the plan's
+//! timing model, for the plan's and the adaptive sweep's estimates.
+
+use std::collections::HashMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::plan::{HOME, Point, SweepConfig, move_time, route};
+use crate::units::phase_angle;
+
+/// When references are taken (`[references] schedule`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReferenceSchedule {
+    /// The whites a run of one orientation needs, in one pass before it.
+    #[default]
+    Passes,
+    /// Each white when a point first needs it.
+    OnDemand,
+}
+
+/// Whites are kept per incidence, to 1 mdeg.
+pub fn white_key(inc: f64) -> i64 {
+    (inc * 1000.0).round() as i64
+}
+
+/// A reference this close to its age limit is not counted on: the sweep's
+/// own timing is an estimate, and a point should not have to leave for a new one.
+pub const AGE_MARGIN_S: f64 = 60.0;
+
+/// The runs of consecutive points of one orientation.
+pub fn runs(points: &[Point]) -> impl Iterator<Item = &[Point]> {
+    points.chunk_by(|a, b| a.orientation == b.orientation)
+}
+
+/// Instrument seconds by the plan's timing model, and where references are taken.
+#[derive(Debug, Clone, Copy)]
+pub struct Clock<'a> {
+    cfg: &'a SweepConfig,
+    clear: f64,
+    scan_s: f64,
+}
+
+impl<'a> Clock<'a> {
+    /// The clock of `cfg`'s timing model.
+    pub fn new(cfg: &'a SweepConfig) -> Clock<'a> {
+        Clock {
+            cfg,
+            clear: cfg.geometry.occlusion_min_deg + cfg.geometry.occlusion_margin_deg.max(0.0),
+            scan_s: cfg.scan_s(),
+        }
+    }
+
+    /// Closest the detector may come to the source, degrees.
+    pub fn clear(&self) -> f64 {
+        self.clear
+    }
+
+    /// Seconds one scan takes at the configured exposure.
+    pub fn scan_s(&self) -> f64 {
+        self.scan_s
+    }
+
+    /// Seconds of motion from `a` to `b`, round the source where the straight path would pass it.
+    pub fn travel_s(&self, a: &[f64; 4], b: &[f64; 4]) -> f64 {
+        let (t, tilt) = (&self.cfg.timing, self.cfg.geometry.detour_tilt_deg);
+        let mut s = 0.0;
+        let mut from = *a;
+        for w in route(a, b, self.clear, tilt) {
+            s += move_time(t, &from, &w);
+            from = w;
+        }
+        s + move_time(t, &from, b)
+    }
+
+    /// Where the white for incidence `inc` is measured: at `white_view_deg`,
+    /// or just past the source on the specular side where that is too near it.
+    pub fn white_pose(&self, inc: f64, orientation: f64) -> [f64; 4] {
+        let v = self.cfg.references.white_view_deg;
+        let view = if phase_angle(inc, v, 0.0) >= self.clear + 1.0 {
+            v
+        } else {
+            (-inc + self.clear + 5.0).min(85.0)
+        };
+        [inc, view, 0.0, orientation]
+    }
+
+    /// Estimated seconds from `now` at which each point of `run` is measured, starting at `at`.
+    fn etas(&self, at: [f64; 4], run: &[Point], now: f64) -> Vec<f64> {
+        let mut t = now;
+        let mut pos = at;
+        run.iter()
+            .map(|p| {
+                t += self.travel_s(&pos, &p.pose()) + self.scan_s;
+                pos = p.pose();
+                t
+            })
+            .collect()
+    }
+}
+
+/// The incidences whose whites must be taken before `run` (starting at
+/// `at`, at time `now`), in the order a pass from `at` takes them: those
+/// with no white yet (`taken` gives the time of an incidence's white by its
+/// [`white_key`]), or whose white would be older than `white_recheck_s` by
+/// the run's last point at that incidence. An incidence whose first point is
+/// further off than the re-check age is left to be taken when it comes.
+pub fn whites_due(
+    clock: &Clock,
+    at: [f64; 4],
+    run: &[Point],
+    now: f64,
+    taken: impl Fn(i64) -> Option<f64>,
+) -> Vec<f64> {
+    let recheck = clock.cfg.references.white_recheck_s;
+    // incidence → (first, last) estimated times of its points in the run.
+    let mut span: Vec<(f64, f64, f64)> = Vec::new();
+    for (p, t) in run.iter().zip(clock.etas(at, run, now)) {
+        match span.iter_mut().find(|s| white_key(s.0) == white_key(p.inc)) {
+            Some(s) => s.2 = t,
+            None => span.push((p.inc, t, t)),
+        }
+    }
+    let mut due: Vec<f64> = span
+        .into_iter()
+        .filter(|&(inc, first, last)| {
+            first - now <= recheck - AGE_MARGIN_S
+                && taken(white_key(inc)).is_none_or(|w| last + AGE_MARGIN_S - w > recheck)
+        })
+        .map(|s| s.0)
+        .collect();
+    due.sort_by(f64::total_cmp);
+    if let (Some(lo), Some(hi)) = (due.first(), due.last())
+        && (at[0] - hi).abs() < (at[0] - lo).abs()
+    {
+        due.reverse();
+    }
+    due
+}
+
+/// The reference policy played on the plan's timing model: where the
+/// instrument is and when, and the references it has taken.
+#[derive(Debug, Clone)]
+pub struct Timeline<'a> {
+    clock: Clock<'a>,
+    /// Seconds since the start (after the warm-up).
+    pub t: f64,
+    at: [f64; 4],
+    whites: HashMap<i64, f64>,
+    dark: Option<f64>,
+    /// Whites taken.
+    pub whites_taken: usize,
+    /// Darks taken.
+    pub darks_taken: usize,
+}
+
+impl<'a> Timeline<'a> {
+    /// A timeline at home, at time 0, with no references yet.
+    pub fn new(cfg: &'a SweepConfig) -> Timeline<'a> {
+        Timeline {
+            clock: Clock::new(cfg),
+            t: 0.0,
+            at: HOME,
+            whites: HashMap::new(),
+            dark: None,
+            whites_taken: 0,
+            darks_taken: 0,
+        }
+    }
+
+    fn go(&mut self, to: [f64; 4]) {
+        self.t += self.clock.travel_s(&self.at, &to);
+        self.at = to;
+    }
+
+    fn take_white(&mut self, inc: f64) {
+        self.t += self.clock.scan_s;
+        self.whites.insert(white_key(inc), self.t);
+        self.whites_taken += 1;
+    }
+
+    /// Measures `points` in order, with their references as the plan's schedule takes them.
+    pub fn measure(&mut self, points: &[Point]) {
+        let passes = self.clock.cfg.references.schedule == ReferenceSchedule::Passes;
+        for run in runs(points) {
+            if passes {
+                self.pass(run);
+            }
+            for p in run {
+                self.point(p);
+            }
+        }
+    }
+
+    fn pass(&mut self, run: &[Point]) {
+        let whites = &self.whites;
+        let due = whites_due(&self.clock, self.at, run, self.t, |k| whites.get(&k).copied());
+        let orientation = run[0].orientation;
+        for inc in due {
+            self.go(self.clock.white_pose(inc, orientation));
+            self.dark_if_stale();
+            self.take_white(inc);
+        }
+    }
+
+    fn point(&mut self, p: &Point) {
+        let recheck = self.clock.cfg.references.white_recheck_s;
+        if self.whites.get(&white_key(p.inc)).is_none_or(|w| self.t - w > recheck) {
+            self.go(self.clock.white_pose(p.inc, p.orientation));
+            self.dark_if_stale();
+            self.take_white(p.inc);
+        }
+        self.go(p.pose());
+        self.dark_if_stale();
+        self.t += self.clock.scan_s;
+    }
+
+    fn dark_if_stale(&mut self) {
+        if self
+            .dark
+            .is_none_or(|d| self.t - d > self.clock.cfg.references.dark_max_age_s)
+        {
+            self.t += self.clock.scan_s;
+            self.dark = Some(self.t);
+            self.darks_taken += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(orientation: f64, inc: f64, rcv: f64) -> Point {
+        Point { orientation, inc, rcv }
+    }
+
+    #[test]
+    fn a_run_gets_the_whites_it_lacks_nearest_incidence_first() {
+        let cfg = SweepConfig::default();
+        let clock = Clock::new(&cfg);
+        let run = [point(0.0, 0.0, 20.0), point(0.0, 30.0, 20.0), point(0.0, 60.0, 20.0)];
+        let none = |_| None;
+        assert_eq!(whites_due(&clock, HOME, &run, 0.0, none), vec![0.0, 30.0, 60.0]);
+        let at_60 = [60.0, 0.0, 0.0, 0.0];
+        assert_eq!(whites_due(&clock, at_60, &run, 0.0, none), vec![60.0, 30.0, 0.0]);
+        // A fresh white is kept; one that would expire during the run is not.
+        let recheck = cfg.references.white_recheck_s;
+        let taken = |k| (k == white_key(30.0)).then_some(100.0 - recheck + AGE_MARGIN_S / 2.0);
+        assert_eq!(whites_due(&clock, HOME, &run, 100.0, taken), vec![0.0, 30.0, 60.0]);
+        let taken = |k| (k == white_key(30.0)).then_some(100.0);
+        assert_eq!(whites_due(&clock, HOME, &run, 100.0, taken), vec![0.0, 60.0]);
+    }
+
+    #[test]
+    fn an_incidence_too_far_ahead_waits_for_its_point() {
+        let mut cfg = SweepConfig::default();
+        cfg.references.white_recheck_s = 90.0;
+        let clock = Clock::new(&cfg);
+        // 60 points at 0° (over 30 s), then one at 45°: its white, taken now, would be too near its age by then.
+        let mut run: Vec<Point> = (0..60).map(|k| point(0.0, 0.0, 10.0 + f64::from(k))).collect();
+        run.push(point(0.0, 45.0, 20.0));
+        assert_eq!(whites_due(&clock, HOME, &run, 0.0, |_| None), vec![0.0]);
+    }
+
+    #[test]
+    fn passes_take_fewer_seconds_than_whites_on_demand_on_the_default_grid() {
+        let cfg = SweepConfig::default();
+        let points: Vec<Point> = cfg.plan().unwrap().steps.iter().map(|s| s.point).collect();
+        let mut passes = Timeline::new(&cfg);
+        passes.measure(&points);
+        let mut old = cfg.clone();
+        old.references.schedule = ReferenceSchedule::OnDemand;
+        let mut on_demand = Timeline::new(&old);
+        on_demand.measure(&points);
+        assert!(passes.t < on_demand.t, "{} vs {}", passes.t, on_demand.t);
+        // On demand: one white per incidence, kept through the three orientations, and one dark.
+        assert_eq!((on_demand.whites_taken, on_demand.darks_taken), (5, 1));
+        assert_eq!(passes.darks_taken, 1);
+    }
+}
