@@ -22,7 +22,7 @@
 //! the next move and during it (`[pipeline] fetch_during_move`).
 //!
 //! Instrument time is read from each session's transcript (the time of its
-//! last entry, and of its first scan command, on the simulator's clock), so it
+//! last entry, the park, and of the lamp's READY, on the simulator's clock), so it
 //! is what the instrument would spend, not the program's wall time.
 
 use std::path::{Path, PathBuf};
@@ -90,9 +90,10 @@ fn measure(dir: &Path, seed: u64, sim: Option<&Path>, plan: Option<&Path>, adapt
     }
     let transcript = std::fs::read_to_string(dir.join("transcript.log")).expect("a transcript");
     let total_s = transcript.lines().filter_map(entry_s).fold(0.0, f64::max);
-    let first_scan = transcript
+    // The warm-up ends with the lamp's READY.
+    let warm = transcript
         .lines()
-        .find(|l| l.contains(" > /02 ") && l.contains(" scan"))
+        .find(|l| l.contains(" < @02 ") && l.contains(" READY"))
         .and_then(entry_s)
         .unwrap_or(0.0);
     let manifest = std::fs::read_to_string(dir.join("manifest.toml")).expect("a manifest");
@@ -112,7 +113,7 @@ fn measure(dir: &Path, seed: u64, sim: Option<&Path>, plan: Option<&Path>, adapt
     let summary = std::fs::read_to_string(dir.join("fit/summary.toml")).unwrap_or_default();
     Run {
         total_s,
-        measuring_s: total_s - first_scan,
+        measuring_s: total_s - warm,
         points,
         ended,
         params: table(&summary, "params"),

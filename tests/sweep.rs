@@ -445,10 +445,28 @@ async fn fetching_during_the_next_move_saves_instrument_time_and_changes_no_valu
     assert!(saved > 0.05, "{plain_s} s against {overlapped_s} s");
 }
 
+/// Seconds from the end of the warm-up to the last point: the first
+/// reference, a dark at the first white's pose, less its move and scan.
+fn measuring_s(cfg: &SweepConfig, events: &[SweepEvent]) -> f64 {
+    use gonio::sweep::references::Clock;
+    let clock = Clock::new(cfg);
+    let dark = events
+        .iter()
+        .find_map(|e| match e {
+            SweepEvent::Reference(r) => Some(r),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(dark.kind, gonio::sweep::event::ScanKind::Dark);
+    let pose = [dark.pose.inc, dark.pose.rcv, dark.pose.tilt, dark.pose.rot];
+    let t0 = dark.t_s - clock.travel_s(&gonio::sweep::plan::HOME, &pose) - clock.scan_s();
+    points(events).last().unwrap().0.t_s - t0
+}
+
 #[tokio::test(start_paused = true)]
 async fn whites_in_passes_save_instrument_time_and_the_plan_estimates_it() {
     use gonio::sweep::event::ScanKind;
-    use gonio::sweep::references::{Clock, ReferenceSchedule};
+    use gonio::sweep::references::ReferenceSchedule;
     let run = |schedule: ReferenceSchedule| async move {
         let mut cfg = SweepConfig::default();
         cfg.references.schedule = schedule;
@@ -467,14 +485,7 @@ async fn whites_in_passes_save_instrument_time_and_the_plan_estimates_it() {
             .collect();
         let pts = points(&events);
         assert_eq!(pts.len(), 1146);
-        // Measuring time: from the end of the warm-up (the first dark, at the
-        // first white's pose, less its move and scan) to the last point.
-        let clock = Clock::new(&cfg);
-        let dark = refs[0];
-        assert_eq!(dark.kind, ScanKind::Dark);
-        let pose = [dark.pose.inc, dark.pose.rcv, dark.pose.tilt, dark.pose.rot];
-        let t0 = dark.t_s - clock.travel_s(&gonio::sweep::plan::HOME, &pose) - clock.scan_s();
-        let measured_s = pts.last().unwrap().0.t_s - t0;
+        let measured_s = measuring_s(&cfg, &events);
         let estimate_s = cfg.plan().unwrap().total_s;
         assert!(
             (measured_s / estimate_s - 1.0).abs() < 0.01,
@@ -509,5 +520,26 @@ async fn whites_in_passes_save_instrument_time_and_the_plan_estimates_it() {
         "passes {} s, on demand {} s",
         seconds[0],
         seconds[1]
+    );
+}
+
+#[tokio::test(start_paused = true)]
+async fn an_adaptive_sweep_keeps_its_time_budget_by_the_instrument_clock() {
+    use gonio::sweep::adaptive::{Decision, StopReason};
+    let mut cfg = SweepConfig::default();
+    cfg.adaptive.enabled = true;
+    cfg.adaptive.models = vec!["silk-ward".into()];
+    cfg.adaptive.restarts = 2;
+    cfg.adaptive.max_time_s = 260.0;
+    // The fabric, which silk-ward does not fit: rounds fill by residual across incidences and orientations.
+    let events = sweep(SimConfig::default(), &cfg).await;
+    let rs = rounds(&events);
+    assert!(rs.len() >= 3, "{} rounds", rs.len());
+    assert_eq!(rs.last().unwrap().decision, Decision::Stop(StopReason::Time));
+    let s = measuring_s(&cfg, &events);
+    // Cut where the estimate would pass the budget: within a point of it, and not over by more than 0.5 %.
+    assert!(
+        s <= 1.005 * cfg.adaptive.max_time_s && s > cfg.adaptive.max_time_s - 10.0,
+        "{s} s"
     );
 }

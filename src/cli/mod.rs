@@ -348,7 +348,7 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
             "adaptive     the grid above is the candidates: a coarse pass of {} points ({}), then rounds of {} fitting {}; \
              stops when every parameter is within {} % or at {}",
             points.len(),
-            hms(chooser.estimate_s(&points)),
+            hms(chooser.estimate_s(std::slice::from_ref(&points))),
             a.batch,
             a.models.join(", "),
             100.0 * a.target_rel_uncertainty,

@@ -437,12 +437,17 @@ impl<'a> Chooser<'a> {
         }
     }
 
-    /// Instrument seconds `points`, measured in order from home, take by the
-    /// plan's timing model: moves (round the source where needed), scans, and
-    /// the darks and whites the plan's reference schedule takes ([`Timeline`]).
-    pub fn estimate_s(&self, points: &[Point]) -> f64 {
+    /// Instrument seconds the points of `rounds`, measured in order from
+    /// home, take by the plan's timing model: moves (round the source where
+    /// needed), scans, and the darks and whites the plan's reference schedule
+    /// takes, each round measured on its own as the runner does ([`Timeline`]),
+    /// and the park at the end.
+    pub fn estimate_s(&self, rounds: &[Vec<Point>]) -> f64 {
         let mut t = Timeline::new(self.sweep);
-        t.measure(points);
+        for r in rounds {
+            t.measure(r);
+        }
+        t.park();
         t.t
     }
 
@@ -504,11 +509,12 @@ impl<'a> Chooser<'a> {
         picks.extend(rest);
     }
 
-    /// The round after `chosen` (every point of the rounds so far, in the
+    /// The round after `rounds` (the points of each round so far, in the
     /// order measured), from `observed`, the rows measured at those points (a
     /// row of a point not chosen is ignored, so the choice depends on the
     /// rounds before it alone). `index` numbers the round.
-    pub fn next(&self, index: usize, chosen: &[Point], observed: &[Observation]) -> Round {
+    pub fn next(&self, index: usize, rounds: &[Vec<Point>], observed: &[Observation]) -> Round {
+        let chosen = &rounds.concat()[..];
         let chosen_keys: BTreeSet<_> = chosen.iter().map(Point::key).collect();
         let observed: Vec<Observation> = observed
             .iter()
@@ -549,7 +555,7 @@ impl<'a> Chooser<'a> {
         if chosen.len() >= budget {
             return round(Decision::Stop(StopReason::Points));
         }
-        if self.cfg.max_time_s > 0.0 && self.estimate_s(chosen) >= self.cfg.max_time_s {
+        if self.cfg.max_time_s > 0.0 && self.estimate_s(rounds) >= self.cfg.max_time_s {
             return round(Decision::Stop(StopReason::Time));
         }
         let n = self.cfg.batch.min(budget - chosen.len());
@@ -573,11 +579,11 @@ impl<'a> Chooser<'a> {
         self.order(&mut picks, &at);
         if self.cfg.max_time_s > 0.0 {
             // The batch ends where the budget does.
-            let mut all = chosen.to_vec();
-            all.extend(picks.iter().map(|p| p.point));
+            let mut all = rounds.to_vec();
+            all.push(picks.iter().map(|p| p.point).collect());
             while !picks.is_empty() && self.estimate_s(&all) > self.cfg.max_time_s {
                 picks.pop();
-                all.pop();
+                all.last_mut().map(Vec::pop);
             }
             if picks.is_empty() {
                 return round(Decision::Stop(StopReason::Time));
@@ -1016,7 +1022,7 @@ mod tests {
         let chosen = points(&ch.coarse());
         // Noisy enough that the coarse pass alone does not reach 2 %.
         let observed = observe(m, &SILK, &chosen, 0.05, 2);
-        let r1 = ch.next(1, &chosen, &observed);
+        let r1 = ch.next(1, std::slice::from_ref(&chosen), &observed);
         assert!(r1.fits, "{:?}", r1.assessed);
         let batch = picks(&r1);
         assert_eq!(batch.len(), 24);
@@ -1028,11 +1034,11 @@ mod tests {
                 .into_iter()
                 .filter(|o| !chosen.contains(&o.point)),
         );
-        assert_eq!(ch.next(1, &chosen, &extra), r1);
+        assert_eq!(ch.next(1, std::slice::from_ref(&chosen), &extra), r1);
         // Quiet rows over the whole grid: every parameter within the target.
         let all: Vec<Point> = plan.steps.iter().map(|s| s.point).collect();
         let quiet = observe(m, &SILK, &all, 0.001, 4);
-        let r = ch.next(2, &all, &quiet);
+        let r = ch.next(2, std::slice::from_ref(&all), &quiet);
         assert_eq!(r.decision, Decision::Stop(StopReason::Target), "{:?}", r.assessed);
         let (_, worst) = r.assessed[0].worst().unwrap();
         assert!(worst <= 0.02, "{worst}");
@@ -1049,30 +1055,28 @@ mod tests {
         c.adaptive.max_points = coarse.len();
         let ch = Chooser::new(&c, &plan).unwrap();
         assert_eq!(
-            ch.next(1, &coarse, &observed).decision,
+            ch.next(1, std::slice::from_ref(&coarse), &observed).decision,
             Decision::Stop(StopReason::Points)
         );
         c.adaptive.max_points = 0;
         c.adaptive.max_time_s = 60.0;
         let ch = Chooser::new(&c, &plan).unwrap();
-        assert!(ch.estimate_s(&coarse) > 60.0);
+        assert!(ch.estimate_s(std::slice::from_ref(&coarse)) > 60.0);
         assert_eq!(
-            ch.next(1, &coarse, &observed).decision,
+            ch.next(1, std::slice::from_ref(&coarse), &observed).decision,
             Decision::Stop(StopReason::Time)
         );
         // A budget 20 s beyond the coarse pass: the batch is cut where it would pass it.
-        c.adaptive.max_time_s = ch.estimate_s(&coarse) + 20.0;
+        c.adaptive.max_time_s = ch.estimate_s(std::slice::from_ref(&coarse)) + 20.0;
         let ch = Chooser::new(&c, &plan).unwrap();
-        let cut = points(&ch.next(1, &coarse, &observed));
+        let cut = points(&ch.next(1, std::slice::from_ref(&coarse), &observed));
         assert!(!cut.is_empty() && cut.len() < 24, "{}", cut.len());
-        let mut all = coarse.clone();
-        all.extend(&cut);
-        assert!(ch.estimate_s(&all) <= c.adaptive.max_time_s);
+        assert!(ch.estimate_s(&[coarse.clone(), cut.clone()]) <= c.adaptive.max_time_s);
         // A point budget beyond the coarse pass cuts the last batch to what is left.
         c.adaptive.max_time_s = 0.0;
         c.adaptive.max_points = coarse.len() + 5;
         let ch = Chooser::new(&c, &plan).unwrap();
-        assert_eq!(picks(&ch.next(1, &coarse, &observed)).len(), 5);
+        assert_eq!(picks(&ch.next(1, std::slice::from_ref(&coarse), &observed)).len(), 5);
         // A grid the coarse pass covers whole.
         let mut small = config(&["silk-ward"]);
         small.adaptive.target_rel_uncertainty = 1e-9;
@@ -1083,7 +1087,10 @@ mod tests {
         let all = points(&ch.coarse());
         assert_eq!(all.len(), plan.steps.len());
         let observed = observe(m, &SILK, &all, 0.01, 6);
-        assert_eq!(ch.next(1, &all, &observed).decision, Decision::Stop(StopReason::Grid));
+        assert_eq!(
+            ch.next(1, std::slice::from_ref(&all), &observed).decision,
+            Decision::Stop(StopReason::Grid)
+        );
     }
 
     #[test]
@@ -1093,7 +1100,7 @@ mod tests {
         let plan = c.plan().unwrap();
         let ch = Chooser::new(&c, &plan).unwrap();
         let (chosen, observed) = coarse_rows(&ch, &SILK, 0.003, 7);
-        let r = ch.next(1, &chosen, &observed);
+        let r = ch.next(1, std::slice::from_ref(&chosen), &observed);
         assert!(
             !r.fits && r.assessed[0].chi2_red > c.adaptive.misfit_chi2,
             "{:?}",
@@ -1133,7 +1140,7 @@ mod tests {
         let ch = Chooser::new(&c, &plan).unwrap();
         let truth = [0.5, 1.0, 0.02, 0.3, 0.05, 0.15, 0.35, 10.0];
         let (chosen, observed) = coarse_rows(&ch, &truth, 0.02, 8);
-        let r = ch.next(1, &chosen, &observed);
+        let r = ch.next(1, std::slice::from_ref(&chosen), &observed);
         assert!(r.fits, "{:?}", r.assessed);
         let batch = picks(&r);
         let disc = batch
@@ -1150,7 +1157,7 @@ mod tests {
         let plan = c.plan().unwrap();
         let ch = Chooser::new(&c, &plan).unwrap();
         let (chosen, observed) = coarse_rows(&ch, &SILK, 0.05, 9);
-        let batch = points(&ch.next(1, &chosen, &observed));
+        let batch = points(&ch.next(1, std::slice::from_ref(&chosen), &observed));
         // Serpentine: each orientation visited once.
         let turns = batch
             .windows(2)
@@ -1167,12 +1174,8 @@ mod tests {
         by_gain.timing.rot_settle_ms = 0.0;
         let plan2 = by_gain.plan().unwrap();
         let fast = Chooser::new(&by_gain, &plan2).unwrap();
-        let blind = points(&fast.next(1, &chosen, &observed));
-        let cost = |b: &[Point]| {
-            let mut all = chosen.clone();
-            all.extend_from_slice(b);
-            ch.estimate_s(&all)
-        };
+        let blind = points(&fast.next(1, std::slice::from_ref(&chosen), &observed));
+        let cost = |b: &[Point]| ch.estimate_s(&[chosen.clone(), b.to_vec()]);
         assert!(cost(&batch) < cost(&blind), "{} vs {}", cost(&batch), cost(&blind));
     }
 }

@@ -499,7 +499,8 @@ pub struct Plan {
     pub motion_s: f64,
     /// Estimated motion time of the naive order (views always ascending), s.
     pub naive_motion_s: f64,
-    /// Estimated total instrument time (motion, exposures, references), s.
+    /// Estimated total instrument time after the warm-up (motion, exposures,
+    /// references, the link, and the park at the end), s.
     pub total_s: f64,
     /// Whites and darks the estimate takes, by the reference schedule.
     pub references: (usize, usize),
@@ -623,7 +624,8 @@ impl SweepConfig {
         };
         let mut timeline = Timeline::new(self);
         timeline.measure(&steps.iter().map(|s| s.point).collect::<Vec<_>>());
-        let total_s = timeline.t + self.wire_s(&steps);
+        timeline.park();
+        let total_s = timeline.t;
         Ok(Plan {
             steps,
             skipped,
@@ -637,13 +639,6 @@ impl SweepConfig {
     }
 }
 
-/// Bytes a point's exchanges put on a GSP ASCII v1 link (move, read-back,
-/// scan and its alert, the fetched 41 values), as GSP-SIM's transcripts count them.
-const POINT_BYTES: f64 = 660.0;
-/// Of those, the bytes whose time fetching during the next move saves, as
-/// measured on GSP-SIM at 38 400 baud (0.149 s a point).
-const OVERLAPPED_BYTES: f64 = 570.0;
-
 /// Seconds a white at an incidence not yet visited adds beyond its scan (its
 /// stop in a pass: the move, the holder), as an adaptive candidate's cost counts it.
 pub const REFERENCE_S: f64 = 3.0;
@@ -654,28 +649,6 @@ impl SweepConfig {
     pub fn scan_s(&self) -> f64 {
         let e = &self.exposure;
         f64::from(e.avg) * (f64::from(e.int_ms) + self.timing.readout_ms) / 1000.0
-    }
-
-    /// Seconds the points' exchanges take on the link, less what fetching
-    /// during the next move hides (at most that move's duration, and none
-    /// where the move goes round the source).
-    fn wire_s(&self, steps: &[Step]) -> f64 {
-        if self.timing.link_baud == 0 {
-            return 0.0;
-        }
-        let byte_s = 10.0 / f64::from(self.timing.link_baud);
-        let hidden: f64 = if self.pipeline.fetch_during_move {
-            steps
-                .windows(2)
-                .filter(|w| w[1].via.is_empty())
-                .map(|w| {
-                    (OVERLAPPED_BYTES * byte_s).min(move_time(&self.timing, &w[0].point.pose(), &w[1].point.pose()))
-                })
-                .sum()
-        } else {
-            0.0
-        };
-        steps.len() as f64 * POINT_BYTES * byte_s - hidden
     }
 }
 
@@ -832,18 +805,23 @@ mod tests {
 
     #[test]
     fn the_estimate_counts_the_link_and_what_fetching_during_moves_hides() {
-        let ideal = SweepConfig::default().plan().unwrap();
+        use crate::sweep::references::{OVERLAPPED_BYTES, POINT_BYTES};
+        // Whites good for the whole sweep, so both orders take the same references.
         let mut c = SweepConfig::default();
+        c.references.white_recheck_s = 86_400.0;
+        let ideal = c.plan().unwrap();
         c.timing.link_baud = 38_400;
         c.pipeline.fetch_during_move = false;
         let plain = c.plan().unwrap();
         let byte_s = 10.0 / 38_400.0;
-        let want = ideal.total_s + plain.steps.len() as f64 * POINT_BYTES * byte_s;
+        // Every scan, the references' too, crosses the link.
+        let (whites, darks) = plain.references;
+        let want = ideal.total_s + (plain.steps.len() + whites + darks) as f64 * POINT_BYTES * byte_s;
         assert!((plain.total_s - want).abs() < 1e-6, "{} vs {want}", plain.total_s);
         c.pipeline.fetch_during_move = true;
         let overlapped = c.plan().unwrap();
         let hidden = plain.total_s - overlapped.total_s;
-        // Every point but those after a detour (and the first) hides its fetch.
+        // Every point but those after a detour or a white (and the first) hides its fetch.
         let detours = plain.steps[1..].iter().filter(|s| !s.via.is_empty()).count();
         let most = (plain.steps.len() - 1 - detours) as f64 * OVERLAPPED_BYTES * byte_s;
         assert!(hidden > 0.9 * most && hidden <= most + 1e-6, "{hidden} of {most}");

@@ -45,6 +45,15 @@ pub fn white_key(inc: f64) -> i64 {
     (inc * 1000.0).round() as i64
 }
 
+/// Bytes of a scan's exchanges on a GSP ASCII v1 link (move, read-back, scan
+/// and its alert, the fetched 41 values) whose time the sweep waits for: on
+/// GSP-SIM at 38 400 baud the default grid takes 0.141 s a scan more than on
+/// an ideal link (the status polls of a move cross the link while it runs).
+pub const POINT_BYTES: f64 = 540.0;
+/// Of those, the bytes whose time fetching during the next move hides: 0.110 s
+/// a point on GSP-SIM at 38 400 baud.
+pub const OVERLAPPED_BYTES: f64 = 424.0;
+
 /// A reference this close to its age limit is not counted on: the sweep's
 /// own timing is an estimate, and a point should not have to leave for a new one.
 pub const AGE_MARGIN_S: f64 = 60.0;
@@ -60,6 +69,7 @@ pub struct Clock<'a> {
     cfg: &'a SweepConfig,
     clear: f64,
     scan_s: f64,
+    byte_s: f64,
 }
 
 impl<'a> Clock<'a> {
@@ -69,6 +79,10 @@ impl<'a> Clock<'a> {
             cfg,
             clear: cfg.geometry.occlusion_min_deg + cfg.geometry.occlusion_margin_deg.max(0.0),
             scan_s: cfg.scan_s(),
+            byte_s: match cfg.timing.link_baud {
+                0 => 0.0,
+                baud => 10.0 / f64::from(baud),
+            },
         }
     }
 
@@ -80,6 +94,11 @@ impl<'a> Clock<'a> {
     /// Seconds one scan takes at the configured exposure.
     pub fn scan_s(&self) -> f64 {
         self.scan_s
+    }
+
+    /// Seconds a scan's exchanges take on the link (`[timing] link_baud`; none on an ideal one).
+    pub fn wire_s(&self) -> f64 {
+        POINT_BYTES * self.byte_s
     }
 
     /// Seconds of motion from `a` to `b`, round the source where the straight path would pass it.
@@ -112,7 +131,7 @@ impl<'a> Clock<'a> {
         let mut pos = at;
         run.iter()
             .map(|p| {
-                t += self.travel_s(&pos, &p.pose()) + self.scan_s;
+                t += self.travel_s(&pos, &p.pose()) + self.scan_s + self.wire_s();
                 pos = p.pose();
                 t
             })
@@ -169,6 +188,8 @@ pub struct Timeline<'a> {
     at: [f64; 4],
     whites: HashMap<i64, f64>,
     dark: Option<f64>,
+    /// Seconds of the last point's fetch the next move may hide (`fetch_during_move`).
+    fetch_s: f64,
     /// Whites taken.
     pub whites_taken: usize,
     /// Darks taken.
@@ -184,6 +205,7 @@ impl<'a> Timeline<'a> {
             at: HOME,
             whites: HashMap::new(),
             dark: None,
+            fetch_s: 0.0,
             whites_taken: 0,
             darks_taken: 0,
         }
@@ -194,8 +216,14 @@ impl<'a> Timeline<'a> {
         self.at = to;
     }
 
+    /// A scan and its exchanges on the link.
+    fn scan(&mut self) {
+        self.t += self.clock.scan_s + self.clock.wire_s();
+        self.fetch_s = 0.0;
+    }
+
     fn take_white(&mut self, inc: f64) {
-        self.t += self.clock.scan_s;
+        self.scan();
         self.whites.insert(white_key(inc), self.t);
         self.whites_taken += 1;
     }
@@ -205,12 +233,19 @@ impl<'a> Timeline<'a> {
         let passes = self.clock.cfg.references.schedule == ReferenceSchedule::Passes;
         for run in runs(points) {
             if passes {
+                // The runner waits for the pass before moving to the run, as it may go to a white first.
+                self.fetch_s = 0.0;
                 self.pass(run);
             }
             for p in run {
                 self.point(p);
             }
         }
+    }
+
+    /// Parks the instrument at home, as a sweep ends.
+    pub fn park(&mut self) {
+        self.go(HOME);
     }
 
     fn pass(&mut self, run: &[Point]) {
@@ -231,9 +266,17 @@ impl<'a> Timeline<'a> {
             self.dark_if_stale();
             self.take_white(p.inc);
         }
+        // The last point's fetch, overlapped with this move where it needs no detour.
+        let tilt = self.clock.cfg.geometry.detour_tilt_deg;
+        if self.fetch_s > 0.0 && route(&self.at, &p.pose(), self.clock.clear, tilt).is_empty() {
+            self.t -= self.fetch_s.min(self.clock.travel_s(&self.at, &p.pose()));
+        }
         self.go(p.pose());
         self.dark_if_stale();
-        self.t += self.clock.scan_s;
+        self.scan();
+        if self.clock.cfg.pipeline.fetch_during_move {
+            self.fetch_s = OVERLAPPED_BYTES * self.clock.byte_s;
+        }
     }
 
     fn dark_if_stale(&mut self) {
@@ -241,7 +284,7 @@ impl<'a> Timeline<'a> {
             .dark
             .is_none_or(|d| self.t - d > self.clock.cfg.references.dark_max_age_s)
         {
-            self.t += self.clock.scan_s;
+            self.scan();
             self.dark = Some(self.t);
             self.darks_taken += 1;
         }

@@ -501,12 +501,15 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
 
     /// Measures `todo` in order, each run of one orientation after its white pass where the plan takes passes.
     async fn measure_points(&mut self, todo: &[Point]) -> Result<Vec<Observation>, RunError> {
+        let passes = self.cfg.references.schedule == ReferenceSchedule::Passes;
         let mut seen = Vec::with_capacity(todo.len());
         let mut k = 0;
         for run in runs(todo) {
             for (j, p) in run.iter().enumerate() {
                 let first = (j == 0).then_some(run);
-                seen.push(self.measure_point(*p, todo.get(k + 1).copied(), first).await?);
+                // The move to the next run waits for its pass, which may go to a white first.
+                let next = todo.get(k + 1).copied().filter(|_| !(passes && j + 1 == run.len()));
+                seen.push(self.measure_point(*p, next, first).await?);
                 k += 1;
             }
         }
@@ -520,7 +523,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
     async fn run_adaptive(&mut self, progress: &Progress, chooser: &Chooser<'_>) -> Result<(), RunError> {
         self.prepare().await?;
         let mut observed: Vec<Observation> = progress.observed.clone();
-        let mut chosen: Vec<Point> = Vec::new();
+        let mut rounds: Vec<Vec<Point>> = Vec::new();
         let mut round = chooser.coarse();
         loop {
             if let Decision::Measure(picks) = &round.decision
@@ -532,14 +535,14 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
             let Decision::Measure(picks) = &round.decision else {
                 return Ok(());
             };
-            chosen.extend(picks.iter().map(|p| p.point));
+            rounds.push(picks.iter().map(|p| p.point).collect());
             let todo: Vec<Point> = picks
                 .iter()
                 .map(|p| p.point)
                 .filter(|p| !progress.done.contains(&p.key()))
                 .collect();
             observed.extend(self.measure_points(&todo).await?);
-            round = chooser.next(round.index + 1, &chosen, &observed);
+            round = chooser.next(round.index + 1, &rounds, &observed);
         }
     }
 
