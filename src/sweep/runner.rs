@@ -312,14 +312,11 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         let due = whites_due(&self.clock_model, self.at, run, now, |k| {
             whites.get(&k).map(|w| w.white.t_s)
         });
-        let orientation = run[0].orientation;
-        let first = due
-            .first()
-            .map_or(run[0].pose(), |&inc| self.clock_model.white_pose(inc, orientation));
-        if due.is_empty() {
+        let Some(&first) = due.first() else {
             return Ok(());
-        }
-        self.go(first).await?;
+        };
+        let orientation = run[0].orientation;
+        self.go(self.clock_model.white_pose(first, orientation)).await?;
         self.d.holder(HolderSlot::White).await?;
         let r = self.white_stops(&due, orientation).await;
         self.d.holder(HolderSlot::Sample).await?;
