@@ -3,15 +3,19 @@
 //! Pure (layer 1, beside the plan). A white belongs to an incidence and is
 //! good for `white_recheck_s`; a dark belongs to an integration time and is
 //! good for `dark_max_age_s`. A dark needs only the shutter, so it costs its
-//! scan wherever it is taken, and is taken when a scan first needs it. (Taken
-//! during a move it would hide its scan, but when it was taken would then
-//! depend on the link's retries, and so would what it measures.) A white
+//! scan wherever it is taken, and is taken when a scan first needs it. (A
+//! dark taken during a move would hide its scan time, but the moment it was
+//! taken, and with drift its counts, would then depend on how many retries
+//! the link needed: a faulty link would no longer measure what a clean one
+//! does.) A white
 //! needs a move and the standard in the beam; `[references] schedule` says
 //! when whites are taken:
 //!
 //! - **passes** (the default): before each run of points of one orientation,
-//!   the whites the run will need (none yet, or one that would pass its age
-//!   before the run's last point at that incidence) are taken together, in
+//!   the whites the run will need (none yet, or one that would be older
+//!   than `white_recheck_s`, less [`AGE_MARGIN_S`], by the run's last point
+//!   at that incidence; an incidence further ahead than the re-check age is
+//!   left until its point comes) are taken together, in
 //!   one pass along the incidences with the white standard put in the beam
 //!   once, instead of each on its own detour from wherever the sweep is when
 //!   its incidence comes up. A white that still expires inside a run is
@@ -19,8 +23,9 @@
 //! - **on-demand**: each white when a point at its incidence finds none
 //!   fresh; as sessions recorded before the setting existed were measured.
 //!
-//! The runner takes its passes from [`whites_due`] at the instrument's clock; [`Timeline`] plays the same policy on the plan's
-//! timing model, for the plan's and the adaptive sweep's estimates.
+//! The runner takes its passes from [`whites_due`] at the instrument's
+//! clock; [`Timeline`] plays the same policy on the plan's timing model, for
+//! the plan's and the adaptive sweep's estimates.
 
 use std::collections::HashMap;
 
@@ -29,7 +34,7 @@ use serde::{Deserialize, Serialize};
 use super::plan::{HOME, Point, SweepConfig, move_time, route};
 use crate::units::phase_angle;
 
-/// When references are taken (`[references] schedule`).
+/// When whites are taken (`[references] schedule`); darks are taken when a scan first needs one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ReferenceSchedule {
@@ -50,8 +55,9 @@ pub fn white_key(inc: f64) -> i64 {
 /// GSP-SIM at 38 400 baud the default grid takes 0.141 s a scan more than on
 /// an ideal link (the status polls of a move cross the link while it runs).
 pub const POINT_BYTES: f64 = 540.0;
-/// Of those, the bytes whose time fetching during the next move hides: 0.110 s
-/// a point on GSP-SIM at 38 400 baud.
+/// Of those, the bytes whose time fetching during the next move hides: at
+/// most 0.110 s an overlapped point on GSP-SIM at 38 400 baud (0.109 s
+/// averaged over the default grid, where some points are not overlapped).
 pub const OVERLAPPED_BYTES: f64 = 424.0;
 
 /// A reference this close to its age limit is not counted on: the sweep's
