@@ -30,7 +30,7 @@ use std::collections::BTreeSet;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::plan::{HOME, Plan, Point, REFERENCE_S, SweepConfig};
+use super::plan::{HOME, Plan, Point, SweepConfig};
 use super::references::{Clock, Timeline};
 use crate::brdf::models::{Model, any_model};
 use crate::domain::{Interval, OutOfDomain};
@@ -326,9 +326,9 @@ impl<'c> Batch<'c> {
         let white = if self.refs.contains(&key2(&self.cands[j].point)) {
             0.0
         } else {
-            ch.scan_s + REFERENCE_S
+            ch.clock.scan_s() + REFERENCE_S
         };
-        ch.scan_s + self.travel[j] + white
+        ch.clock.scan_s() + self.travel[j] + white
     }
 
     /// The candidates not yet taken.
@@ -346,6 +346,10 @@ impl<'c> Batch<'c> {
     }
 }
 
+/// Seconds a white at an incidence not yet visited adds beyond its scan (its
+/// stop in a pass: the move, the holder), as a candidate's cost counts it.
+const REFERENCE_S: f64 = 3.0;
+
 /// Chooses the rounds of an adaptive sweep over a plan's grid.
 pub struct Chooser<'a> {
     cfg: &'a AdaptiveConfig,
@@ -353,7 +357,6 @@ pub struct Chooser<'a> {
     sweep: &'a SweepConfig,
     clock: Clock<'a>,
     models: Vec<&'static dyn Model>,
-    scan_s: f64,
     /// u(Y)/u(β at the luminance peak).
     y_noise: f64,
     max_theta: f64,
@@ -375,7 +378,6 @@ impl<'a> Chooser<'a> {
             sweep,
             clock: Clock::new(sweep),
             models,
-            scan_s: sweep.scan_s(),
             y_noise: crate::color::Weights::new(sweep.colorimetry).y_noise_factor(),
             max_theta: 85.0,
         })
@@ -443,10 +445,20 @@ impl<'a> Chooser<'a> {
     /// takes, each round measured on its own as the runner does ([`Timeline`]),
     /// and the park at the end.
     pub fn estimate_s(&self, rounds: &[Vec<Point>]) -> f64 {
+        Self::parked_s(self.measured(rounds))
+    }
+
+    /// The timeline after measuring `rounds`, each on its own, from home.
+    fn measured(&self, rounds: &[Vec<Point>]) -> Timeline<'a> {
         let mut t = Timeline::new(self.sweep);
         for r in rounds {
             t.measure(r);
         }
+        t
+    }
+
+    /// Seconds when `t`'s instrument is parked.
+    fn parked_s(mut t: Timeline) -> f64 {
         t.park();
         t.t
     }
@@ -555,7 +567,9 @@ impl<'a> Chooser<'a> {
         if chosen.len() >= budget {
             return round(Decision::Stop(StopReason::Points));
         }
-        if self.cfg.max_time_s > 0.0 && self.estimate_s(rounds) >= self.cfg.max_time_s {
+        // The rounds so far, on the timing model: the budget's base, played once.
+        let so_far = self.measured(rounds);
+        if self.cfg.max_time_s > 0.0 && Self::parked_s(so_far.clone()) >= self.cfg.max_time_s {
             return round(Decision::Stop(StopReason::Time));
         }
         let n = self.cfg.batch.min(budget - chosen.len());
@@ -579,11 +593,13 @@ impl<'a> Chooser<'a> {
         self.order(&mut picks, &at);
         if self.cfg.max_time_s > 0.0 {
             // The batch ends where the budget does.
-            let mut all = rounds.to_vec();
-            all.push(picks.iter().map(|p| p.point).collect());
-            while !picks.is_empty() && self.estimate_s(&all) > self.cfg.max_time_s {
+            let with = |picks: &[Pick]| {
+                let mut t = so_far.clone();
+                t.measure(&picks.iter().map(|p| p.point).collect::<Vec<_>>());
+                Self::parked_s(t)
+            };
+            while !picks.is_empty() && with(&picks) > self.cfg.max_time_s {
                 picks.pop();
-                all.last_mut().map(Vec::pop);
             }
             if picks.is_empty() {
                 return round(Decision::Stop(StopReason::Time));

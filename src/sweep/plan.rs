@@ -279,9 +279,10 @@ pub struct ReferencePlan {
     pub white_recheck_s: f64,
     /// Viewing angle at which whites are measured (moved off the source if occluded), degrees.
     pub white_view_deg: f64,
-    /// When darks and whites are taken: `passes` (the whites each run of one
+    /// When whites are taken: `passes` (the whites each run of one
     /// orientation needs, together before it) or `on-demand` (each when a
-    /// point first needs it, as sessions recorded before this setting were measured).
+    /// point first needs it, as sessions recorded before this setting were
+    /// measured). Darks are taken when a scan first needs one.
     pub schedule: ReferenceSchedule,
 }
 
@@ -638,10 +639,6 @@ impl SweepConfig {
         })
     }
 }
-
-/// Seconds a white at an incidence not yet visited adds beyond its scan (its
-/// stop in a pass: the move, the holder), as an adaptive candidate's cost counts it.
-pub const REFERENCE_S: f64 = 3.0;
 
 impl SweepConfig {
     /// Seconds one scan takes at the configured exposure: its averages, each an
