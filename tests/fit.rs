@@ -214,6 +214,33 @@ fn default_plan_silk_ward(truth: &[f64], noise: f64, seed: u64) -> Vec<gonio::fi
 const SILK: [f64; 8] = [0.5, 0.8, 1.5, 0.3, 0.05, 0.15, 0.35, 10.0];
 
 #[test]
+fn the_final_polish_converges_where_the_model_does_not_fit_the_fabric() {
+    // silk-ward on the simulator's default fabric (the Sadeghi crêpe de chine) at the
+    // default plan's geometry: no silk-ward parameters fit it, the residuals stay
+    // large, and a Gauss–Newton polish crawled along its valleys to the end of its
+    // budget (330 steps). With the secant term it stops by its tolerance (4–88
+    // steps on seeds 1–8).
+    use gonio::fit::{FitConfig, Spec, Tie, fit};
+    let fabric = gonio::brdf::cloth::Fabric::preset("silk-crepe-de-chine").unwrap();
+    let mut data = default_plan_silk_ward(&SILK, 0.0, 0);
+    for s in &mut data {
+        s.y = fabric.eval(s.l, s.v);
+    }
+    let m = gonio::brdf::models::model("silk-ward").unwrap();
+    let ties = vec![Tie::Free; 8];
+    for seed in 1..=4 {
+        let f = fit(
+            Spec { model: m, ties: &ties },
+            &data,
+            &FitConfig::default(),
+            seed,
+            &mut |_| {},
+        );
+        assert!(f.polish.len() < 150, "seed {seed}: {} steps", f.polish.len());
+    }
+}
+
+#[test]
 fn the_default_joint_fit_recovers_noise_free_silk_ward_on_ten_of_ten_seeds() {
     use gonio::fit::{FitConfig, Spec, Tie, fit};
     let data = default_plan_silk_ward(&SILK, 0.0, 0);

@@ -183,6 +183,32 @@ impl LeastSquares for Problem<'_> {
         }
         self.normal_by_differences(genes, steps)
     }
+
+    fn jt_residuals(&self, x: &[f64], y: &[f64]) -> Option<Vec<f64>> {
+        let mut total = vec![0.0; x.len()];
+        for c in 0..self.channels.len() {
+            let (p, q) = (self.channel_params(x, c), self.channel_params(y, c));
+            let map = self.gene_map(&p, c);
+            let part = self.channels[c].jt_residuals(self.spec.model, &p, &q, &map, x.len())?;
+            total.iter_mut().zip(&part).for_each(|(t, v)| *t += v);
+        }
+        Some(total)
+    }
+
+    fn periodic(&self, j: usize) -> bool {
+        // The free parameters come first, in the model's order; φ0's range is
+        // its half-turn period (a Ward lobe's axis is the same turned by 180°).
+        j < self.free
+            && self
+                .spec
+                .model
+                .params()
+                .iter()
+                .zip(self.spec.ties)
+                .filter(|(_, t)| **t == Tie::Free)
+                .nth(j)
+                .is_some_and(|(q, _)| q.name == "phi0_deg")
+    }
 }
 
 impl Problem<'_> {

@@ -518,6 +518,51 @@ impl Prepared<'_> {
         });
         Some(Normal::total(k, &sums, scale))
     }
+
+    /// Jᵀ r: the residuals' Jacobian at `p` (as [`Prepared::normal_analytic`]
+    /// forms it from the model's gradient) times the residuals at `q`, scaled
+    /// as its Jᵀr; None for a model without a gradient. Two points' Jᵀr differ
+    /// by the residuals' curvature along the line between them, which the
+    /// polish's geodesic acceleration needs.
+    pub fn jt_residuals(
+        &self,
+        m: &dyn Model,
+        p: &[f64],
+        q: &[f64],
+        map: &[(usize, usize, f64)],
+        k: usize,
+    ) -> Option<Vec<f64>> {
+        if !m.grad_batch(p, &[], &mut [], &mut []) {
+            return None;
+        }
+        let np = p.len();
+        let sums = self.blocks(m.needs(), |geoms, cos, target| {
+            let mut acc = vec![0.0; k];
+            let (mut f, mut fq) = ([0.0; CHUNK], [0.0; CHUNK]);
+            let mut df = vec![0.0; CHUNK * np];
+            let chunks = geoms.chunks(CHUNK).zip(cos.chunks(CHUNK)).zip(target.chunks(CHUNK));
+            for ((g, cos), target) in chunks {
+                let len = g.len();
+                m.grad_batch(p, g, &mut f[..len], &mut df[..len * np]);
+                m.eval_batch(q, g, &mut fq[..len]);
+                for i in 0..len {
+                    let r = (1.0 + fq[i] * cos[i]).ln() - target[i];
+                    let drdf = cos[i] / (1.0 + f[i] * cos[i]);
+                    for &(a, j, rate) in map {
+                        acc[j] += drdf * df[i * np + a] * rate * r;
+                    }
+                }
+            }
+            acc
+        });
+        let scale = 1.0 / self.samples.len().max(1) as f64;
+        let mut total = vec![0.0; k];
+        for s in &sums {
+            total.iter_mut().zip(s).for_each(|(t, v)| *t += v);
+        }
+        total.iter_mut().for_each(|v| *v *= scale);
+        Some(total)
+    }
 }
 
 /// The objective on `data` (see [`Prepared::log_metric`], the form a fit uses).
@@ -760,11 +805,17 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         })
         .collect();
     let mut evaluations: usize = restarts.iter().map(|r| r.3).sum();
-    let best = restarts
-        .iter()
-        .reduce(|a, b| if ga::order(b.0.cost, a.0.cost).is_lt() { b } else { a });
+    // The restarts are compared on every sample: a subsample's best may lie in a
+    // basin that is not the best on all the data.
+    let costs: Vec<f64> = if sub.len() == data.len() {
+        restarts.iter().map(|r| r.0.cost).collect()
+    } else {
+        evaluations += restarts.len();
+        restarts.par_iter().map(|r| full.cost(&r.2)).collect()
+    };
+    let best = (0..restarts.len()).reduce(|a, b| if ga::order(costs[b], costs[a]).is_lt() { b } else { a });
     let (best_cost, convergence, sub_genes) = best
-        .map(|(r, g, genes, _)| (r.cost, g.clone(), genes.clone()))
+        .map(|i| (costs[i], restarts[i].1.clone(), restarts[i].2.clone()))
         .unwrap_or_default();
     let runs: Vec<Run> = restarts.into_iter().map(|r| r.0).collect();
     // The best restart polished on every sample (an XYZ fit then on every channel).
@@ -812,7 +863,12 @@ pub fn fit(spec: Spec<'_>, data: &[Sample], cfg: &FitConfig, seed: u64, observer
         observer(g);
     }
     // Restarts that reached (nearly) the same optimum say how well each parameter is pinned.
-    let close: Vec<&Run> = runs.iter().filter(|r| r.cost <= best_cost * 1.05 + 1e-12).collect();
+    let close: Vec<&Run> = runs
+        .iter()
+        .zip(&costs)
+        .filter(|(_, c)| **c <= best_cost * 1.05 + 1e-12)
+        .map(|(r, _)| r)
+        .collect();
     let ps = m.params();
     let spread: Vec<f64> = (0..ps.len())
         .map(|i| {
@@ -1088,5 +1144,32 @@ mod tests {
             pool.install(|| fit(Spec { model: m, ties: &ties }, &data, &cfg, 7, &mut |_| {}))
         };
         assert_eq!(run(1), run(2));
+    }
+
+    #[test]
+    fn the_polish_converges_on_data_its_model_does_not_fit() {
+        // silk-ward's values bent by a factor no silk-ward parameter reproduces:
+        // the residuals stay large at the optimum, where Gauss–Newton alone crawls.
+        let mut data = synthetic(&[0.5, 0.8, 1.5, 0.3, 0.05, 0.15, 0.35, 10.0]);
+        for s in &mut data {
+            s.y *= 1.0 + 0.6 * (3.0 * s.v.z.acos()).sin();
+        }
+        let m = model("silk-ward").unwrap();
+        let ties = vec![Tie::Free; 8];
+        let problem = Problem::new(Spec { model: m, ties: &ties }, &data, Channel::Y);
+        let (genes, c, e) = polish::levenberg_marquardt(&problem, &[0.5; 8], 1000, polish::FINE);
+        assert!(e < 300, "{e} evaluations to {c} at {genes:?}");
+        // It stopped at a minimum: no gene moved alone lowers the cost.
+        for j in 0..8 {
+            for h in [-1e-4, 1e-4] {
+                let mut g = genes.clone();
+                g[j] = (g[j] + h).clamp(0.0, 1.0);
+                assert!(
+                    problem.cost(&g) >= c * (1.0 - 1e-9),
+                    "gene {j} by {h}: {} < {c}",
+                    problem.cost(&g)
+                );
+            }
+        }
     }
 }
