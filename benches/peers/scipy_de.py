@@ -173,13 +173,17 @@ def compare(name, data, runs):
     ok = True
     for mode in ("joint", "per-orientation"):
         results = {"scipy differential_evolution": [], "gonio fit": []}
+        # gonio's runs first, each tool's runs together: numpy's BLAS threads spin
+        # for a while after SciPy's work and would take the cores from a gonio run
+        # started right after it.
+        for seed in range(1, runs + 1):
+            results["gonio fit"].append(gonio_fit(data, mode, seed))
         for seed in range(1, runs + 1):
             if mode == "joint":
                 results["scipy differential_evolution"].append(scipy_fit(L, V, y, seed))
             else:
                 parts = [scipy_fit(L[:, o == g], V[:, o == g], y[o == g], seed, True) for g in np.unique(o)]
                 results["scipy differential_evolution"].append(tuple(sum(v) for v in zip(*parts)))
-            results["gonio fit"].append(gonio_fit(data, mode, seed))
         print(f"\n{name}, {y.size} samples, silk-ward {mode}, {runs} seeds each")
         print("| tool | median wall | median cost | best cost | worst cost | median evaluations |")
         print("|---|---|---|---|---|---|")

@@ -570,7 +570,10 @@ pub fn model(name: &str) -> Result<&'static dyn Model, UnknownModel> {
 /// every model and parameter vector.
 #[derive(Debug, Clone)]
 pub struct AlbedoGrid {
-    geoms: Vec<Geom>,
+    /// The direction to the source.
+    l: Vec3,
+    /// The views, above the horizon.
+    views: Vec<Vec3>,
     weights: Vec<f64>,
 }
 
@@ -578,6 +581,9 @@ impl AlbedoGrid {
     /// Rings about the mirror direction and points per ring.
     const RINGS: usize = 400;
     const PER_RING: usize = 180;
+    /// Views evaluated at a time: their terms are computed into one buffer, only
+    /// those the model reads, so the grid holds directions, not terms.
+    const CHUNK: usize = 1024;
 
     /// The grid for incidence `theta_i_deg`.
     pub fn new(theta_i_deg: f64) -> AlbedoGrid {
@@ -588,7 +594,8 @@ impl AlbedoGrid {
         let w = Vec3::new(r.y * u.z - r.z * u.y, r.z * u.x - r.x * u.z, r.x * u.y - r.y * u.x);
         let (nu, npsi) = (Self::RINGS, Self::PER_RING);
         let mut grid = AlbedoGrid {
-            geoms: Vec::with_capacity(nu * npsi),
+            l,
+            views: Vec::with_capacity(nu * npsi),
             weights: Vec::with_capacity(nu * npsi),
         };
         // The azimuths' sines and cosines once, not once per ring.
@@ -608,7 +615,7 @@ impl AlbedoGrid {
                     ct * r.z + st * (cp * u.z + sp * w.z),
                 );
                 if v.z > 0.0 {
-                    grid.geoms.push(Geom::new(l, v));
+                    grid.views.push(v);
                     grid.weights.push(v.z * st * dt * (2.0 * PI / npsi as f64));
                 }
             }
@@ -618,9 +625,19 @@ impl AlbedoGrid {
 
     /// The albedo of model `m` with parameters `p`.
     pub fn albedo(&self, m: &dyn Model, p: &[f64]) -> f64 {
-        let mut f = vec![0.0; self.geoms.len()];
-        m.eval_batch(p, &self.geoms, &mut f);
-        f.iter().zip(&self.weights).map(|(f, w)| f * w).sum()
+        let needs = m.needs();
+        let mut geoms = vec![Geom::ZERO; Self::CHUNK];
+        let mut f = vec![0.0; Self::CHUNK];
+        let mut sum = 0.0;
+        for (views, weights) in self.views.chunks(Self::CHUNK).zip(self.weights.chunks(Self::CHUNK)) {
+            let (geoms, f) = (&mut geoms[..views.len()], &mut f[..views.len()]);
+            for (g, v) in geoms.iter_mut().zip(views) {
+                g.set(self.l, *v, needs);
+            }
+            m.eval_batch(p, geoms, f);
+            sum += f.iter().zip(weights).map(|(f, w)| f * w).sum::<f64>();
+        }
+        sum
     }
 }
 

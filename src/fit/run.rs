@@ -228,7 +228,10 @@ pub fn fit_all_observed(
                 vec![Tie::Free; m.params().len()]
             };
             let f = fit(Spec { model: *m, ties: &ties }, samples, cfg, seed, &mut |_| {});
-            let albedo = grids.iter().map(|(i, g)| (*i, g.albedo(*m, &f.params))).collect();
+            let albedo = {
+                use rayon::prelude::*;
+                grids.par_iter().map(|(i, g)| (*i, g.albedo(*m, &f.params))).collect()
+            };
             let de00 = colour_difference(*m, &f, samples, white);
             out.push(Fitted {
                 orientation: *orientation,
