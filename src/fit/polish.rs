@@ -98,8 +98,12 @@ impl<F: Fn(&[f64], &mut Vec<f64>) + Sync> LeastSquares for Residuals<F> {
 }
 
 /// Minimises Σ r² of `problem` from `start`, by projected Levenberg–Marquardt
-/// with a forward-difference Jacobian, using at most `max_evals` residual
-/// evaluations (a Jacobian costs one per unknown and one at the point). Stops
+/// on the normal equations the problem gives (from an analytic Jacobian, or
+/// one by forward differences), with NL2SOL's secant estimate of the
+/// residuals' second-order term where the problem gives
+/// [`LeastSquares::jt_residuals`], using at most `max_evals` residual
+/// evaluations (a Jacobian by differences costs one per unknown and one at the
+/// point, an analytic one or a secant update one). Stops
 /// when a step lowers the cost by less than the relative `tolerance`, or the
 /// damping grows past any useful step. Returns the best point, its cost and the
 /// evaluations used.
