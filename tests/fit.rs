@@ -220,41 +220,38 @@ fn the_final_polish_converges_where_the_model_does_not_fit_the_fabric() {
     // large, and a Gauss–Newton polish crawled along its valleys to the end of its
     // budget (330 steps). With the secant term it stops by its tolerance (4–88
     // steps on seeds 1–8).
-    use gonio::fit::{FitConfig, Spec, Tie, fit};
     let fabric = gonio::brdf::cloth::Fabric::preset("silk-crepe-de-chine").unwrap();
     let mut data = default_plan_silk_ward(&SILK, 0.0, 0);
     for s in &mut data {
         s.y = fabric.eval(s.l, s.v);
     }
-    let m = gonio::brdf::models::model("silk-ward").unwrap();
-    let ties = vec![Tie::Free; 8];
     for seed in 1..=4 {
-        let f = fit(
-            Spec { model: m, ties: &ties },
-            &data,
-            &FitConfig::default(),
-            seed,
-            &mut |_| {},
-        );
+        let f = joint_silk_ward(&data, seed);
         assert!(f.polish.len() < 150, "seed {seed}: {} steps", f.polish.len());
     }
 }
 
+/// The default joint silk-ward fit of `data` with `seed`.
+fn joint_silk_ward(data: &[gonio::fit::Sample], seed: u64) -> gonio::fit::Fit {
+    use gonio::fit::{FitConfig, Spec, Tie, fit};
+    let m = gonio::brdf::models::model("silk-ward").unwrap();
+    let ties = vec![Tie::Free; 8];
+    fit(
+        Spec { model: m, ties: &ties },
+        data,
+        &FitConfig::default(),
+        seed,
+        &mut |_| {},
+    )
+}
+
 #[test]
 fn the_default_joint_fit_recovers_noise_free_silk_ward_on_ten_of_ten_seeds() {
-    use gonio::fit::{FitConfig, Spec, Tie, fit};
     let data = default_plan_silk_ward(&SILK, 0.0, 0);
     assert!(data.len() > 1000, "{}", data.len());
     let m = gonio::brdf::models::model("silk-ward").unwrap();
-    let ties = vec![Tie::Free; 8];
     for seed in 1..=10 {
-        let f = fit(
-            Spec { model: m, ties: &ties },
-            &data,
-            &FitConfig::default(),
-            seed,
-            &mut |_| {},
-        );
+        let f = joint_silk_ward(&data, seed);
         for (i, (got, want)) in f.params.iter().zip(SILK).enumerate() {
             assert!(
                 ((got - want) / want).abs() < 1e-3,

@@ -196,8 +196,7 @@ impl LeastSquares for Problem<'_> {
     }
 
     fn periodic(&self, j: usize) -> bool {
-        // The free parameters come first, in the model's order; φ0's range is
-        // its half-turn period (a Ward lobe's axis is the same turned by 180°).
+        // The free parameters come first, in the model's order.
         j < self.free
             && self
                 .spec
@@ -207,7 +206,7 @@ impl LeastSquares for Problem<'_> {
                 .zip(self.spec.ties)
                 .filter(|(_, t)| **t == Tie::Free)
                 .nth(j)
-                .is_some_and(|(q, _)| q.name == "phi0_deg")
+                .is_some_and(|(q, _)| super::periodic(q))
     }
 }
 

@@ -483,47 +483,14 @@ impl Prepared<'_> {
     /// none: `k` unknowns, parameter `i` moving with unknown `j` at the rate `r`
     /// for each `(i, j, r)` of `map`.
     pub fn normal_analytic(&self, m: &dyn Model, p: &[f64], map: &[(usize, usize, f64)], k: usize) -> Option<Normal> {
-        if !m.grad_batch(p, &[], &mut [], &mut []) {
-            return None;
-        }
-        let np = p.len();
-        let scale = 1.0 / self.samples.len().max(1) as f64;
-        let sums = self.blocks(m.needs(), |geoms, cos, target| {
-            let mut acc = Normal::zeros(k);
-            let mut f = [0.0; CHUNK];
-            let mut df = vec![0.0; CHUNK * np];
-            let mut row = vec![0.0; k];
-            let chunks = geoms.chunks(CHUNK).zip(cos.chunks(CHUNK)).zip(target.chunks(CHUNK));
-            for ((g, cos), target) in chunks {
-                let len = g.len();
-                m.grad_batch(p, g, &mut f[..len], &mut df[..len * np]);
-                for i in 0..len {
-                    let u = 1.0 + f[i] * cos[i];
-                    let r = u.ln() - target[i];
-                    let drdf = cos[i] / u;
-                    row.fill(0.0);
-                    for &(q, j, rate) in map {
-                        row[j] += drdf * df[i * np + q] * rate;
-                    }
-                    acc.cost += r * r;
-                    for a in 0..k {
-                        acc.jtr[a] += row[a] * r;
-                        for b in a..k {
-                            acc.jtj[a * k + b] += row[a] * row[b];
-                        }
-                    }
-                }
-            }
-            acc
-        });
-        Some(Normal::total(k, &sums, scale))
+        self.jacobian_pass(m, p, None, map, k)
     }
 
     /// Jᵀ r: the residuals' Jacobian at `p` (as [`Prepared::normal_analytic`]
     /// forms it from the model's gradient) times the residuals at `q`, scaled
     /// as its Jᵀr; None for a model without a gradient. Two points' Jᵀr differ
-    /// by the residuals' curvature along the line between them, which the
-    /// polish's geodesic acceleration needs.
+    /// by the residuals' curvature along the line between them, from which the
+    /// polish's secant update estimates their second-order term.
     pub fn jt_residuals(
         &self,
         m: &dyn Model,
@@ -532,36 +499,62 @@ impl Prepared<'_> {
         map: &[(usize, usize, f64)],
         k: usize,
     ) -> Option<Vec<f64>> {
+        self.jacobian_pass(m, p, Some(q), map, k).map(|n| n.jtr)
+    }
+
+    /// One pass of the analytic Jacobian at `p`: with `at` None, Σ r², JᵀJ and
+    /// Jᵀr of the residuals at `p`; with `at` Some(q), Jᵀr of the residuals at
+    /// q alone (the rest left 0).
+    fn jacobian_pass(
+        &self,
+        m: &dyn Model,
+        p: &[f64],
+        at: Option<&[f64]>,
+        map: &[(usize, usize, f64)],
+        k: usize,
+    ) -> Option<Normal> {
         if !m.grad_batch(p, &[], &mut [], &mut []) {
             return None;
         }
         let np = p.len();
+        let scale = 1.0 / self.samples.len().max(1) as f64;
         let sums = self.blocks(m.needs(), |geoms, cos, target| {
-            let mut acc = vec![0.0; k];
+            let mut acc = Normal::zeros(k);
             let (mut f, mut fq) = ([0.0; CHUNK], [0.0; CHUNK]);
             let mut df = vec![0.0; CHUNK * np];
+            let mut row = vec![0.0; k];
             let chunks = geoms.chunks(CHUNK).zip(cos.chunks(CHUNK)).zip(target.chunks(CHUNK));
             for ((g, cos), target) in chunks {
                 let len = g.len();
                 m.grad_batch(p, g, &mut f[..len], &mut df[..len * np]);
-                m.eval_batch(q, g, &mut fq[..len]);
+                if let Some(q) = at {
+                    m.eval_batch(q, g, &mut fq[..len]);
+                }
                 for i in 0..len {
-                    let r = (1.0 + fq[i] * cos[i]).ln() - target[i];
-                    let drdf = cos[i] / (1.0 + f[i] * cos[i]);
-                    for &(a, j, rate) in map {
-                        acc[j] += drdf * df[i * np + a] * rate * r;
+                    let u = 1.0 + f[i] * cos[i];
+                    let drdf = cos[i] / u;
+                    row.fill(0.0);
+                    for &(q, j, rate) in map {
+                        row[j] += drdf * df[i * np + q] * rate;
+                    }
+                    let r = match at {
+                        Some(_) => (1.0 + fq[i] * cos[i]).ln() - target[i],
+                        None => u.ln() - target[i],
+                    };
+                    acc.jtr.iter_mut().zip(&row).for_each(|(t, v)| *t += v * r);
+                    if at.is_none() {
+                        acc.cost += r * r;
+                        for a in 0..k {
+                            for b in a..k {
+                                acc.jtj[a * k + b] += row[a] * row[b];
+                            }
+                        }
                     }
                 }
             }
             acc
         });
-        let scale = 1.0 / self.samples.len().max(1) as f64;
-        let mut total = vec![0.0; k];
-        for s in &sums {
-            total.iter_mut().zip(s).for_each(|(t, v)| *t += v);
-        }
-        total.iter_mut().for_each(|v| *v *= scale);
-        Some(total)
+        Some(Normal::total(k, &sums, scale))
     }
 }
 
@@ -743,10 +736,17 @@ pub fn canonical(m: &dyn Model, p: &mut [f64]) {
     }
 }
 
+/// Whether `q` is periodic over its range: the yarn axis φ0, whose range is
+/// its half-turn period (a lobe's axis is the same turned by 180°), so it has
+/// no bound.
+pub(crate) fn periodic(q: &crate::brdf::models::Param) -> bool {
+    q.name == "phi0_deg"
+}
+
 /// Whether `v` lies at a bound of `q`'s range: within 1e-4 of its width (of its
 /// width in ln for a log-scaled parameter). A periodic angle (φ0) has no bound.
 fn at_bound(q: &crate::brdf::models::Param, v: f64) -> bool {
-    if q.name == "phi0_deg" {
+    if periodic(q) {
         return false;
     }
     let near = |a: f64, b: f64, w: f64| (a - b).abs() <= 1e-4 * w;

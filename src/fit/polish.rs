@@ -175,7 +175,6 @@ pub fn levenberg_marquardt_traced(
                 }
             }
         }
-        let mut hessian = &a + &second;
         // Genes at a bound that the gradient pushes outwards stay there this step.
         let held: Vec<bool> = (0..n)
             .map(|j| !periodic[j] && ((x[j] <= 0.0 && g[j] > 0.0) || (x[j] >= 1.0 && g[j] < 0.0)))
@@ -189,12 +188,12 @@ pub fn levenberg_marquardt_traced(
                     break 'outer;
                 }
                 // The second-order term led nowhere: on with Gauss–Newton alone.
-                (second, hessian, lambda) = (DMatrix::zeros(n, n), a.clone(), 1e-3);
+                (second, lambda) = (DMatrix::zeros(n, n), 1e-3);
             }
-            let Some(step) = bounded_step(&hessian, &a, &g, &x, &held, &periodic, lambda) else {
+            let Some(step) = bounded_step(&(&a + &second), &a, &g, &x, &held, &periodic, lambda) else {
                 if second.iter().any(|v| *v != 0.0) {
                     // Not positive definite with it: Gauss–Newton alone this step.
-                    (second, hessian) = (DMatrix::zeros(n, n), a.clone());
+                    second.fill(0.0);
                 } else {
                     lambda *= 10.0;
                 }
@@ -217,7 +216,6 @@ pub fn levenberg_marquardt_traced(
             let with = 2.0 * gs + sas + (sv.transpose() * &second * &sv)[(0, 0)];
             if ((ct - c) - (2.0 * gs + sas)).abs() < ((ct - c) - with).abs() {
                 second.fill(0.0);
-                hessian.copy_from(&a);
             }
             if ct < c {
                 let gain = (c - ct) / c.max(f64::MIN_POSITIVE);
