@@ -214,8 +214,23 @@ pub fn levenberg_marquardt_traced(
             let sv = DVector::from_column_slice(&step);
             let (gs, sas) = (g.dot(&sv), (sv.transpose() * &a * &sv)[(0, 0)]);
             let with = 2.0 * gs + sas + (sv.transpose() * &second * &sv)[(0, 0)];
+            let gauss_newton = second.iter().all(|v| *v == 0.0);
             if ((ct - c) - (2.0 * gs + sas)).abs() < ((ct - c) - with).abs() {
                 second.fill(0.0);
+            }
+            if ct >= c && -with <= tolerance * c {
+                // Refused, and the model the step was solved from promised
+                // less than the tolerance: more damping would promise less
+                // still, so this is the minimum as far as the tolerance can
+                // tell (Gauss–Newton's model is asked once more if the
+                // secant's was used). Without this, a polish that has
+                // converged spends a pass per tenfold of λ, up to 1e12,
+                // learning it.
+                if gauss_newton {
+                    break 'outer;
+                }
+                (second, lambda) = (DMatrix::zeros(n, n), 1e-3);
+                continue;
             }
             if ct < c {
                 let gain = (c - ct) / c.max(f64::MIN_POSITIVE);
@@ -351,6 +366,22 @@ mod tests {
         fn periodic(&self, _j: usize) -> bool {
             true
         }
+    }
+
+    #[test]
+    fn a_converged_polish_stops_without_damping_its_way_to_the_limit() {
+        // One unknown, linear residuals that stay large at the optimum (a model that
+        // cannot fit), and a start on the optimum, as a final polish starts from a
+        // restart's: every step is refused, and each promises less than the
+        // tolerance. Before, each refusal multiplied λ by ten up to 1e12: 18
+        // evaluations here, each a pass over the data.
+        let res = |x: &[f64], r: &mut Vec<f64>| {
+            r.clear();
+            r.extend((0..50).map(|k| x[0] - 0.3 + if k % 2 == 0 { 0.2 } else { -0.2 }));
+        };
+        let (x, c, e) = levenberg_marquardt(&Residuals(1, res), &[0.3], 1000, FINE);
+        assert!((x[0] - 0.3).abs() < 1e-9 && (c - 50.0 * 0.04).abs() < 1e-9, "{x:?} {c}");
+        assert!(e <= 4, "{e} evaluations");
     }
 
     #[test]
