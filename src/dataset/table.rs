@@ -238,11 +238,11 @@ impl Stream {
                 }
             };
             let pieces = split_lines(&buf[..cut], self.lines);
-            self.lines += buf[..cut].iter().filter(|b| **b == b'\n').count();
+            self.lines = pieces.last().map_or(self.lines, |(first, _, count)| first - 1 + count);
             let path = &self.path;
             let parsed: Vec<Result<Vec<T>>> = pieces
                 .par_iter()
-                .map(|(first, bytes)| {
+                .map(|(first, bytes, _)| {
                     let mut out = Vec::new();
                     for (k, line) in bytes.split(|b| *b == b'\n').enumerate() {
                         let n = first + k;
@@ -266,24 +266,37 @@ impl Stream {
 }
 
 /// `bytes` (whole lines, the first of which is line `before + 1`) in pieces of
-/// about [`PIECE`] bytes ending at a newline, each with its first line's number
-/// and without its final newline.
-fn split_lines(bytes: &[u8], before: usize) -> Vec<(usize, &[u8])> {
-    let mut out = Vec::new();
-    let (mut start, mut line) = (0, before + 1);
+/// about [`PIECE`] bytes ending at a newline, each with its first line's
+/// number, without its final newline, and with the newlines it held. The
+/// newlines are counted side by side: counted in turn, they took longer than
+/// the parse of the pieces on two cores.
+fn split_lines(bytes: &[u8], before: usize) -> Vec<(usize, &[u8], usize)> {
+    use rayon::prelude::*;
+    let mut ends = Vec::new();
+    let mut start = 0;
     while start < bytes.len() {
         let end = (start + PIECE).min(bytes.len());
         let end = match bytes[end - 1..].iter().position(|b| *b == b'\n') {
             Some(i) => end - 1 + i + 1,
             None => bytes.len(),
         };
-        let piece = &bytes[start..end];
-        let piece = piece.strip_suffix(b"\n").unwrap_or(piece);
-        out.push((line, piece));
-        line += bytes[start..end].iter().filter(|b| **b == b'\n').count();
+        ends.push((start, end));
         start = end;
     }
-    out
+    let counts: Vec<usize> = ends
+        .par_iter()
+        .map(|&(a, b)| bytes[a..b].iter().filter(|b| **b == b'\n').count())
+        .collect();
+    let mut line = before + 1;
+    ends.iter()
+        .zip(counts)
+        .map(|(&(a, b), count)| {
+            let piece = &bytes[a..b];
+            let first = line;
+            line += count;
+            (first, piece.strip_suffix(b"\n").unwrap_or(piece), count)
+        })
+        .collect()
 }
 
 /// The error of a line that is not UTF-8.
