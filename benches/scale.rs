@@ -14,7 +14,8 @@
 //!   whether they agree within the uncertainty gonio reports.
 //!
 //! Not a criterion bench: one run of a big fit takes seconds and its memory is
-//! what is measured, so each run is its own process.
+//! what is measured, so each run is its own process. With `SCALE_KEEP=PATH` in
+//! the environment it only writes the CSV, to PATH, for profiling a fit of it.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -136,6 +137,10 @@ fn main() {
     // `cargo bench` passes `--bench`; a number is the row count.
     let rows: usize = args.iter().skip(1).find_map(|a| a.parse().ok()).unwrap_or(7_700_000);
     let dir = tempfile::tempdir().expect("a temporary directory");
+    if let Ok(keep) = std::env::var("SCALE_KEEP") {
+        write_csv(Path::new(&keep), rows);
+        return;
+    }
     let big = dir.path().join("big.csv");
     let t = Instant::now();
     write_csv(&big, rows);

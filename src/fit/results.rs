@@ -437,21 +437,20 @@ fn write_predictions(
     let ranked = uncertainty_order(shown);
     let block = |part: &[crate::fit::Sample]| {
         let u = systematic_u(part, shown, &ms, &ranked, budget);
-        let mut text = String::with_capacity(part.len() * 120);
+        let mut text: Vec<u8> = Vec::with_capacity(part.len() * 120);
         // ryu: the shortest text that reads back as the same number, several times
         // faster than `{}`; angles to 0.1 millidegree, as the sweep records them.
         let mut digits = ryu::Buffer::new();
-        let mut put = |text: &mut String, x: f64| text.push_str(digits.format(x));
-        let angle = |x: f64| (x * 1e4).round() / 1e4;
+        let mut put = |text: &mut Vec<u8>, x: f64| text.extend_from_slice(digits.format(x).as_bytes());
         for (s, u) in part.iter().zip(&u) {
             let (ti, pi) = s.l.to_polar_deg();
             let (to, po) = s.v.to_polar_deg();
             for x in [ti, pi, to, po] {
-                put(&mut text, angle(x));
-                text.push(',');
+                push_angle(&mut text, x);
+                text.push(b',');
             }
             put(&mut text, s.orientation);
-            text.push(',');
+            text.push(b',');
             put(&mut text, s.y);
             for (f, m) in shown.iter().zip(&ms) {
                 let v = if f.orientation.is_none_or(|o| o == s.orientation) {
@@ -459,24 +458,70 @@ fn write_predictions(
                 } else {
                     f64::NAN
                 };
-                text.push(',');
+                text.push(b',');
                 put(&mut text, v);
             }
-            text.push(',');
+            text.push(b',');
             put(&mut text, *u);
-            text.push('\n');
+            text.push(b'\n');
         }
         text
     };
     // A few blocks per core at a time: formatted side by side, written in order.
     for batch in data.samples.chunks(PREDICTION_BLOCK * 16) {
-        let texts: Vec<String> = batch.par_chunks(PREDICTION_BLOCK).map(block).collect();
+        let texts: Vec<Vec<u8>> = batch.par_chunks(PREDICTION_BLOCK).map(block).collect();
         for t in &texts {
-            out.write_all(t.as_bytes()).map_err(&io)?;
+            out.write_all(t).map_err(&io)?;
         }
     }
     out.flush().map_err(&io)?;
     Ok(())
+}
+
+/// Appends `x` rounded to 0.1 millidegree, as the sweep records angles, in the
+/// text ryu gives that rounded value (the shortest that reads back as it:
+/// `54.7563`, `5.0`, `-0.0`), written from its integer count of 0.1
+/// millidegrees, which takes a fraction of ryu's time; half of a large
+/// `predictions.csv`'s numbers are angles.
+fn push_angle(text: &mut Vec<u8>, x: f64) {
+    let k = (x * 1e4).round();
+    if k.is_nan() || k.abs() >= 1e15 {
+        text.extend_from_slice(ryu::Buffer::new().format(k / 1e4).as_bytes());
+        return;
+    }
+    if (k / 1e4).is_sign_negative() {
+        text.push(b'-');
+    }
+    let k = k.abs() as u64;
+    let (whole, frac) = (k / 10_000, k % 10_000);
+    let mut digits = [0u8; 20];
+    let mut at = digits.len();
+    let mut w = whole;
+    loop {
+        at -= 1;
+        digits[at] = b'0' + (w % 10) as u8;
+        w /= 10;
+        if w == 0 {
+            break;
+        }
+    }
+    text.extend_from_slice(&digits[at..]);
+    text.push(b'.');
+    if frac == 0 {
+        text.push(b'0');
+        return;
+    }
+    let places = [
+        b'0' + (frac / 1000) as u8,
+        b'0' + (frac / 100 % 10) as u8,
+        b'0' + (frac / 10 % 10) as u8,
+        b'0' + (frac % 10) as u8,
+    ];
+    let mut len = 4;
+    while places[len - 1] == b'0' {
+        len -= 1;
+    }
+    text.extend_from_slice(&places[..len]);
 }
 
 /// Indices into `shown`, best first: the order in which fits give a sample's
@@ -523,4 +568,38 @@ fn systematic_u(
         }
     }
     u
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn an_angle_is_written_as_ryu_writes_it_rounded_to_a_tenth_of_a_millidegree() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut values: Vec<f64> = (0..200_000).map(|_| rng.random_range(-360.0..360.0)).collect();
+        values.extend((0..20_000).map(|_| rng.random_range(-0.01..0.01)));
+        values.extend([
+            0.0,
+            -0.0,
+            -0.00004,
+            0.00005,
+            1e-4,
+            5.0,
+            90.0,
+            -180.0,
+            359.99995,
+            12.3,
+            1e12,
+            f64::NAN,
+        ]);
+        for x in values {
+            let mut text = Vec::new();
+            push_angle(&mut text, x);
+            let text = String::from_utf8(text).unwrap();
+            let want = ryu::Buffer::new().format((x * 1e4).round() / 1e4).to_string();
+            assert_eq!(text, want, "{x}");
+        }
+    }
 }
