@@ -231,6 +231,46 @@ fn the_final_polish_converges_where_the_model_does_not_fit_the_fabric() {
     }
 }
 
+#[test]
+fn a_model_that_holds_lambert_fits_the_fabric_at_least_as_well_as_lambert() {
+    // Each of these reduces to Lambert (ks, ρs, σ or C at 0), so its fit can be no
+    // worse than Lambert's. A polish that took a step the bounds had turned uphill
+    // for converged once stopped blinn-phong 0.9 % above Lambert at ψ 0°.
+    let fabric = gonio::brdf::cloth::Fabric::preset("silk-crepe-de-chine").unwrap();
+    let mut samples = default_plan_silk_ward(&SILK, 0.0, 0);
+    for s in &mut samples {
+        s.y = fabric.eval(s.l, s.v);
+    }
+    let data = gonio::fit::Dataset {
+        samples,
+        ..Default::default()
+    };
+    let nested = "phong,blinn-phong,ward-iso,ward-duer,ward-gmd,cook-torrance,oren-nayar,sheen";
+    for seed in 1..=2 {
+        let fits = gonio::fit::run::fit_all(
+            &data,
+            &format!("lambert,{nested}"),
+            gonio::fit::run::Mode::PerOrientation,
+            seed,
+        )
+        .unwrap();
+        for f in &fits {
+            let lambert = fits
+                .iter()
+                .find(|l| l.fit.model == "lambert" && l.orientation == f.orientation)
+                .unwrap();
+            assert!(
+                f.fit.metrics.log <= lambert.fit.metrics.log * (1.0 + 1e-6),
+                "seed {seed}, ψ {:?}: {} {:e} against lambert {:e}",
+                f.orientation,
+                f.fit.model,
+                f.fit.metrics.log,
+                lambert.fit.metrics.log
+            );
+        }
+    }
+}
+
 /// The default joint silk-ward fit of `data` with `seed`.
 fn joint_silk_ward(data: &[gonio::fit::Sample], seed: u64) -> gonio::fit::Fit {
     use gonio::fit::{FitConfig, Spec, Tie, fit};

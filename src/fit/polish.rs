@@ -218,14 +218,16 @@ pub fn levenberg_marquardt_traced(
             if ((ct - c) - (2.0 * gs + sas)).abs() < ((ct - c) - with).abs() {
                 second.fill(0.0);
             }
-            if ct >= c && -with <= tolerance * c {
-                // Refused, and the model the step was solved from promised
-                // less than the tolerance: more damping would promise less
-                // still, so this is the minimum as far as the tolerance can
-                // tell (Gauss–Newton's model is asked once more if the
-                // secant's was used). Without this, a polish that has
+            if ct >= c && (-tolerance * c..=0.0).contains(&with) {
+                // Refused, and the model the step was solved from promised a
+                // fall, but less than the tolerance: more damping would
+                // promise less still, so this is the minimum as far as the
+                // tolerance can tell (Gauss–Newton's model is asked once more
+                // if the secant's was used). Without this, a polish that has
                 // converged spends a pass per tenfold of λ, up to 1e12,
-                // learning it.
+                // learning it. A step the model itself says would raise the
+                // cost (one the bounds or the secant term bent) is damped, as
+                // any refused step.
                 if gauss_newton {
                     break 'outer;
                 }
