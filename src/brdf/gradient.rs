@@ -24,6 +24,30 @@ fn each(g: &[Geom], np: usize, f: &mut [f64], df: &mut [f64], mut at: impl FnMut
     }
 }
 
+/// [`each`] with e^arg(g) computed side by side ([`super::models::exps`]) and handed to `at`.
+fn each_exp(
+    g: &[Geom],
+    np: usize,
+    f: &mut [f64],
+    df: &mut [f64],
+    arg: impl Fn(&Geom) -> f64,
+    mut at: impl FnMut(&Geom, f64, &mut [f64]) -> f64,
+) {
+    const LANES: usize = super::models::LANES;
+    let mut x = [0.0; LANES];
+    for ((g, f), df) in g.chunks(LANES).zip(f.chunks_mut(LANES)).zip(df.chunks_mut(LANES * np)) {
+        super::models::exps(g, &mut x, &arg);
+        for (((g, f), row), x) in g.iter().zip(f.iter_mut()).zip(df.chunks_mut(np)).zip(&x) {
+            if g.above {
+                *f = at(g, *x, row);
+            } else {
+                *f = 0.0;
+                row.fill(0.0);
+            }
+        }
+    }
+}
+
 /// `x · e^y` where `e^y` may be 0 and `x` infinite (ln 0 = −∞): 0 then, not NaN.
 fn times(e: f64, x: f64) -> f64 {
     if e == 0.0 { 0.0 } else { e * x }
@@ -43,14 +67,20 @@ pub fn lambert(p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) {
 pub fn phong_like(p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64], k: f64, ln_c: impl Fn(&Geom) -> f64) {
     let (d, s, n) = (p[0] / PI, p[1] * (p[2] + k) / (k * PI), p[2]);
     let norm = (p[2] + k) / (k * PI);
-    each(g, 3, f, df, |g, row| {
-        let lc = ln_c(g);
-        let e = (n * lc).exp();
-        row[0] = 1.0 / PI;
-        row[1] = norm * e;
-        row[2] = p[1] / (k * PI) * e + s * times(e, lc);
-        d + s * e
-    });
+    each_exp(
+        g,
+        3,
+        f,
+        df,
+        |g| n * ln_c(g),
+        |g, e, row| {
+            let lc = ln_c(g);
+            row[0] = 1.0 / PI;
+            row[1] = norm * e;
+            row[2] = p[1] / (k * PI) * e + s * times(e, lc);
+            d + s * e
+        },
+    );
 }
 
 /// The anisotropic Ward exponent e = a x² + b y² + c xy (see `ward_exponent`)
@@ -114,24 +144,21 @@ pub enum WardLobe {
 /// with its lobe at columns 4–7 and `ward-iso` with αx = αy folded after).
 /// Adds the lobe to `f` and its gradient to the row; the caller writes the
 /// diffuse part.
-pub fn ward_lobe(lobe: WardLobe, p: [f64; 4], g: &Geom, row: &mut [f64], ex: &ExponentOf) -> f64 {
+/// `x` is the lobe's exponential, e^[`WardLobe::arg`].
+pub fn ward_lobe(lobe: WardLobe, p: [f64; 4], g: &Geom, x: f64, row: &mut [f64], ex: &ExponentOf) -> f64 {
     let [rho_s, ax, ay, _] = p;
-    let e = ex.0.e(g.slope);
     // Each value as its model's eval_batch writes it, operation for operation.
     let (value, unit) = match lobe {
         WardLobe::Ward => {
             let s = rho_s / (4.0 * PI * ax * ay);
-            let x = (-e - 0.5 * g.ln_lz_vz).exp();
             (s * x, x / (4.0 * PI * ax * ay))
         }
         WardLobe::Duer => {
             let s = rho_s / (4.0 * PI * ax * ay);
-            let x = (-e).exp();
             (s * x / g.lz_vz, x / g.lz_vz / (4.0 * PI * ax * ay))
         }
         WardLobe::Gmd => {
             let s = rho_s / (PI * ax * ay);
-            let x = (-e).exp();
             (s * g.gmd * x, g.gmd * x / (PI * ax * ay))
         }
     };
@@ -141,6 +168,18 @@ pub fn ward_lobe(lobe: WardLobe, p: [f64; 4], g: &Geom, row: &mut [f64], ex: &Ex
     row[2] = value * (-1.0 / ay - de[1]);
     row[3] = -value * de[2];
     value
+}
+
+impl WardLobe {
+    /// The argument of the lobe's exponential at `g`, as its model's
+    /// eval_batch forms it: −e, and −½ ln(cos θi cos θo) besides for Ward's
+    /// 1/√(cos θi cos θo), folded in.
+    fn arg(self, ex: &ExponentOf, g: &Geom) -> f64 {
+        match self {
+            WardLobe::Ward => -ex.0.e(g.slope) - 0.5 * g.ln_lz_vz,
+            WardLobe::Duer | WardLobe::Gmd => -ex.0.e(g.slope),
+        }
+    }
 }
 
 /// A Ward exponent made ready for a batch.
@@ -157,10 +196,17 @@ impl ExponentOf {
 pub fn ward(lobe: WardLobe, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) {
     let d = p[0] / PI;
     let ex = ExponentOf::new(p[2], p[3], p[4]);
-    each(g, 5, f, df, |g, row| {
-        row[0] = 1.0 / PI;
-        d + ward_lobe(lobe, [p[1], p[2], p[3], p[4]], g, &mut row[1..], &ex)
-    });
+    each_exp(
+        g,
+        5,
+        f,
+        df,
+        |g| lobe.arg(&ex, g),
+        |g, x, row| {
+            row[0] = 1.0 / PI;
+            d + ward_lobe(lobe, [p[1], p[2], p[3], p[4]], g, x, &mut row[1..], &ex)
+        },
+    );
 }
 
 /// `ward-iso`: [ρd, ρs, α], the anisotropic lobe with αx = αy = α and φ0 = 0.
@@ -168,13 +214,20 @@ pub fn ward_iso(p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) {
     let d = p[0] / PI;
     let ex = ExponentOf::new(p[2], p[2], 0.0);
     let mut lobe = [0.0; 4];
-    each(g, 3, f, df, |g, row| {
-        let v = ward_lobe(WardLobe::Ward, [p[1], p[2], p[2], 0.0], g, &mut lobe, &ex);
-        row[0] = 1.0 / PI;
-        row[1] = lobe[0];
-        row[2] = lobe[1] + lobe[2];
-        d + v
-    });
+    each_exp(
+        g,
+        3,
+        f,
+        df,
+        |g| WardLobe::Ward.arg(&ex, g),
+        |g, x, row| {
+            let v = ward_lobe(WardLobe::Ward, [p[1], p[2], p[2], 0.0], g, x, &mut lobe, &ex);
+            row[0] = 1.0 / PI;
+            row[1] = lobe[0];
+            row[2] = lobe[1] + lobe[2];
+            d + v
+        },
+    );
 }
 
 /// `silk-ward`: [ρd, k, c_r, w_r, ρs, αx, αy, φ0].
@@ -186,41 +239,59 @@ pub fn silk_ward(p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) {
     );
     let ex = ExponentOf::new(p[5], p[6], p[7]);
     let mut lobe = [0.0; 4];
-    each(g, 8, f, df, |g, row| {
-        let power = (k1 * g.ln_lz_vz).exp();
-        let retro = (-g.tan2_b * iw2).exp();
-        let q = 1.0 + c_r * retro;
-        let diffuse = d * power * q;
-        // The lobe's value as eval_batch computes it; its gradient from ward_lobe.
-        let value = s * (-e(g.slope) - 0.5 * g.ln_lz_vz).exp();
-        ward_lobe(WardLobe::Ward, [p[4], p[5], p[6], p[7]], g, &mut lobe, &ex);
-        row[0] = (p[1] + 1.0) * 0.5 / PI * power * q;
-        row[1] = p[0] / PI * 0.5 * power * q + d * power * g.ln_lz_vz * q;
-        row[2] = d * power * retro;
-        row[3] = d * power * c_r * retro * g.tan2_b * 2.0 / (p[3] * p[3] * p[3]);
-        row[4..].copy_from_slice(&lobe);
-        diffuse + value
-    });
+    const LANES: usize = super::models::LANES;
+    let mut x = [[0.0; LANES]; 3];
+    for ((g, f), df) in g.chunks(LANES).zip(f.chunks_mut(LANES)).zip(df.chunks_mut(LANES * 8)) {
+        // The exponentials as eval_batch computes them.
+        super::models::silk_ward_exps(k1, iw2, &e, g, &mut x);
+        for (i, ((g, f), row)) in g.iter().zip(f.iter_mut()).zip(df.chunks_mut(8)).enumerate() {
+            if !g.above {
+                *f = 0.0;
+                row.fill(0.0);
+                continue;
+            }
+            let (power, retro) = (x[0][i], x[1][i]);
+            let q = 1.0 + c_r * retro;
+            let diffuse = d * power * q;
+            // The lobe's value as eval_batch computes it; its gradient from ward_lobe.
+            let value = s * x[2][i];
+            ward_lobe(WardLobe::Ward, [p[4], p[5], p[6], p[7]], g, x[2][i], &mut lobe, &ex);
+            row[0] = (p[1] + 1.0) * 0.5 / PI * power * q;
+            row[1] = p[0] / PI * 0.5 * power * q + d * power * g.ln_lz_vz * q;
+            row[2] = d * power * retro;
+            row[3] = d * power * c_r * retro * g.tan2_b * 2.0 / (p[3] * p[3] * p[3]);
+            row[4..].copy_from_slice(&lobe);
+            *f = diffuse + value;
+        }
+    }
 }
 
 /// `cook-torrance`: [ρd, ks, m, f0].
 pub fn cook_torrance(p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) {
     let (d, ks, m2, f0) = (p[0] / PI, p[1], p[2] * p[2], p[3]);
     let m = p[2];
-    each(g, 4, f, df, |g, row| {
-        let (nh, vh) = (g.nh, g.vh);
-        let tan2 = g.slope.0 * g.slope.0 + g.slope.1 * g.slope.1;
-        let dd = (-tan2 / m2).exp() / (m2 * nh.powi(4));
-        let gg = 1f64.min(2.0 * nh * g.v.z / vh).min(2.0 * nh * g.l.z / vh);
-        let fresnel = (1.0 - vh).powi(5);
-        let ff = f0 + (1.0 - f0) * fresnel;
-        let common = gg / (PI * g.lz_vz);
-        row[0] = 1.0 / PI;
-        row[1] = ff * dd * common;
-        row[2] = ks * ff * dd * (2.0 * tan2 / (m2 * m) - 2.0 / m) * common;
-        row[3] = ks * (1.0 - fresnel) * dd * common;
-        d + ks * ff * dd * gg / (PI * g.lz_vz)
-    });
+    let tan2 = |g: &Geom| g.slope.0 * g.slope.0 + g.slope.1 * g.slope.1;
+    each_exp(
+        g,
+        4,
+        f,
+        df,
+        |g| -tan2(g) / m2,
+        |g, x, row| {
+            let (nh, vh) = (g.nh, g.vh);
+            let tan2 = tan2(g);
+            let dd = x / (m2 * nh.powi(4));
+            let gg = 1f64.min(2.0 * nh * g.v.z / vh).min(2.0 * nh * g.l.z / vh);
+            let fresnel = (1.0 - vh).powi(5);
+            let ff = f0 + (1.0 - f0) * fresnel;
+            let common = gg / (PI * g.lz_vz);
+            row[0] = 1.0 / PI;
+            row[1] = ff * dd * common;
+            row[2] = ks * ff * dd * (2.0 * tan2 / (m2 * m) - 2.0 / m) * common;
+            row[3] = ks * (1.0 - fresnel) * dd * common;
+            d + ks * ff * dd * gg / (PI * g.lz_vz)
+        },
+    );
 }
 
 /// `oren-nayar`: [ρ, σ].

@@ -8,6 +8,7 @@ pub mod cloth;
 pub mod cone;
 pub mod geom;
 pub mod gradient;
+pub mod lanes;
 pub mod models;
 pub mod silk;
 pub mod ward;

@@ -9,6 +9,7 @@ use std::f64::consts::PI;
 
 use super::geom::Needs;
 use super::gradient;
+use super::lanes;
 use super::{Geom, SilkWard, WardAniso, half};
 use crate::units::Vec3;
 
@@ -73,6 +74,30 @@ fn each(g: &[Geom], out: &mut [f64], f: impl Fn(&Geom) -> f64) {
     for (o, g) in out.iter_mut().zip(g) {
         *o = if g.above { f(g) } else { 0.0 };
     }
+}
+
+/// Geometries a batch takes at a time where its exponentials are computed
+/// side by side ([`lanes::exp_in_place`]).
+pub(super) const LANES: usize = 64;
+
+/// `f(g, e^arg(g))` at each geometry above the horizon, 0 elsewhere: [`each`]
+/// with the exponentials of [`LANES`] geometries computed at once.
+fn each_exp(g: &[Geom], out: &mut [f64], arg: impl Fn(&Geom) -> f64, f: impl Fn(&Geom, f64) -> f64) {
+    let mut x = [0.0; LANES];
+    for (g, out) in g.chunks(LANES).zip(out.chunks_mut(LANES)) {
+        exps(g, &mut x, &arg);
+        for ((o, g), x) in out.iter_mut().zip(g).zip(&x) {
+            *o = if g.above { f(g, *x) } else { 0.0 };
+        }
+    }
+}
+
+/// e^arg(g) for each of `g` (at most [`LANES`]) into the start of `x`, side by side.
+pub(super) fn exps(g: &[Geom], x: &mut [f64], arg: impl Fn(&Geom) -> f64) {
+    for (x, g) in x.iter_mut().zip(g) {
+        *x = arg(g);
+    }
+    lanes::exp_in_place(&mut x[..g.len()]);
 }
 
 /// The anisotropic Ward exponent's coefficients for the slopes (sx, sy):
@@ -153,7 +178,7 @@ impl Model for Phong {
     }
     fn eval_batch(&self, p: &[f64], g: &[Geom], out: &mut [f64]) {
         let (d, s, n) = (lambert(p[0]), p[1] * (p[2] + 2.0) / (2.0 * PI), p[2]);
-        each(g, out, |g| d + s * (n * g.ln_rv).exp());
+        each_exp(g, out, |g| n * g.ln_rv, |_, x| d + s * x);
     }
 }
 
@@ -187,7 +212,7 @@ impl Model for BlinnPhong {
     }
     fn eval_batch(&self, p: &[f64], g: &[Geom], out: &mut [f64]) {
         let (d, s, n) = (lambert(p[0]), p[1] * (p[2] + 8.0) / (8.0 * PI), p[2]);
-        each(g, out, |g| d + s * (n * g.ln_nh).exp());
+        each_exp(g, out, |g| n * g.ln_nh, |_, x| d + s * x);
     }
 }
 
@@ -235,7 +260,7 @@ fn ward_batch(rho_d: f64, rho_s: f64, ax: f64, ay: f64, phi0: f64, g: &[Geom], o
         ward_exponent(ax, ay, phi0),
     );
     // 1/√(cos θi cos θo) folded into the exponential.
-    each(g, out, |g| d + s * (-e(g.slope) - 0.5 * g.ln_lz_vz).exp());
+    each_exp(g, out, |g| -e(g.slope) - 0.5 * g.ln_lz_vz, |_, x| d + s * x);
 }
 
 const ANISO: [Param; 5] = [
@@ -309,7 +334,7 @@ impl Model for WardDuer {
             p[1] / (4.0 * PI * p[2] * p[3]),
             ward_exponent(p[2], p[3], p[4]),
         );
-        each(g, out, |g| d + s * (-e(g.slope)).exp() / g.lz_vz);
+        each_exp(g, out, |g| -e(g.slope), |g, x| d + s * x / g.lz_vz);
     }
 }
 
@@ -345,7 +370,7 @@ impl Model for WardGmd {
             p[1] / (PI * p[2] * p[3]),
             ward_exponent(p[2], p[3], p[4]),
         );
-        each(g, out, |g| d + s * g.gmd * (-e(g.slope)).exp());
+        each_exp(g, out, |g| -e(g.slope), |g, x| d + s * g.gmd * x);
     }
 }
 
@@ -388,14 +413,19 @@ impl Model for CookTorrance {
     }
     fn eval_batch(&self, p: &[f64], g: &[Geom], out: &mut [f64]) {
         let (d, ks, m2, f0) = (lambert(p[0]), p[1], p[2] * p[2], p[3]);
-        each(g, out, |g| {
-            let (nh, vh) = (g.nh, g.vh);
-            let tan2 = g.slope.0 * g.slope.0 + g.slope.1 * g.slope.1;
-            let dd = (-tan2 / m2).exp() / (m2 * nh.powi(4));
-            let gg = 1f64.min(2.0 * nh * g.v.z / vh).min(2.0 * nh * g.l.z / vh);
-            let f = f0 + (1.0 - f0) * (1.0 - vh).powi(5);
-            d + ks * f * dd * gg / (PI * g.lz_vz)
-        });
+        let tan2 = |g: &Geom| g.slope.0 * g.slope.0 + g.slope.1 * g.slope.1;
+        each_exp(
+            g,
+            out,
+            |g| -tan2(g) / m2,
+            |g, x| {
+                let (nh, vh) = (g.nh, g.vh);
+                let dd = x / (m2 * nh.powi(4));
+                let gg = 1f64.min(2.0 * nh * g.v.z / vh).min(2.0 * nh * g.l.z / vh);
+                let f = f0 + (1.0 - f0) * (1.0 - vh).powi(5);
+                d + ks * f * dd * gg / (PI * g.lz_vz)
+            },
+        );
     }
 }
 
@@ -486,11 +516,26 @@ impl Model for SilkWardModel {
             1.0 / (p[3] * p[3]),
         );
         let (s, e) = (p[4] / (4.0 * PI * p[5] * p[6]), ward_exponent(p[5], p[6], p[7]));
-        each(g, out, |g| {
-            let diffuse = d * (k1 * g.ln_lz_vz).exp() * (1.0 + c_r * (-g.tan2_b * iw2).exp());
-            diffuse + s * (-e(g.slope) - 0.5 * g.ln_lz_vz).exp()
-        });
+        let mut x = [[0.0; LANES]; 3];
+        for (g, out) in g.chunks(LANES).zip(out.chunks_mut(LANES)) {
+            silk_ward_exps(k1, iw2, &e, g, &mut x);
+            for (i, (o, g)) in out.iter_mut().zip(g).enumerate() {
+                let diffuse = d * x[0][i] * (1.0 + c_r * x[1][i]);
+                *o = if g.above { diffuse + s * x[2][i] } else { 0.0 };
+            }
+        }
     }
+}
+
+/// `silk-ward`'s three exponentials at each of `g` (at most [`LANES`]):
+/// (cos θi cos θo)^(k−1), the retro-reflection's e^(−tan²θb / w²) and the
+/// lobe's e^(−e − ½ ln(cos θi cos θo)), with k1 = k − 1, iw2 = 1/w² and `e`
+/// the lobe's exponent.
+pub(super) fn silk_ward_exps(k1: f64, iw2: f64, e: &impl Fn((f64, f64)) -> f64, g: &[Geom], x: &mut [[f64; LANES]; 3]) {
+    let [power, retro, lobe] = x;
+    exps(g, power, |g| k1 * g.ln_lz_vz);
+    exps(g, retro, |g| -g.tan2_b * iw2);
+    exps(g, lobe, |g| -e(g.slope) - 0.5 * g.ln_lz_vz);
 }
 
 /// `m` at `p` for every pair (L, V) of `pairs`, through its batched evaluation
