@@ -712,6 +712,35 @@ impl Model for Sheen {
         let vis = 1.0 / (4.0 * (l.z + v.z - l.z * v.z));
         p[0] / PI + p[1] * d * vis
     }
+    fn grad_batch(&self, p: &[f64], g: &[super::Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        let inv = 1.0 / p[2];
+        for ((g, f), row) in g.iter().zip(f.iter_mut()).zip(df.chunks_mut(3)) {
+            if !g.above {
+                *f = 0.0;
+                row.fill(0.0);
+                continue;
+            }
+            // f as `eval` computes it, operation for operation (the batch is `eval`'s).
+            let (l, v) = (g.l, g.v);
+            let h = l.plus(v);
+            let sin_h = h.x.hypot(h.y) / h.norm();
+            let power = sin_h.powf(inv);
+            let d = (2.0 + inv) * power / (2.0 * PI);
+            let vis = 1.0 / (4.0 * (l.z + v.z - l.z * v.z));
+            // ∂D/∂(1/α) = sin θh^(1/α) (1 + (2 + 1/α) ln sin θh) / 2π, 0 along the normal
+            // (where ln sin θh = −∞), and ∂(1/α)/∂α = −1/α².
+            let dd = if power == 0.0 {
+                0.0
+            } else {
+                power * (1.0 + (2.0 + inv) * sin_h.ln()) / (2.0 * PI)
+            };
+            row[0] = 1.0 / PI;
+            row[1] = d * vis;
+            row[2] = -p[1] * dd * vis * inv * inv;
+            *f = p[0] / PI + p[1] * d * vis;
+        }
+        true
+    }
 }
 
 #[cfg(test)]

@@ -863,7 +863,7 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let mut with_gradient = 0;
-        for m in MODELS {
+        for m in MODELS.iter().chain(CLOTH_MODELS.iter()) {
             let np = m.params().len();
             for _ in 0..20 {
                 // Away from the bounds, so the differences stay inside the ranges.
@@ -920,8 +920,8 @@ mod tests {
         }
         assert_eq!(
             with_gradient,
-            20 * MODELS.len(),
-            "every closed-form model has its gradient"
+            20 * (MODELS.len() + 1),
+            "every closed-form model and sheen have their gradient"
         );
     }
 
