@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::brdf::Geom;
 use crate::brdf::geom::Needs;
+use crate::brdf::lanes;
 use crate::brdf::models::{Model, Param};
 use crate::units::Vec3;
 use channels::Problem;
@@ -291,8 +292,8 @@ impl Terms {
         self.cos.clear();
         self.cos.extend(data.iter().map(|d| d.l.z));
         self.target.clear();
-        self.target
-            .extend(data.iter().map(|d| (1.0 + value.of(d) * d.l.z).ln()));
+        self.target.extend(data.iter().map(|d| 1.0 + value.of(d) * d.l.z));
+        lanes::ln_in_place(&mut self.target);
     }
 }
 
@@ -430,8 +431,9 @@ impl<'a> Prepared<'a> {
             for ((g, cos), target) in chunks {
                 let f = &mut f[..g.len()];
                 m.eval_batch(p, g, f);
-                for ((f, c), t) in f.iter().zip(cos).zip(target) {
-                    let r = (1.0 + f * c).ln() - t;
+                log1_cos(f, cos);
+                for (f, t) in f.iter().zip(target) {
+                    let r = f - t;
                     s += r * r;
                 }
             }
@@ -455,11 +457,13 @@ impl<'a> Prepared<'a> {
             for ((g, cos), target) in chunks {
                 let len = g.len();
                 m.eval_batch(p, g, &mut f0[..len]);
-                let r0: Vec<f64> = (0..len).map(|i| (1.0 + f0[i] * cos[i]).ln() - target[i]).collect();
+                log1_cos(&mut f0[..len], cos);
+                let r0: Vec<f64> = (0..len).map(|i| f0[i] - target[i]).collect();
                 for ((q, h), col) in steps.iter().zip(&mut cols) {
                     m.eval_batch(q, g, &mut fj[..len]);
+                    log1_cos(&mut fj[..len], cos);
                     for i in 0..len {
-                        col[i] = ((1.0 + fj[i] * cos[i]).ln() - target[i] - r0[i]) / h;
+                        col[i] = (fj[i] - target[i] - r0[i]) / h;
                     }
                 }
                 for i in 0..len {
@@ -520,16 +524,20 @@ impl Prepared<'_> {
         let scale = 1.0 / self.samples.len().max(1) as f64;
         let sums = self.blocks(m.needs(), |geoms, cos, target| {
             let mut acc = Normal::zeros(k);
-            let (mut f, mut fq) = ([0.0; CHUNK], [0.0; CHUNK]);
+            let mut f = [0.0; CHUNK];
             let mut df = vec![0.0; CHUNK * np];
             let mut row = vec![0.0; k];
             let chunks = geoms.chunks(CHUNK).zip(cos.chunks(CHUNK)).zip(target.chunks(CHUNK));
             for ((g, cos), target) in chunks {
                 let len = g.len();
                 m.grad_batch(p, g, &mut f[..len], &mut df[..len * np]);
-                if let Some(q) = at {
-                    m.eval_batch(q, g, &mut fq[..len]);
+                // ln(1 + f cos θi) at the point whose residuals these are.
+                let mut logs = [0.0; CHUNK];
+                match at {
+                    Some(q) => m.eval_batch(q, g, &mut logs[..len]),
+                    None => logs[..len].copy_from_slice(&f[..len]),
                 }
+                log1_cos(&mut logs[..len], cos);
                 for i in 0..len {
                     let u = 1.0 + f[i] * cos[i];
                     let drdf = cos[i] / u;
@@ -537,10 +545,7 @@ impl Prepared<'_> {
                     for &(q, j, rate) in map {
                         row[j] += drdf * df[i * np + q] * rate;
                     }
-                    let r = match at {
-                        Some(_) => (1.0 + fq[i] * cos[i]).ln() - target[i],
-                        None => u.ln() - target[i],
-                    };
+                    let r = logs[i] - target[i];
                     acc.jtr.iter_mut().zip(&row).for_each(|(t, v)| *t += v * r);
                     if at.is_none() {
                         acc.cost += r * r;
@@ -556,6 +561,16 @@ impl Prepared<'_> {
         });
         Some(Normal::total(k, &sums, scale))
     }
+}
+
+/// Each value f of `f` made ln(1 + f cos θi) with the cosines `cos`, the
+/// logarithms side by side ([`lanes::ln_in_place`]): the objective's residual
+/// before its target is taken off.
+fn log1_cos(f: &mut [f64], cos: &[f64]) {
+    for (f, c) in f.iter_mut().zip(cos) {
+        *f = 1.0 + *f * c;
+    }
+    lanes::ln_in_place(f);
 }
 
 /// The objective on `data` (see [`Prepared::log_metric`], the form a fit uses).
