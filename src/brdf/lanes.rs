@@ -349,37 +349,25 @@ pub(crate) mod tests {
         }
     }
 
-    #[test]
-    fn the_four_wide_and_the_one_value_paths_of_ln_give_the_same_bits() {
-        let xs = positives();
-        let mut wide = xs.clone();
-        ln_in_place(&mut wide);
+    /// Asserts that `f` gives the same bits on the four-wide and the one-value path.
+    fn same_bits_on_both_paths(xs: &[f64], f: fn(&mut [f64]), name: &str) {
+        let mut wide = xs.to_vec();
+        f(&mut wide);
         SCALAR_ONLY.with(|s| s.set(true));
-        let mut one = xs.clone();
-        ln_in_place(&mut one);
+        let mut one = xs.to_vec();
+        f(&mut one);
         SCALAR_ONLY.with(|s| s.set(false));
         for ((x, a), b) in xs.iter().zip(&wide).zip(&one) {
             assert!(
                 a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
-                "ln {x}: {a:e} vs {b:e}"
+                "{name} {x}: {a:e} vs {b:e}"
             );
         }
     }
 
     #[test]
     fn the_four_wide_and_the_one_value_paths_give_the_same_bits() {
-        let xs = values();
-        let mut wide = xs.clone();
-        exp_in_place(&mut wide);
-        SCALAR_ONLY.with(|s| s.set(true));
-        let mut one = xs.clone();
-        exp_in_place(&mut one);
-        SCALAR_ONLY.with(|s| s.set(false));
-        for ((x, a), b) in xs.iter().zip(&wide).zip(&one) {
-            assert!(
-                a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
-                "e^{x}: {a:e} vs {b:e}"
-            );
-        }
+        same_bits_on_both_paths(&values(), exp_in_place, "exp");
+        same_bits_on_both_paths(&positives(), ln_in_place, "ln");
     }
 }
