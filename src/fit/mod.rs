@@ -524,7 +524,7 @@ impl Prepared<'_> {
         let scale = 1.0 / self.samples.len().max(1) as f64;
         let sums = self.blocks(m.needs(), |geoms, cos, target| {
             let mut acc = Normal::zeros(k);
-            let mut f = [0.0; CHUNK];
+            let (mut f, mut logs) = ([0.0; CHUNK], [0.0; CHUNK]);
             let mut df = vec![0.0; CHUNK * np];
             let mut row = vec![0.0; k];
             let chunks = geoms.chunks(CHUNK).zip(cos.chunks(CHUNK)).zip(target.chunks(CHUNK));
@@ -532,7 +532,6 @@ impl Prepared<'_> {
                 let len = g.len();
                 m.grad_batch(p, g, &mut f[..len], &mut df[..len * np]);
                 // ln(1 + f cos θi) at the point whose residuals these are.
-                let mut logs = [0.0; CHUNK];
                 match at {
                     Some(q) => m.eval_batch(q, g, &mut logs[..len]),
                     None => logs[..len].copy_from_slice(&f[..len]),
