@@ -494,18 +494,7 @@ fn push_angle(text: &mut Vec<u8>, x: f64) {
     }
     let k = k.abs() as u64;
     let (whole, frac) = (k / 10_000, k % 10_000);
-    let mut digits = [0u8; 20];
-    let mut at = digits.len();
-    let mut w = whole;
-    loop {
-        at -= 1;
-        digits[at] = b'0' + (w % 10) as u8;
-        w /= 10;
-        if w == 0 {
-            break;
-        }
-    }
-    text.extend_from_slice(&digits[at..]);
+    text.extend_from_slice(itoa::Buffer::new().format(whole).as_bytes());
     text.push(b'.');
     if frac == 0 {
         text.push(b'0');
