@@ -233,10 +233,7 @@ pub fn ward_iso(p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) {
 /// `silk-ward`: [ρd, k, c_r, w_r, ρs, αx, αy, φ0].
 pub fn silk_ward(p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) {
     let (d, k1, c_r, iw2) = (p[0] / PI * (p[1] + 1.0) * 0.5, p[1] - 1.0, p[2], 1.0 / (p[3] * p[3]));
-    let (s, e) = (
-        p[4] / (4.0 * PI * p[5] * p[6]),
-        super::models::ward_exponent(p[5], p[6], p[7]),
-    );
+    let e = super::models::ward_exponent(p[5], p[6], p[7]);
     let ex = ExponentOf::new(p[5], p[6], p[7]);
     let mut lobe = [0.0; 4];
     const LANES: usize = super::models::LANES;
@@ -253,9 +250,8 @@ pub fn silk_ward(p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) {
             let (power, retro) = (x[0][i], x[1][i]);
             let q = 1.0 + c_r * retro;
             let diffuse = d * power * q;
-            // The lobe's value as eval_batch computes it; its gradient from ward_lobe.
-            let value = s * x[2][i];
-            ward_lobe(WardLobe::Ward, [p[4], p[5], p[6], p[7]], g, x[2][i], &mut lobe, &ex);
+            // The lobe and its gradient from ward_lobe, from the exponential eval_batch uses.
+            let value = ward_lobe(WardLobe::Ward, [p[4], p[5], p[6], p[7]], g, x[2][i], &mut lobe, &ex);
             row[0] = (p[1] + 1.0) * 0.5 / PI * power * q;
             row[1] = p[0] / PI * 0.5 * power * q + d * power * g.ln_lz_vz * q;
             row[2] = d * power * retro;
