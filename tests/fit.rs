@@ -213,6 +213,17 @@ fn default_plan_silk_ward(truth: &[f64], noise: f64, seed: u64) -> Vec<gonio::fi
 
 const SILK: [f64; 8] = [0.5, 0.8, 1.5, 0.3, 0.05, 0.15, 0.35, 10.0];
 
+/// The default plan's geometry with the simulator's default fabric (the Sadeghi
+/// crêpe de chine), noise-free: data no fitted model contains.
+fn default_plan_fabric() -> Vec<gonio::fit::Sample> {
+    let fabric = gonio::brdf::cloth::Fabric::preset("silk-crepe-de-chine").unwrap();
+    let mut data = default_plan_silk_ward(&SILK, 0.0, 0);
+    for s in &mut data {
+        s.y = fabric.eval(s.l, s.v);
+    }
+    data
+}
+
 #[test]
 fn the_final_polish_converges_where_the_model_does_not_fit_the_fabric() {
     // silk-ward on the simulator's default fabric (the Sadeghi crêpe de chine) at the
@@ -220,11 +231,7 @@ fn the_final_polish_converges_where_the_model_does_not_fit_the_fabric() {
     // large, and a Gauss–Newton polish crawled along its valleys to the end of its
     // budget (330 steps). With the secant term it stops by its tolerance (4–88
     // steps on seeds 1–8).
-    let fabric = gonio::brdf::cloth::Fabric::preset("silk-crepe-de-chine").unwrap();
-    let mut data = default_plan_silk_ward(&SILK, 0.0, 0);
-    for s in &mut data {
-        s.y = fabric.eval(s.l, s.v);
-    }
+    let data = default_plan_fabric();
     for seed in 1..=4 {
         let f = joint_silk_ward(&data, seed);
         assert!(f.polish.len() < 150, "seed {seed}: {} steps", f.polish.len());
@@ -236,13 +243,8 @@ fn a_model_that_holds_lambert_fits_the_fabric_at_least_as_well_as_lambert() {
     // Each of these reduces to Lambert (ks, ρs, σ or C at 0), so its fit can be no
     // worse than Lambert's. A polish that took a step the bounds had turned uphill
     // for converged once stopped blinn-phong 0.9 % above Lambert at ψ 0°.
-    let fabric = gonio::brdf::cloth::Fabric::preset("silk-crepe-de-chine").unwrap();
-    let mut samples = default_plan_silk_ward(&SILK, 0.0, 0);
-    for s in &mut samples {
-        s.y = fabric.eval(s.l, s.v);
-    }
     let data = gonio::fit::Dataset {
-        samples,
+        samples: default_plan_fabric(),
         ..Default::default()
     };
     let nested = "phong,blinn-phong,ward-iso,ward-duer,ward-gmd,cook-torrance,oren-nayar,sheen";
