@@ -19,7 +19,8 @@
 //! reported uncertainty"), and for silk-ward the same against the truth.
 //!
 //! First, the full grid over a 38 400-baud link, fetching each spectrum after
-//! the next move and during it (`[pipeline] fetch_during_move`).
+//! the next move and during it (`[pipeline] fetch_during_move`), and the same
+//! on the simulated PR-655 rig (`[pipeline] rigs`).
 //!
 //! Instrument time is read from each session's transcript (the time of its
 //! last entry, the park, and of the lamp's READY, on the simulator's clock), so it
@@ -104,12 +105,7 @@ fn measure(dir: &Path, seed: u64, sim: Option<&Path>, plan: Option<&Path>, adapt
         .unwrap_or("?")
         .trim_matches('"')
         .to_string();
-    let points = std::fs::read_to_string(dir.join("measurements.csv"))
-        .expect("rows")
-        .lines()
-        .filter(|l| !l.starts_with('#'))
-        .count()
-        - 1;
+    let points = rows_in(dir);
     let summary = std::fs::read_to_string(dir.join("fit/summary.toml")).unwrap_or_default();
     Run {
         total_s,
@@ -119,6 +115,34 @@ fn measure(dir: &Path, seed: u64, sim: Option<&Path>, plan: Option<&Path>, adapt
         params: table(&summary, "params"),
         u: table(&summary, "u"),
     }
+}
+
+/// The default grid on the simulated rig of `profile`, seed 1, with `plan`:
+/// instrument seconds (a rig has no lamp warm-up to leave out) and points.
+fn rig_grid(dir: &Path, profile: &Path, plan: &Path) -> (f64, usize) {
+    if !plan.exists() {
+        std::fs::write(plan, "").expect("writable");
+    }
+    run(gonio()
+        .args(["sweep", "--sim", "--seed", "1", "--instrument"])
+        .arg(profile)
+        .arg("--config")
+        .arg(plan)
+        .arg("--out")
+        .arg(dir));
+    let transcript = std::fs::read_to_string(dir.join("transcript.log")).expect("a transcript");
+    let total_s = transcript.lines().filter_map(entry_s).fold(0.0, f64::max);
+    (total_s, rows_in(dir))
+}
+
+/// The rows of a session's `measurements.csv`.
+fn rows_in(dir: &Path) -> usize {
+    std::fs::read_to_string(dir.join("measurements.csv"))
+        .expect("rows")
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .count()
+        - 1
 }
 
 fn minutes(s: f64) -> String {
@@ -227,6 +251,26 @@ fn main() {
         plain.measuring_s - overlapped.measuring_s,
         (plain.measuring_s - overlapped.measuring_s) / plain.points as f64,
         100.0 * (1.0 - overlapped.measuring_s / plain.measuring_s)
+    );
+    // A rig of separate controllers (Zaber, SMC100, PR-655): the PR-655 holds
+    // its spectrum (`M0`) and sends it (`D5`) while the stages move on.
+    let profile = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/instrument/lab-goniometer.toml");
+    let in_turn = base.join("rig-in-turn.toml");
+    std::fs::write(&in_turn, "[pipeline]\nrigs = false\n").expect("writable");
+    let rig_plain = rig_grid(&base.join("rig-after"), &profile, &in_turn);
+    let rig_overlapped = rig_grid(&base.join("rig-during"), &profile, &base.join("none.toml"));
+    println!("full grid on the PR-655 rig ({}), seed 1", profile.display());
+    for (label, (s, n)) in [
+        ("fetch after the move", rig_plain),
+        ("fetch during the move", rig_overlapped),
+    ] {
+        println!("  {label:<22} {n:>5} points  {:>9}", minutes(s));
+    }
+    println!(
+        "  saved {:.1} s, {:.3} s a point, {:.1} % of the measuring time",
+        rig_plain.0 - rig_overlapped.0,
+        (rig_plain.0 - rig_overlapped.0) / rig_plain.1 as f64,
+        100.0 * (1.0 - rig_overlapped.0 / rig_plain.0)
     );
     for seed in seeds {
         println!("seed {seed}");

@@ -511,3 +511,48 @@ fn three_point_plan(dir: &Path) -> PathBuf {
     .unwrap();
     plan
 }
+
+/// The time of a transcript's last entry, on the instrument's clock.
+fn instrument_s(session: &Path) -> f64 {
+    std::fs::read_to_string(session.join("transcript.log"))
+        .unwrap()
+        .lines()
+        .filter_map(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn a_rig_fetching_during_the_move_measures_what_it_does_moving_in_turn_sooner_and_replays() {
+    let tmp = tempfile::tempdir().unwrap();
+    let off = tmp.path().join("off.toml");
+    std::fs::write(&off, "[pipeline]\nrigs = false\n").unwrap();
+    let rig = "lab-goniometer.toml";
+    let during = tmp.path().join("during");
+    let in_turn = tmp.path().join("in-turn");
+    sweep(rig, &during, &["--seed", "1"]);
+    sweep(rig, &in_turn, &["--seed", "1", "--config", off.to_str().unwrap()]);
+    let (a, b) = (rows(&during), rows(&in_turn));
+    assert_eq!(a.len(), 792);
+    let differing = a.iter().zip(&b).filter(|(x, y)| measured(x) != measured(y)).count();
+    assert_eq!(differing, 0, "rows measured differently");
+    // `M0` (then `D5` during the move) where it overlapped; `M5` only otherwise.
+    let m0 = |s: &Path| {
+        let t = std::fs::read_to_string(s.join("transcript.log")).unwrap();
+        let lines: Vec<&str> = t.lines().filter(|l| l.contains(" [radiometer] > ")).collect();
+        lines
+            .windows(2)
+            .filter(|w| w[0].ends_with("> M") && w[1].ends_with("> 0"))
+            .count()
+    };
+    assert!(m0(&during) > 700, "{}", m0(&during));
+    assert_eq!(m0(&in_turn), 0);
+    let (t_during, t_in_turn) = (instrument_s(&during), instrument_s(&in_turn));
+    assert!(t_during < t_in_turn, "{t_during} s against {t_in_turn} s");
+    crate::common::assert_replays(&during, &tmp.path().join("during.replay"));
+    // A rig session recorded before `[pipeline] rigs` existed was measured in turn, and replays so.
+    let manifest = in_turn.join("manifest.toml");
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    assert!(text.contains("rigs = false\n"));
+    std::fs::write(&manifest, text.replace("rigs = false\n", "")).unwrap();
+    crate::common::assert_replays(&in_turn, &tmp.path().join("in-turn.replay"));
+}

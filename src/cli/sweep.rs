@@ -632,7 +632,7 @@ pub(super) async fn sweep(
         }
         Wire::Rig(wire) => {
             let (mut rig, clock) = match wire.connect(recorder.shared()) {
-                Ok(r) => r,
+                Ok((rig, clock)) => (rig.with_overlap(cfg.pipeline.rigs), clock),
                 Err(e) => return Err(undo_run(e, writer, claim, resume, transcript_len)),
             };
             let instrument = match super::rig::identify(&mut rig).await {

@@ -177,6 +177,24 @@ pub trait Detector {
     async fn set_integration(&mut self, int_ms: f64) -> Result<(), DeviceError>;
     /// Takes one spectrum and returns it on the session grid.
     async fn measure(&mut self) -> Result<DetectorSpectrum, DeviceError>;
+    /// True if the device can take a spectrum and send it later
+    /// ([`Detector::expose`], then [`Detector::fetch`]), so the light path may
+    /// change while the spectrum crosses the wire. By default it cannot.
+    fn holds_spectrum(&self) -> bool {
+        false
+    }
+    /// Takes one spectrum and keeps it for [`Detector::fetch`]; true if the
+    /// exposure is known to have ended cleanly (not saturated, not refused), so
+    /// the axes may move at once. A device that cannot hold a spectrum takes
+    /// nothing here and returns false: its [`Detector::fetch`] measures.
+    async fn expose(&mut self) -> Result<bool, DeviceError> {
+        Ok(false)
+    }
+    /// The spectrum [`Detector::expose`] took, on the session grid; `None` if
+    /// the device lost it (it reset) and it must be taken again.
+    async fn fetch(&mut self) -> Result<Option<DetectorSpectrum>, DeviceError> {
+        self.measure().await.map(Some)
+    }
     /// True if the device subtracts its own dark (no dark reference needed).
     fn self_darkening(&self) -> bool;
 }

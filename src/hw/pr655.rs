@@ -88,6 +88,8 @@ pub struct Pr655<T> {
     next_char: Option<Instant>,
     range: Option<SpectralRange>,
     measured_ms: Option<f64>,
+    /// How long the last `M0` took, for the spectrum `D5` fetches.
+    exposed_ms: Option<f64>,
     stats: Pr655Stats,
 }
 
@@ -101,6 +103,7 @@ impl<T: Transport> Pr655<T> {
             next_char: None,
             range: None,
             measured_ms: None,
+            exposed_ms: None,
             stats: Pr655Stats::default(),
         }
     }
@@ -421,6 +424,47 @@ impl<T: Transport> Pr655<T> {
         }
     }
 
+    /// The spectrum of a measurement's reply `lines` to `cmd`, on the session
+    /// grid, its exposure having taken `ms`.
+    fn spectrum(
+        &self,
+        cmd: &str,
+        lines: &[String],
+        range: &SpectralRange,
+        ms: f64,
+    ) -> Result<DetectorSpectrum, DeviceError> {
+        let code = parse_reply(&lines[0])
+            .map_err(|e| self.malformed(cmd, &lines[0], e))?
+            .code;
+        if !code_carries_spectrum(code) {
+            return Err(self.code_error(cmd, &lines[0], code));
+        }
+        let s = wire::parse_spectrum(lines, range).map_err(|e| self.malformed(cmd, &lines[0], e))?;
+        let mut values = Vec::with_capacity(GRID_POINTS);
+        for i in 0..GRID_POINTS {
+            let v = interpolate(range, &s.values, grid_nm(i)).ok_or_else(|| {
+                self.malformed(
+                    cmd,
+                    &lines[0],
+                    format!(
+                        "the instrument's range {}–{} nm does not cover {} nm",
+                        range.start_nm,
+                        range.end_nm,
+                        grid_nm(i)
+                    ),
+                )
+            })?;
+            values.push(v);
+        }
+        Ok(DetectorSpectrum {
+            values,
+            unit: SpectrumUnit::Radiance,
+            int_ms: ms,
+            saturated: u32::from(s.header.code == Code::Overload),
+            temp_c: None,
+        })
+    }
+
     async fn text_query(&mut self, cmd: &str) -> Result<String, DeviceError> {
         self.ensure_connected().await?;
         let lines = self.confirmed(cmd, cmd).await?;
@@ -463,41 +507,71 @@ impl<T: Transport> super::Detector for Pr655<T> {
         self.measured_ms = None;
         let started = Instant::now();
         let lines = self.confirmed(cmd, wire::SPECTRUM).await?;
-        let code = parse_reply(&lines[0])
-            .map_err(|e| self.malformed(cmd, &lines[0], e))?
-            .code;
-        if !code_carries_spectrum(code) {
-            return Err(self.code_error(cmd, &lines[0], code));
+        // The instrument does not report its exposure: this is the time from
+        // `M5` to its reply (light, dark and overhead), or, when that reply was
+        // lost, the time until it was read again.
+        let ms = self
+            .measured_ms
+            .unwrap_or_else(|| started.elapsed().as_secs_f64() * 1e3);
+        self.spectrum(cmd, &lines, &range, ms)
+    }
+
+    fn holds_spectrum(&self) -> bool {
+        true
+    }
+
+    /// `M0`: the instrument measures and keeps the spectrum, answering its code alone.
+    async fn expose(&mut self) -> Result<bool, DeviceError> {
+        self.ensure_connected().await?;
+        let cmd = wire::MEASURE;
+        self.measured_ms = None;
+        let started = Instant::now();
+        for _ in 0..MAX_READS {
+            let clean = match self.attempt(cmd).await? {
+                Got::Lines(lines) => match parse_reply(&lines[0]).map(|r| r.code) {
+                    // The command did not get through whole: send it again.
+                    Ok(Code::IllegalCommand) => continue,
+                    Ok(code) => code == Code::Ok,
+                    Err(_) => false,
+                },
+                // Measured, but what it said is not known: `D5` will tell.
+                Got::Garbled(_) => {
+                    self.stats.garbled += 1;
+                    false
+                }
+                Got::Silent => {
+                    self.stats.lost += 1;
+                    if self.resync().await? {
+                        // It reset, forgetting the measurement if it took one: measure again.
+                        tracing::warn!(device = %self.name, command = cmd, "the instrument had left remote mode (reset)");
+                        self.stats.resets += 1;
+                        continue;
+                    }
+                    false
+                }
+            };
+            self.exposed_ms = Some(
+                self.measured_ms
+                    .unwrap_or_else(|| started.elapsed().as_secs_f64() * 1e3),
+            );
+            return Ok(clean);
         }
-        let s = wire::parse_spectrum(&lines, &range).map_err(|e| self.malformed(cmd, &lines[0], e))?;
-        let mut values = Vec::with_capacity(GRID_POINTS);
-        for i in 0..GRID_POINTS {
-            let v = interpolate(&range, &s.values, grid_nm(i)).ok_or_else(|| {
-                self.malformed(
-                    cmd,
-                    &lines[0],
-                    format!(
-                        "the instrument's range {}–{} nm does not cover {} nm",
-                        range.start_nm,
-                        range.end_nm,
-                        grid_nm(i)
-                    ),
-                )
-            })?;
-            values.push(v);
+        Err(self.rejected(cmd, Code::IllegalCommand))
+    }
+
+    /// `D5`, read until two reads agree; `None` if the instrument no longer has
+    /// the measurement (`-2000`: it reset since `M0`).
+    async fn fetch(&mut self) -> Result<Option<DetectorSpectrum>, DeviceError> {
+        let range = self.ensure_connected().await?;
+        let cmd = wire::SPECTRUM;
+        let lines = self.confirmed(cmd, cmd).await?;
+        if parse_reply(&lines[0]).map(|r| r.code).ok() == Some(Code::InvalidDataRequest) {
+            self.stats.resets += 1;
+            return Ok(None);
         }
-        Ok(DetectorSpectrum {
-            values,
-            unit: SpectrumUnit::Radiance,
-            // The instrument does not report its exposure: this is the time
-            // from `M5` to its reply (light, dark and overhead), or, when that
-            // reply was lost, the time until it was read again.
-            int_ms: self
-                .measured_ms
-                .unwrap_or_else(|| started.elapsed().as_secs_f64() * 1e3),
-            saturated: u32::from(s.header.code == Code::Overload),
-            temp_c: None,
-        })
+        // The exposure's time is `M0`'s: light, dark and overhead.
+        let ms = self.exposed_ms.take().unwrap_or(0.0);
+        self.spectrum(cmd, &lines, &range, ms).map(Some)
     }
 
     fn self_darkening(&self) -> bool {

@@ -86,6 +86,24 @@ impl Detector for AnyDetector {
             AnyDetector::Ocean(d) => d.measure().await,
         }
     }
+    fn holds_spectrum(&self) -> bool {
+        match self {
+            AnyDetector::Pr655(d) => d.holds_spectrum(),
+            AnyDetector::Ocean(d) => d.holds_spectrum(),
+        }
+    }
+    async fn expose(&mut self) -> Result<bool, DeviceError> {
+        match self {
+            AnyDetector::Pr655(d) => d.expose().await,
+            AnyDetector::Ocean(d) => d.expose().await,
+        }
+    }
+    async fn fetch(&mut self) -> Result<Option<DetectorSpectrum>, DeviceError> {
+        match self {
+            AnyDetector::Pr655(d) => d.fetch().await,
+            AnyDetector::Ocean(d) => d.fetch().await,
+        }
+    }
     fn self_darkening(&self) -> bool {
         match self {
             AnyDetector::Pr655(d) => d.self_darkening(),

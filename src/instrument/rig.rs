@@ -14,7 +14,7 @@ use std::time::Duration;
 
 use super::profile::{DarkPolicy, Profile, Protocol, role_word};
 use super::{Instrument, InstrumentError, Reading, SpectrumUnit};
-use crate::hw::{AxisAddr, Detector, DeviceError, MotionController};
+use crate::hw::{AxisAddr, Detector, DetectorSpectrum, DeviceError, MotionController};
 use crate::protocol::command::{HolderSlot, Pose};
 use crate::sim::rig::Role;
 use crate::transport::tap::WireClock;
@@ -130,6 +130,63 @@ pub struct Rig<M, D> {
     clock: Option<WireClock>,
     reopen: Option<Box<dyn Reopen<M, D>>>,
     reconnect_wait: Duration,
+    /// Whether a detector that can hold a spectrum sends it while the axes move on.
+    overlap: bool,
+    /// Where the axes were sent last, once they got there (`None` while moving or after homing).
+    pose: Option<Pose>,
+    /// A move started during a fetch, not yet waited for.
+    started: Option<Started>,
+    /// A started move whose wait failed: sent again by [`Instrument::finish_move`].
+    resend: Option<Pose>,
+    /// Where a spectrum being fetched was exposed, while the axes move on.
+    exposed_at: Option<Pose>,
+}
+
+/// A move started while a spectrum is fetched.
+struct Started {
+    pose: Pose,
+    axes: Vec<((String, AxisAddr), f64)>,
+}
+
+/// Spectra being averaged.
+#[derive(Default)]
+struct Average {
+    sum: Vec<f64>,
+    n: u32,
+    reading: Option<Reading>,
+}
+
+impl Average {
+    fn add(&mut self, s: DetectorSpectrum) {
+        if self.sum.is_empty() {
+            self.sum = vec![0.0; s.values.len()];
+        }
+        for (a, v) in self.sum.iter_mut().zip(&s.values) {
+            *a += v;
+        }
+        self.n += 1;
+        let saturated = self.reading.as_ref().map_or(0, |r| r.saturated).max(s.saturated);
+        self.reading = Some(Reading {
+            int_ms: s.int_ms.round().clamp(0.0, f64::from(u32::MAX)) as u32,
+            avg: 0,
+            range: 0,
+            temp_c: s.temp_c.unwrap_or(f64::NAN),
+            saturated,
+            values: Vec::new(),
+            warmup: false,
+            dark_stale: false,
+            unit: s.unit,
+        });
+    }
+
+    fn reading(self) -> Result<Reading, InstrumentError> {
+        let mut r = self
+            .reading
+            .ok_or_else(|| InstrumentError::Unreachable("no spectrum taken".into()))?;
+        r.avg = self.n;
+        r.values = self.sum.into_iter().map(|v| v / f64::from(self.n)).collect();
+        Ok(r)
+    }
 }
 
 fn addr(protocol: Protocol, a: &super::profile::Axis) -> AxisAddr {
@@ -197,6 +254,11 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
             clock: None,
             reopen: None,
             reconnect_wait: Duration::from_secs_f64(profile.instrument.reconnect_s),
+            overlap: true,
+            pose: None,
+            started: None,
+            resend: None,
+            exposed_at: None,
         })
     }
 
@@ -271,6 +333,13 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
         self
     }
 
+    /// Whether a detector that can hold a spectrum (the PR-655) sends it while
+    /// the axes move on to the next point (`[pipeline] rigs`; on by default).
+    pub fn with_overlap(mut self, overlap: bool) -> Self {
+        self.overlap = overlap;
+        self
+    }
+
     /// The controllers, by name (for `gonio identify`).
     pub fn controllers_mut(&mut self) -> &mut BTreeMap<String, M> {
         &mut self.controllers
@@ -293,6 +362,15 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
 
     /// Starts every move of `targets` (axis, native position), then waits for each.
     async fn move_all(&mut self, targets: Vec<(RigAxis, f64)>) -> Result<(), InstrumentError> {
+        let started = self.start_all(targets).await?;
+        self.wait_all(started).await
+    }
+
+    /// Starts every move of `targets` that is not there already; returns those started.
+    async fn start_all(
+        &mut self,
+        targets: Vec<(RigAxis, f64)>,
+    ) -> Result<Vec<((String, AxisAddr), f64)>, InstrumentError> {
         let mut started = Vec::new();
         for (axis, native) in targets {
             let key = (axis.controller.clone(), axis.addr);
@@ -308,6 +386,11 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
             self.controller(&axis.controller)?.move_abs(axis.addr, native).await?;
             started.push((key, native));
         }
+        Ok(started)
+    }
+
+    /// Waits for each started move.
+    async fn wait_all(&mut self, started: Vec<((String, AxisAddr), f64)>) -> Result<(), InstrumentError> {
         for ((controller, addr), native) in started {
             self.controller(&controller)?.wait_idle(addr, MOVE_LIMIT).await?;
             self.last_target.insert((controller, addr), native);
@@ -326,38 +409,103 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
         Ok(axis.scale.to_native(value))
     }
 
-    async fn measure_avg(&mut self) -> Result<Reading, InstrumentError> {
-        let n = self.avg.max(1);
-        let mut sum: Vec<f64> = Vec::new();
-        let mut reading = None;
-        for _ in 0..n {
-            let before = self.clock.as_ref().map(WireClock::now);
-            let mut s = self.detector.measure().await?;
-            if let (SpectrumUnit::Radiance, Some(t0), Some(c)) = (s.unit, before, &self.clock) {
-                s.int_ms = (c.now() - t0) * 1000.0;
-            }
-            if sum.is_empty() {
-                sum = vec![0.0; s.values.len()];
-            }
-            for (a, v) in sum.iter_mut().zip(&s.values) {
-                *a += v;
-            }
-            let saturated = reading.as_ref().map_or(0, |r: &Reading| r.saturated).max(s.saturated);
-            reading = Some(Reading {
-                int_ms: s.int_ms.round().clamp(0.0, f64::from(u32::MAX)) as u32,
-                avg: n,
-                range: 0,
-                temp_c: s.temp_c.unwrap_or(f64::NAN),
-                saturated,
-                values: Vec::new(),
-                warmup: false,
-                dark_stale: false,
-                unit: s.unit,
-            });
+    /// One spectrum; a spectroradiometer's exposure timed by the wire's clock.
+    async fn measure_one(&mut self) -> Result<DetectorSpectrum, InstrumentError> {
+        let before = self.clock.as_ref().map(WireClock::now);
+        let mut s = self.detector.measure().await?;
+        if let Some(ms) = self.wire_ms(s.unit, before) {
+            s.int_ms = ms;
         }
-        let mut r = reading.ok_or_else(|| InstrumentError::Unreachable("no spectrum taken".into()))?;
-        r.values = sum.into_iter().map(|v| v / f64::from(n)).collect();
-        Ok(r)
+        Ok(s)
+    }
+
+    /// A spectroradiometer chooses its own exposure and does not report it:
+    /// the time on the wire since `before` stands for it.
+    fn wire_ms(&self, unit: SpectrumUnit, before: Option<f64>) -> Option<f64> {
+        match (unit, before, &self.clock) {
+            (SpectrumUnit::Radiance, Some(t0), Some(c)) => Some((c.now() - t0) * 1000.0),
+            _ => None,
+        }
+    }
+
+    async fn measure_avg(&mut self) -> Result<Reading, InstrumentError> {
+        let mut avg = Average::default();
+        for _ in 0..self.avg.max(1) {
+            avg.add(self.measure_one().await?);
+        }
+        avg.reading()
+    }
+
+    /// Averages spectra as [`Rig::measure_avg`] does, the last exposed and then
+    /// fetched while the axes start for `next` (if it ended cleanly, and the
+    /// detector can hold a spectrum). Returns the reading and whether the move started.
+    async fn scan_then_start_once(&mut self, next: Pose) -> Result<(Reading, bool), InstrumentError> {
+        if let Some(here) = self.exposed_at.take() {
+            // Tried again after a port came back mid-fetch: the axes may be on
+            // their way to `next`, and the spectrum is taken again where it belongs.
+            self.finish_once().await?;
+            self.move_once(here).await?;
+        }
+        let here = match self.pose {
+            Some(p) if self.overlap && self.detector.holds_spectrum() => p,
+            _ => return Ok((self.measure_avg().await?, false)),
+        };
+        let mut avg = Average::default();
+        for _ in 1..self.avg.max(1) {
+            avg.add(self.measure_one().await?);
+        }
+        let before = self.clock.as_ref().map(WireClock::now);
+        let clean = self.detector.expose().await?;
+        let exposed_ms = self.wire_ms(self.unit, before);
+        let mut moving = false;
+        if clean {
+            self.exposed_at = Some(here);
+            self.start_move_once(next).await?;
+            moving = true;
+        }
+        let s = match self.detector.fetch().await? {
+            Some(mut s) => {
+                if let Some(ms) = exposed_ms {
+                    s.int_ms = ms;
+                }
+                s
+            }
+            None => {
+                // The detector lost it (it reset): back where it was, and measured again.
+                tracing::warn!("the detector lost the spectrum it held; measuring again");
+                if moving {
+                    self.finish_once().await?;
+                    self.move_once(here).await?;
+                    moving = false;
+                }
+                self.measure_one().await?
+            }
+        };
+        self.exposed_at = None;
+        avg.add(s);
+        Ok((avg.reading()?, moving))
+    }
+
+    /// Starts the axes for `pose`, to be waited for by [`Rig::finish_once`].
+    async fn start_move_once(&mut self, pose: Pose) -> Result<(), InstrumentError> {
+        let targets = self.targets(pose)?;
+        self.pose = None;
+        let axes = self.start_all(targets).await?;
+        self.started = Some(Started { pose, axes });
+        Ok(())
+    }
+
+    /// Waits for the move [`Rig::start_move_once`] started, or sends again one whose wait failed.
+    async fn finish_once(&mut self) -> Result<(), InstrumentError> {
+        if let Some(s) = self.started.take() {
+            self.resend = Some(s.pose);
+            self.wait_all(s.axes).await?;
+            self.pose = Some(s.pose);
+        } else if let Some(p) = self.resend {
+            self.move_once(p).await?;
+        }
+        self.resend = None;
+        Ok(())
     }
 }
 
@@ -419,6 +567,18 @@ impl<M: MotionController, D: Detector> Instrument for Rig<M, D> {
         surviving!(self, self.measure_avg().await)
     }
 
+    async fn scan_then_start_move(
+        &mut self,
+        _nominal: Duration,
+        next: Pose,
+    ) -> Result<(Reading, bool), InstrumentError> {
+        surviving!(self, self.scan_then_start_once(next).await)
+    }
+
+    async fn finish_move(&mut self) -> Result<(), InstrumentError> {
+        surviving!(self, self.finish_once().await)
+    }
+
     async fn dark(&mut self, _nominal: Duration) -> Result<Option<Reading>, InstrumentError> {
         surviving!(self, self.dark_once().await)
     }
@@ -448,6 +608,7 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
             .cloned()
             .collect();
         self.last_target.retain(|(c, _), _| only.is_some_and(|o| o != c));
+        self.pose = None;
         for a in &axes {
             self.controller(&a.controller)?.home(a.addr).await?;
         }
@@ -458,6 +619,15 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
     }
 
     async fn move_once(&mut self, pose: Pose) -> Result<(), InstrumentError> {
+        let targets = self.targets(pose)?;
+        self.pose = None;
+        self.move_all(targets).await?;
+        self.pose = Some(pose);
+        Ok(())
+    }
+
+    /// Each angle axis's native target for `pose`, refusing what the rig cannot reach.
+    fn targets(&self, pose: Pose) -> Result<Vec<(RigAxis, f64)>, InstrumentError> {
         let values = [pose.inc, pose.rcv, pose.tilt, pose.rot];
         let mut targets = Vec::new();
         for axis in &self.angles {
@@ -474,7 +644,7 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
                 )));
             }
         }
-        self.move_all(targets).await
+        Ok(targets)
     }
 
     async fn positions_once(&mut self) -> Result<Pose, InstrumentError> {
@@ -600,7 +770,60 @@ mod tests {
         }
     }
 
+    /// A spectroradiometer that holds its spectrum for a later fetch, and
+    /// loses the next `lose` it holds (a reset between exposure and fetch).
+    struct Holding(Fake, f64, usize);
+
+    impl Detector for Holding {
+        async fn identify(&mut self) -> Result<String, DeviceError> {
+            Ok("holding".into())
+        }
+        async fn set_integration(&mut self, _int_ms: f64) -> Result<(), DeviceError> {
+            Ok(())
+        }
+        async fn measure(&mut self) -> Result<DetectorSpectrum, DeviceError> {
+            self.1 += 1.0;
+            self.0.said("measure".into());
+            Ok(self.spectrum())
+        }
+        fn holds_spectrum(&self) -> bool {
+            true
+        }
+        async fn expose(&mut self) -> Result<bool, DeviceError> {
+            self.1 += 1.0;
+            self.0.said("expose".into());
+            Ok(true)
+        }
+        async fn fetch(&mut self) -> Result<Option<DetectorSpectrum>, DeviceError> {
+            self.0.said("fetch".into());
+            if self.2 > 0 {
+                self.2 -= 1;
+                return Ok(None);
+            }
+            Ok(Some(self.spectrum()))
+        }
+        fn self_darkening(&self) -> bool {
+            true
+        }
+    }
+
+    impl Holding {
+        fn spectrum(&self) -> DetectorSpectrum {
+            DetectorSpectrum {
+                values: vec![self.1; GRID_POINTS],
+                unit: SpectrumUnit::Radiance,
+                int_ms: 500.0,
+                saturated: 0,
+                temp_c: None,
+            }
+        }
+    }
+
     fn open(profile: &str) -> (Rig<Fake, Spectro>, Fake) {
+        open_with(profile, |f| Spectro(f, 0.0))
+    }
+
+    fn open_with<D: Detector>(profile: &str, detector: impl FnOnce(Fake) -> D) -> (Rig<Fake, D>, Fake) {
         let p: Profile = crate::config::load(
             &Path::new(env!("CARGO_MANIFEST_DIR"))
                 .join("config/instrument")
@@ -613,13 +836,7 @@ mod tests {
             .iter()
             .map(|(_, a)| (a.controller.clone(), fake.clone()))
             .collect();
-        let rig = Rig::new(
-            &p,
-            controllers,
-            Spectro(fake.clone(), 0.0),
-            Box::new(Hand(fake.clone())),
-        )
-        .unwrap();
+        let rig = Rig::new(&p, controllers, detector(fake.clone()), Box::new(Hand(fake.clone()))).unwrap();
         (rig, fake)
     }
 
@@ -679,5 +896,79 @@ mod tests {
         assert_eq!(dark.values[0], 1.5);
         assert_eq!(dark.avg, 2);
         assert!(dark.temp_c.is_nan());
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn a_held_spectrum_is_fetched_while_the_axes_start_for_the_next_point() {
+        let here = Pose {
+            inc: 30.0,
+            rcv: -20.0,
+            tilt: 0.0,
+            rot: 0.0,
+        };
+        let next = Pose { rcv: -10.0, ..here };
+        let (mut rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 0));
+        // Before the axes are known to be anywhere, nothing overlaps.
+        let (_, moving) = rig.scan_then_start_move(Duration::ZERO, next).await.unwrap();
+        assert!(!moving);
+        assert_eq!(take(&fake), ["measure"]);
+        rig.move_to(here).await.unwrap();
+        take(&fake);
+        let (r, moving) = rig.scan_then_start_move(Duration::ZERO, next).await.unwrap();
+        assert!(moving);
+        assert_eq!(r.values[0], 2.0);
+        rig.finish_move().await.unwrap();
+        assert_eq!(take(&fake), ["expose", "move 1.2 -128000", "fetch", "wait 1.2"]);
+        assert_eq!(rig.positions().await.unwrap(), next);
+        // Two averages: the first measured whole, the last held.
+        rig.set_exposure(0, 2, 0).await.unwrap();
+        let (r, moving) = rig.scan_then_start_move(Duration::ZERO, here).await.unwrap();
+        assert!(moving);
+        assert_eq!((r.avg, r.values[0]), (2, 3.5));
+        rig.finish_move().await.unwrap();
+        assert_eq!(
+            take(&fake),
+            ["measure", "expose", "move 1.2 -256000", "fetch", "wait 1.2"]
+        );
+        // Off, the rig measures and moves in turn.
+        let (rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 0));
+        let mut rig = rig.with_overlap(false);
+        rig.move_to(here).await.unwrap();
+        take(&fake);
+        let (_, moving) = rig.scan_then_start_move(Duration::ZERO, next).await.unwrap();
+        assert!(!moving);
+        assert_eq!(take(&fake), ["measure"]);
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn a_spectrum_the_detector_lost_is_measured_again_where_it_was_exposed() {
+        let here = Pose {
+            inc: 30.0,
+            rcv: -20.0,
+            tilt: 0.0,
+            rot: 0.0,
+        };
+        let (mut rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 1));
+        rig.move_to(here).await.unwrap();
+        take(&fake);
+        let (r, moving) = rig
+            .scan_then_start_move(Duration::ZERO, Pose { rcv: -10.0, ..here })
+            .await
+            .unwrap();
+        assert!(!moving, "back where it was exposed, the move is the caller's again");
+        assert_eq!(r.values[0], 2.0);
+        assert_eq!(
+            take(&fake),
+            [
+                "expose",
+                "move 1.2 -128000",
+                "fetch",
+                "wait 1.2",
+                "move 1.2 -256000",
+                "wait 1.2",
+                "measure"
+            ]
+        );
+        assert_eq!(rig.positions().await.unwrap(), here);
     }
 }

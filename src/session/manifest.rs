@@ -117,12 +117,16 @@ impl Manifest {
         }
         check_version(path, FORMAT, &head.version, 1)?;
         let mut m: Manifest = toml::from_str(&text).map_err(corrupt)?;
-        // A session from before `[pipeline]`, or `[references] schedule`,
-        // existed was measured without it.
+        // A session from before `[pipeline]`, its key `rigs`, or `[references]
+        // schedule` existed was measured without it.
         let raw: toml::Table = toml::from_str(&text).map_err(corrupt)?;
         let config = raw.get("config").and_then(toml::Value::as_table);
-        if !config.is_some_and(|c| c.contains_key("pipeline")) {
+        let pipeline = config.and_then(|c| c.get("pipeline")).and_then(toml::Value::as_table);
+        if pipeline.is_none() {
             m.config.pipeline.fetch_during_move = false;
+        }
+        if !pipeline.is_some_and(|p| p.contains_key("rigs")) {
+            m.config.pipeline.rigs = false;
         }
         let references = config.and_then(|c| c.get("references")).and_then(toml::Value::as_table);
         if !references.is_some_and(|r| r.contains_key("schedule")) {

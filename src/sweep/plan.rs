@@ -344,17 +344,24 @@ impl Default for TimingModel {
 pub struct PipelinePlan {
     /// Once a point's exposure is over (and unsaturated), start the move to
     /// the next point and fetch the spectrum while the axes travel, where the
-    /// next point needs no white first and no detour round the source. A GSP
-    /// instrument overlaps them; a rig of separate controllers measures and
-    /// moves in turn. A session recorded before this setting existed reads as
-    /// `false`, as it was measured.
+    /// next point needs no white first and no detour round the source. A
+    /// session recorded before this setting existed reads as `false`, as it
+    /// was measured.
     pub fetch_during_move: bool,
+    /// Whether `fetch_during_move` applies on a rig of separate controllers
+    /// too, where the detector can keep a spectrum to send later (the PR-655:
+    /// `M0`, then `D5`, while the stages move). An Ocean spectrometer sends its
+    /// spectrum as it takes it, so a rig with one measures and moves in turn
+    /// either way. A session recorded before this setting existed reads as
+    /// `false`, as it was measured.
+    pub rigs: bool,
 }
 
 impl Default for PipelinePlan {
     fn default() -> Self {
         PipelinePlan {
             fetch_during_move: true,
+            rigs: true,
         }
     }
 }

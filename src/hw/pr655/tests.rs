@@ -71,6 +71,45 @@ async fn m5_is_confirmed_by_d5_and_resampled_to_the_session_grid() {
 }
 
 #[tokio::test(start_paused = true)]
+async fn m0_holds_the_spectrum_and_d5_fetches_it_read_twice() {
+    let (t, h) = connected()
+        .expect("M0\r")
+        .send("00000\r\n")
+        .expect("D5\r")
+        .send(ramp("00000"))
+        .expect("D5\r")
+        .send(ramp("00000"))
+        .expect("M0\r")
+        .send("-0002\r\n")
+        .expect("D5\r")
+        .send(ramp("-0002"))
+        .expect("D5\r")
+        .send(ramp("-0002"))
+        .expect("M0\r")
+        .send("00000\r\n")
+        .expect("D5\r")
+        .send("-2000\r\n")
+        .expect("D5\r")
+        .send("-2000\r\n")
+        .build();
+    let mut d = Pr655::new(t, "radiometer");
+    assert!(d.holds_spectrum());
+    assert!(d.expose().await.unwrap(), "a clean exposure");
+    let s = d.fetch().await.unwrap().unwrap();
+    assert!((s.values[0] - 0.38).abs() < 1e-12);
+    assert_eq!(s.saturated, 0);
+    // The time of `M0` alone (three characters, 10 ms apart, and an immediate reply).
+    assert!(s.int_ms < 100.0, "{}", s.int_ms);
+    // An overload is not clean, and its clipped spectrum still comes.
+    assert!(!d.expose().await.unwrap());
+    assert_eq!(d.fetch().await.unwrap().unwrap().saturated, 1);
+    // `-2000`: the instrument forgot the measurement (it reset since `M0`).
+    assert!(d.expose().await.unwrap());
+    assert!(d.fetch().await.unwrap().is_none());
+    h.finish().unwrap();
+}
+
+#[tokio::test(start_paused = true)]
 async fn a_garbled_spectrum_is_read_again_until_two_reads_agree() {
     let good = ramp("00000");
     let mut digit = good.clone().into_bytes();
@@ -249,49 +288,69 @@ mod end_to_end {
         assert_eq!(d.stats(), Pr655Stats::default());
     }
 
-    async fn spectra(faults: DeviceFaults, seed: u64) -> (Vec<Vec<f64>>, Pr655Stats) {
+    /// Five spectra by `M5`, or `held` by `M0` and fetched by `D5` (one lost
+    /// to a reset measured whole).
+    async fn spectra(faults: DeviceFaults, seed: u64, held: bool) -> (Vec<Vec<f64>>, Pr655Stats) {
         let (mut d, _bench) = rig(faults, seed);
         d.identify().await.unwrap();
         let mut out = Vec::new();
         for _ in 0..5 {
-            out.push(d.measure().await.unwrap().values);
+            let s = if held {
+                d.expose().await.unwrap();
+                d.fetch().await.unwrap()
+            } else {
+                None
+            };
+            let s = match s {
+                Some(s) => s,
+                None => d.measure().await.unwrap(),
+            };
+            out.push(s.values);
         }
         (out, d.stats())
     }
 
     #[tokio::test(start_paused = true)]
-    async fn lost_and_garbled_replies_at_20_percent_measure_what_a_clean_run_does() {
-        let mut spoilt = Pr655Stats::default();
-        for seed in 1..=8 {
-            let (clean, _) = spectra(DeviceFaults::default(), seed).await;
-            let (faulty, stats) = spectra(
-                DeviceFaults {
-                    lose: 0.1,
-                    garble: 0.1,
-                    ..DeviceFaults::default()
-                },
-                seed,
-            )
-            .await;
-            assert_eq!(clean, faulty, "seed {seed}: {stats:?}");
-            spoilt.lost += stats.lost;
-            spoilt.garbled += stats.garbled;
+    async fn lost_and_garbled_replies_at_20_percent_measure_what_a_clean_run_does_held_or_not() {
+        for held in [false, true] {
+            let mut spoilt = Pr655Stats::default();
+            for seed in 1..=8 {
+                let (clean, _) = spectra(DeviceFaults::default(), seed, false).await;
+                if held {
+                    assert_eq!(clean, spectra(DeviceFaults::default(), seed, true).await.0);
+                }
+                let (faulty, stats) = spectra(
+                    DeviceFaults {
+                        lose: 0.1,
+                        garble: 0.1,
+                        ..DeviceFaults::default()
+                    },
+                    seed,
+                    held,
+                )
+                .await;
+                assert_eq!(clean, faulty, "seed {seed}, held {held}: {stats:?}");
+                spoilt.lost += stats.lost;
+                spoilt.garbled += stats.garbled;
+            }
+            assert!(spoilt.lost > 10 && spoilt.garbled > 10, "held {held}: {spoilt:?}");
         }
-        assert!(spoilt.lost > 10 && spoilt.garbled > 10, "{spoilt:?}");
     }
 
     #[tokio::test(start_paused = true)]
-    async fn resets_are_recovered_from_by_reentering_remote_mode() {
-        let mut resets = 0;
-        for seed in 1..=8 {
-            let faults = DeviceFaults {
-                reset: 0.1,
-                ..DeviceFaults::default()
-            };
-            let (spectra, stats) = spectra(faults, seed).await;
-            assert_eq!(spectra.len(), 5);
-            resets += stats.resets;
+    async fn resets_are_recovered_from_by_reentering_remote_mode_held_or_not() {
+        for held in [false, true] {
+            let mut resets = 0;
+            for seed in 1..=8 {
+                let faults = DeviceFaults {
+                    reset: 0.1,
+                    ..DeviceFaults::default()
+                };
+                let (spectra, stats) = spectra(faults, seed, held).await;
+                assert_eq!(spectra.len(), 5);
+                resets += stats.resets;
+            }
+            assert!(resets > 5, "held {held}: {resets}");
         }
-        assert!(resets > 5, "{resets}");
     }
 }
