@@ -92,11 +92,6 @@ impl Manifest {
             });
         }
         let text = super::read_text(path)?;
-        #[derive(Deserialize)]
-        struct Head {
-            format: String,
-            version: String,
-        }
         let corrupt = |e: toml::de::Error| {
             let line = e
                 .span()
@@ -107,19 +102,30 @@ impl Manifest {
                 reason: e.message().to_string(),
             }
         };
-        let head: Head = toml::from_str(&text).map_err(corrupt)?;
-        if head.format != FORMAT {
+        // Read once as a table, for the format and version and for which keys
+        // the file holds, then as a manifest, whose errors name their line.
+        let raw: toml::Table = toml::from_str(&text).map_err(corrupt)?;
+        let head = |key: &str| {
+            raw.get(key)
+                .and_then(toml::Value::as_str)
+                .ok_or_else(|| SessionError::Corrupt {
+                    path: path.to_path_buf(),
+                    line: 1,
+                    reason: format!("missing field `{key}`"),
+                })
+        };
+        let format = head("format")?;
+        if format != FORMAT {
             return Err(SessionError::Corrupt {
                 path: path.to_path_buf(),
                 line: 1,
-                reason: format!("format is {:?}, not {FORMAT:?}", head.format),
+                reason: format!("format is {format:?}, not {FORMAT:?}"),
             });
         }
-        check_version(path, FORMAT, &head.version, 1)?;
+        check_version(path, FORMAT, head("version")?, 1)?;
         let mut m: Manifest = toml::from_str(&text).map_err(corrupt)?;
         // A session from before `[pipeline]`, its key `rigs`, or `[references]
         // schedule` existed was measured without it.
-        let raw: toml::Table = toml::from_str(&text).map_err(corrupt)?;
         let config = raw.get("config").and_then(toml::Value::as_table);
         let pipeline = config.and_then(|c| c.get("pipeline")).and_then(toml::Value::as_table);
         if pipeline.is_none() {
@@ -151,5 +157,42 @@ impl Manifest {
             std::fs::rename(&tmp, path)
         };
         write().map_err(io_err(path))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `Manifest::load`'s error for the golden clean session's manifest edited by `edit`.
+    fn load_edited(edit: impl Fn(&str) -> String) -> Result<Manifest, SessionError> {
+        let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sessions/clean/manifest.toml");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("manifest.toml");
+        std::fs::write(&path, edit(&std::fs::read_to_string(golden).unwrap())).unwrap();
+        Manifest::load(&path)
+    }
+
+    fn corrupt(r: Result<Manifest, SessionError>) -> (usize, String) {
+        match r {
+            Err(SessionError::Corrupt { line, reason, .. }) => (line, reason),
+            other => panic!("not a corrupt manifest: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_bad_manifest_is_named_by_line_and_an_old_one_reads_as_it_was_measured() {
+        let m = load_edited(str::to_string).unwrap();
+        // Recorded before `[pipeline]` and `schedule` existed.
+        assert!(!m.config.pipeline.fetch_during_move && !m.config.pipeline.rigs);
+        assert_eq!(m.config.references.schedule, ReferenceSchedule::OnDemand);
+        let (line, why) = corrupt(load_edited(|t| t.replace("format = \"gonio-session\"\n", "")));
+        assert_eq!((line, why.as_str()), (1, "missing field `format`"));
+        let (_, why) = corrupt(load_edited(|t| t.replace("\"gonio-session\"", "\"gsp-csv\"")));
+        assert!(why.contains("not \"gonio-session\""), "{why}");
+        let (line, why) = corrupt(load_edited(|t| t.replace("seed = 3\n", "seed = \"three\"\n")));
+        assert_eq!(line, 6, "{why}");
+        let (line, _) = corrupt(load_edited(|t| t.replace("points_planned = 36", "points_planned = = 36")));
+        assert_eq!(line, 9);
     }
 }

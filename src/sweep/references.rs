@@ -60,6 +60,13 @@ pub const POINT_BYTES: f64 = 540.0;
 /// averaged over the default grid, where some points are not overlapped).
 pub const OVERLAPPED_BYTES: f64 = 424.0;
 
+/// Whether a white taken at `taken_s` is still good at `at_s` (seconds on one
+/// clock), re-checked after `recheck_s`: the one rule the runner, the plan's
+/// timeline and the white passes all judge by.
+pub fn fresh(taken_s: f64, at_s: f64, recheck_s: f64) -> bool {
+    at_s - taken_s <= recheck_s
+}
+
 /// A reference this close to its age limit is not counted on: the sweep's
 /// own timing is an estimate, and a point should not have to leave for a new one.
 pub const AGE_MARGIN_S: f64 = 60.0;
@@ -171,7 +178,7 @@ pub fn whites_due(
         .into_iter()
         .filter(|&(inc, first, last)| {
             first - now <= recheck - AGE_MARGIN_S
-                && taken(white_key(inc)).is_none_or(|w| last + AGE_MARGIN_S - w > recheck)
+                && taken(white_key(inc)).is_none_or(|w| !fresh(w, last + AGE_MARGIN_S, recheck))
         })
         .map(|s| s.0)
         .collect();
@@ -267,7 +274,11 @@ impl<'a> Timeline<'a> {
 
     fn point(&mut self, p: &Point) {
         let recheck = self.clock.cfg.references.white_recheck_s;
-        if self.whites.get(&white_key(p.inc)).is_none_or(|w| self.t - w > recheck) {
+        if self
+            .whites
+            .get(&white_key(p.inc))
+            .is_none_or(|w| !fresh(*w, self.t, recheck))
+        {
             self.go(self.clock.white_pose(p.inc, p.orientation));
             self.dark_if_stale();
             self.take_white(p.inc);

@@ -17,7 +17,7 @@ use super::adaptive::{Chooser, Decision, Observation, StopReason};
 use super::event::{Flag, RawScan, ScanKind, Sink, SinkError, SweepEvent};
 use super::plan::{ExposureMode, HOME, Plan, Point, SweepConfig, WarmupPolicy, route};
 use super::reduce::{self, WhiteRef};
-use super::references::{AGE_MARGIN_S, Clock, ReferenceSchedule, runs, white_key, whites_due};
+use super::references::{AGE_MARGIN_S, Clock, ReferenceSchedule, fresh, runs, white_key, whites_due};
 use crate::brdf::PtfeWhite;
 use crate::color::Weights;
 use crate::instrument::{Instrument, InstrumentError, Reading};
@@ -372,10 +372,13 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
     /// Whether the move to `n` may start while `p`'s spectrum is fetched: the
     /// plan allows it, the path needs no detour, and `n` will find its white fresh.
     fn overlaps(&self, p: &Point, n: &Point) -> bool {
-        let fresh = self
-            .whites
-            .get(&white_key(n.inc))
-            .is_some_and(|w| self.t() + AGE_MARGIN_S - w.white.t_s <= self.cfg.references.white_recheck_s);
+        let fresh = self.whites.get(&white_key(n.inc)).is_some_and(|w| {
+            fresh(
+                w.white.t_s,
+                self.t() + AGE_MARGIN_S,
+                self.cfg.references.white_recheck_s,
+            )
+        });
         self.cfg.pipeline.fetch_during_move
             && fresh
             && route(&p.pose(), &n.pose(), self.clear(), self.cfg.geometry.detour_tilt_deg).is_empty()
@@ -386,7 +389,11 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         let key = white_key(p.inc);
         let recheck = self.cfg.references.white_recheck_s;
         let now = self.t();
-        let cached = self.whites.get(&key).filter(|w| now - w.white.t_s <= recheck).cloned();
+        let cached = self
+            .whites
+            .get(&key)
+            .filter(|w| fresh(w.white.t_s, now, recheck))
+            .cloned();
         let white = match cached {
             Some(w) => w,
             None => self.take_white(p.inc, p.orientation).await?,
