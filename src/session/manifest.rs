@@ -192,7 +192,9 @@ mod tests {
         assert!(why.contains("not \"gonio-session\""), "{why}");
         let (line, why) = corrupt(load_edited(|t| t.replace("seed = 3\n", "seed = \"three\"\n")));
         assert_eq!(line, 6, "{why}");
-        let (line, _) = corrupt(load_edited(|t| t.replace("points_planned = 36", "points_planned = = 36")));
+        let (line, _) = corrupt(load_edited(|t| {
+            t.replace("points_planned = 36", "points_planned = = 36")
+        }));
         assert_eq!(line, 9);
     }
 }
