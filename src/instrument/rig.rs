@@ -594,6 +594,10 @@ impl<M: MotionController, D: Detector> Instrument for Rig<M, D> {
 
 impl<M: MotionController, D: Detector> Rig<M, D> {
     async fn home_once(&mut self) -> Result<(), InstrumentError> {
+        // Homing supersedes a move started during a fetch, and a spectrum being fetched.
+        self.started = None;
+        self.resend = None;
+        self.exposed_at = None;
         self.home_axes(None).await
     }
 
@@ -930,6 +934,14 @@ mod tests {
             take(&fake),
             ["measure", "expose", "move 1.2 -256000", "fetch", "wait 1.2"]
         );
+        // Homing supersedes a started move: nothing is waited for or sent after it.
+        rig.set_exposure(0, 1, 0).await.unwrap();
+        let (_, moving) = rig.scan_then_start_move(Duration::ZERO, next).await.unwrap();
+        assert!(moving);
+        rig.home().await.unwrap();
+        take(&fake);
+        rig.finish_move().await.unwrap();
+        assert!(take(&fake).is_empty());
         // Off, the rig measures and moves in turn.
         let (rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 0));
         let mut rig = rig.with_overlap(false);
