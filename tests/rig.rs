@@ -556,3 +556,26 @@ fn a_rig_fetching_during_the_move_measures_what_it_does_moving_in_turn_sooner_an
     std::fs::write(&manifest, text.replace("rigs = false\n", "")).unwrap();
     crate::common::assert_replays(&in_turn, &tmp.path().join("in-turn.replay"));
 }
+
+#[test]
+fn devices_that_reset_mid_sweep_are_stopped_re_homed_and_the_sweep_completes_and_replays() {
+    // About one command in 330 reboots its device (a power glitch): the stages
+    // lose their reference mid-move, the turntable mid-homing.
+    let tmp = tempfile::tempdir().unwrap();
+    let faults = tmp.path().join("resets.toml");
+    std::fs::write(&faults, "[faults]\nreset = 0.003\n").unwrap();
+    let in_turn = tmp.path().join("in-turn.toml");
+    std::fs::write(&in_turn, "[pipeline]\nrigs = false\n").unwrap();
+    for plan in [None, Some(&in_turn)] {
+        let s = tmp.path().join(if plan.is_some() { "in-turn" } else { "during" });
+        let mut args = vec!["--seed", "1", "--sim-config", faults.to_str().unwrap()];
+        if let Some(p) = plan {
+            args.extend(["--config", p.to_str().unwrap()]);
+        }
+        sweep("lab-goniometer.toml", &s, &args);
+        assert_eq!(rows(&s).len(), 792);
+        let log = std::fs::read_to_string(s.join("gonio.log")).unwrap();
+        assert!(log.matches("re-homing").count() >= 10, "{log}");
+        crate::common::assert_replays(&s, &s.with_extension("replay"));
+    }
+}

@@ -558,9 +558,11 @@ impl<T: Transport> MotionController for Smc100<T> {
         self.send(&st).await?;
         // A stop is allowed in every state; its check only keeps TE clear.
         let _ = self.ask_once(&Command::new(addr, Code::TE), Reply::error_code).await?;
+        // A stopped homing leaves the axis unreferenced, which is no fault of the search.
         let ax = self.axis(addr);
         ax.target = None;
         ax.position = None;
+        ax.homing = false;
         Ok(())
     }
 
@@ -645,6 +647,18 @@ mod tests {
         let (mut d, h) = driver(s);
         assert_eq!(d.position(A1).await.unwrap(), -0.123);
         assert_eq!(d.limits(A1).await.unwrap(), (-5.0, 25.0));
+        h.finish().unwrap();
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn a_homing_this_driver_stopped_ends_unreferenced_without_a_fault() {
+        let s = ask2(Script::new(), "1TS", "1TS00000A");
+        let s = ask(s.expect("1OR\r\n"), "1TE", "1TE@");
+        let s = ask(s.expect("1ST\r\n"), "1TE", "1TE@");
+        let (mut d, h) = driver(ask2(s, "1TS", "1TS00000B"));
+        d.home(A1).await.unwrap();
+        d.stop(A1).await.unwrap();
+        d.wait_idle(A1, Duration::from_secs(60)).await.unwrap();
         h.finish().unwrap();
     }
 

@@ -456,8 +456,10 @@ impl<T: Transport> Zaber<T> {
         }
         if self.stopped.remove(&k) {
             // Its own stop: NI is expected, and an interrupted homing leaves the axis unhomed.
+            // The reply shows one flag, and WR (an axis still unreferenced) hides
+            // the NI beneath it, which would stop the next motion: cleared too.
             self.homing.remove(&k);
-            if flags.contains(&Flag::NI) {
+            if flags.contains(&Flag::NI) || flags.contains(&Flag::WR) {
                 self.query(axis.device, Some(axis.axis), "warnings clear").await?;
             }
             return Ok(());
@@ -717,6 +719,33 @@ mod tests {
         z.recover(AX).await.unwrap();
         let e = z.move_abs(AX, 5.0).await.unwrap_err();
         assert!(e.to_string().contains("has not been homed"), "{e}");
+        h.finish().unwrap();
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn a_homing_this_driver_stopped_clears_the_ni_its_wr_hides_and_homes_again_cleanly() {
+        let (t, h) = Script::new()
+            .expect("/1 0 home\n")
+            .send("@01 0 OK BUSY WR 0\r\n")
+            .expect("/1 0 stop\n")
+            .send("@01 0 OK BUSY WR 0\r\n")
+            // Still unreferenced: WR shows, and the stop's NI lies beneath it.
+            .expect("/1 0\n")
+            .send("@01 0 OK IDLE WR 0\r\n")
+            .expect("/1 0 warnings clear\n")
+            .send("@01 0 OK IDLE WR 02 WR NI\r\n")
+            .expect("/1 0 home\n")
+            .send("@01 0 OK BUSY WR 0\r\n")
+            .expect("/1 0\n")
+            .send("@01 0 OK IDLE -- 0\r\n")
+            .build();
+        let mut z = Zaber::new("stages", t, plain());
+        z.home(AX).await.unwrap();
+        z.stop(AX).await.unwrap();
+        z.wait_idle(AX, Duration::from_secs(10)).await.unwrap();
+        z.home(AX).await.unwrap();
+        z.wait_idle(AX, Duration::from_secs(10)).await.unwrap();
+        assert!(z.is_homed(AX));
         h.finish().unwrap();
     }
 

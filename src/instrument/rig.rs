@@ -140,6 +140,9 @@ pub struct Rig<M, D> {
     resend: Option<Pose>,
     /// Where a spectrum being fetched was exposed, while the axes move on.
     exposed_at: Option<Pose>,
+    /// A motion was started and not seen to finish (an error cut its wait
+    /// short): the axes may still be moving, and homing first stops them.
+    unsettled: bool,
 }
 
 /// A move started while a spectrum is fetched.
@@ -259,6 +262,7 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
             started: None,
             resend: None,
             exposed_at: None,
+            unsettled: false,
         })
     }
 
@@ -372,6 +376,7 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
         targets: Vec<(RigAxis, f64)>,
     ) -> Result<Vec<((String, AxisAddr), f64)>, InstrumentError> {
         let mut started = Vec::new();
+        self.unsettled = true;
         for (axis, native) in targets {
             let key = (axis.controller.clone(), axis.addr);
             if self
@@ -395,6 +400,7 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
             self.controller(&controller)?.wait_idle(addr, MOVE_LIMIT).await?;
             self.last_target.insert((controller, addr), native);
         }
+        self.unsettled = false;
         Ok(())
     }
 
@@ -613,12 +619,28 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
             .collect();
         self.last_target.retain(|(c, _), _| only.is_some_and(|o| o != c));
         self.pose = None;
+        if self.unsettled {
+            // A homing sent to a moving axis would interrupt its motion (a Zaber's
+            // NI) or be refused (an SMC100 moving): every axis is stopped first.
+            for a in &axes {
+                self.controller(&a.controller)?.stop(a.addr).await?;
+            }
+            for a in &axes {
+                match self.controller(&a.controller)?.wait_idle(a.addr, HOME_LIMIT).await {
+                    // A device that reset is homed next anyway.
+                    Err(e) if e.is_reset() => {}
+                    other => other?,
+                }
+            }
+        }
+        self.unsettled = true;
         for a in &axes {
             self.controller(&a.controller)?.home(a.addr).await?;
         }
         for a in &axes {
             self.controller(&a.controller)?.wait_idle(a.addr, HOME_LIMIT).await?;
         }
+        self.unsettled = false;
         Ok(())
     }
 
