@@ -796,9 +796,10 @@ mod tests {
         }
     }
 
-    /// A spectroradiometer that holds its spectrum for a later fetch, and
-    /// loses the next `lose` it holds (a reset between exposure and fetch).
-    struct Holding(Fake, f64, usize);
+    /// A spectroradiometer that holds its spectrum for a later fetch, loses
+    /// the next `lose` it holds (a reset between exposure and fetch), and its
+    /// port vanishes during the next `vanish` fetches.
+    struct Holding(Fake, f64, usize, usize);
 
     impl Detector for Holding {
         async fn identify(&mut self) -> Result<String, DeviceError> {
@@ -822,6 +823,14 @@ mod tests {
         }
         async fn fetch(&mut self) -> Result<Option<DetectorSpectrum>, DeviceError> {
             self.0.said("fetch".into());
+            if self.3 > 0 {
+                self.3 -= 1;
+                return Err(DeviceError::Io {
+                    device: "radiometer".into(),
+                    command: "D5".into(),
+                    source: std::io::ErrorKind::UnexpectedEof.into(),
+                });
+            }
             if self.2 > 0 {
                 self.2 -= 1;
                 return Ok(None);
@@ -933,7 +942,7 @@ mod tests {
             rot: 0.0,
         };
         let next = Pose { rcv: -10.0, ..here };
-        let (mut rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 0));
+        let (mut rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 0, 0));
         // Before the axes are known to be anywhere, nothing overlaps.
         let (_, moving) = rig.scan_then_start_move(Duration::ZERO, next).await.unwrap();
         assert!(!moving);
@@ -965,7 +974,7 @@ mod tests {
         rig.finish_move().await.unwrap();
         assert!(take(&fake).is_empty());
         // Off, the rig measures and moves in turn.
-        let (rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 0));
+        let (rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 0, 0));
         let mut rig = rig.with_overlap(false);
         rig.move_to(here).await.unwrap();
         take(&fake);
@@ -982,7 +991,7 @@ mod tests {
             tilt: 0.0,
             rot: 0.0,
         };
-        let (mut rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 1));
+        let (mut rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 1, 0));
         rig.move_to(here).await.unwrap();
         take(&fake);
         let (r, moving) = rig
@@ -1004,5 +1013,59 @@ mod tests {
             ]
         );
         assert_eq!(rig.positions().await.unwrap(), here);
+    }
+
+    /// The radiometer's port, plugged back at once.
+    struct Replug(Fake);
+
+    impl Reopen<Fake, Holding> for Replug {
+        fn reopen(&mut self, name: &str) -> Option<Result<Part<Fake, Holding>, InstrumentError>> {
+            assert_eq!(name, "radiometer");
+            Some(Ok(Part::Detector(Holding(self.0.clone(), 10.0, 0, 0))))
+        }
+        fn note(&mut self, text: &str) {
+            self.0.said(text.into());
+        }
+        fn gone(&mut self, _name: &str) -> bool {
+            false
+        }
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn a_detector_port_lost_mid_fetch_is_waited_for_and_the_spectrum_taken_again_where_it_belongs() {
+        let here = Pose {
+            inc: 30.0,
+            rcv: -20.0,
+            tilt: 0.0,
+            rot: 0.0,
+        };
+        let next = Pose { rcv: -10.0, ..here };
+        let (rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 0, 1));
+        let mut rig = rig.with_reopen(Box::new(Replug(fake.clone())));
+        rig.move_to(here).await.unwrap();
+        take(&fake);
+        let (r, moving) = rig.scan_then_start_move(Duration::ZERO, next).await.unwrap();
+        assert!(moving);
+        // The spectrum of the replugged detector, exposed back where it belongs.
+        assert_eq!(r.values[0], 11.0);
+        rig.finish_move().await.unwrap();
+        assert_eq!(
+            take(&fake),
+            [
+                "expose",
+                "move 1.2 -128000",
+                "fetch",
+                "port radiometer lost",
+                "port radiometer back",
+                "wait 1.2",
+                "move 1.2 -256000",
+                "wait 1.2",
+                "expose",
+                "move 1.2 -128000",
+                "fetch",
+                "wait 1.2"
+            ]
+        );
+        assert_eq!(rig.positions().await.unwrap(), next);
     }
 }
