@@ -796,6 +796,14 @@ mod tests {
         }
     }
 
+    /// Where the overlap tests measure.
+    const HERE: Pose = Pose {
+        inc: 30.0,
+        rcv: -20.0,
+        tilt: 0.0,
+        rot: 0.0,
+    };
+
     /// A spectroradiometer that holds its spectrum for a later fetch, loses
     /// the next `lose` it holds (a reset between exposure and fetch), and its
     /// port vanishes during the next `vanish` fetches.
@@ -935,12 +943,7 @@ mod tests {
 
     #[tokio::test(start_paused = true)]
     async fn a_held_spectrum_is_fetched_while_the_axes_start_for_the_next_point() {
-        let here = Pose {
-            inc: 30.0,
-            rcv: -20.0,
-            tilt: 0.0,
-            rot: 0.0,
-        };
+        let here = HERE;
         let next = Pose { rcv: -10.0, ..here };
         let (mut rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 0, 0));
         // Before the axes are known to be anywhere, nothing overlaps.
@@ -985,12 +988,7 @@ mod tests {
 
     #[tokio::test(start_paused = true)]
     async fn a_spectrum_the_detector_lost_is_measured_again_where_it_was_exposed() {
-        let here = Pose {
-            inc: 30.0,
-            rcv: -20.0,
-            tilt: 0.0,
-            rot: 0.0,
-        };
+        let here = HERE;
         let (mut rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 1, 0));
         rig.move_to(here).await.unwrap();
         take(&fake);
@@ -1033,12 +1031,7 @@ mod tests {
 
     #[tokio::test(start_paused = true)]
     async fn a_detector_port_lost_mid_fetch_is_waited_for_and_the_spectrum_taken_again_where_it_belongs() {
-        let here = Pose {
-            inc: 30.0,
-            rcv: -20.0,
-            tilt: 0.0,
-            rot: 0.0,
-        };
+        let here = HERE;
         let next = Pose { rcv: -10.0, ..here };
         let (rig, fake) = open_with("lab-goniometer.toml", |f| Holding(f, 0.0, 0, 1));
         let mut rig = rig.with_reopen(Box::new(Replug(fake.clone())));
