@@ -24,7 +24,10 @@
 //!
 //! Instrument time is read from each session's transcript (the time of its
 //! last entry, the park, and of the lamp's READY, on the simulator's clock), so it
-//! is what the instrument would spend, not the program's wall time.
+//! is what the instrument would spend, not the program's wall time. The
+//! simulator's clock stands still while the sweep fits between rounds, so each
+//! run also prints its wall time: nearly all of it those fits, which a real
+//! instrument would wait through on top of its instrument time.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -34,6 +37,9 @@ struct Run {
     total_s: f64,
     measuring_s: f64,
     points: usize,
+    /// The sweep's wall time: the simulator's clock is virtual, so this is
+    /// nearly all the fits between rounds, which a real instrument waits through.
+    wall_s: f64,
     ended: String,
     params: Vec<(String, f64)>,
     u: Vec<(String, f64)>,
@@ -85,7 +91,9 @@ fn measure(dir: &Path, seed: u64, sim: Option<&Path>, plan: Option<&Path>, adapt
     if adaptive {
         c.arg("--adaptive");
     }
+    let started = std::time::Instant::now();
     run(&mut c);
+    let wall_s = started.elapsed().as_secs_f64();
     if let Some(model) = model {
         run(gonio().arg("fit").arg(dir).args(["--models", model, "--mode", "joint"]));
     }
@@ -110,6 +118,7 @@ fn measure(dir: &Path, seed: u64, sim: Option<&Path>, plan: Option<&Path>, adapt
     Run {
         total_s,
         measuring_s: total_s - warm,
+        wall_s,
         points,
         ended,
         params: table(&summary, "params"),
@@ -166,11 +175,12 @@ fn show(label: &str, r: &Run, full: &Run, truth: Option<&[(String, f64)]>) {
     let worst = dev.iter().fold(0.0f64, |m, (_, d)| m.max(*d));
     let list: Vec<String> = dev.iter().map(|(k, d)| format!("{k} {d:.2}")).collect();
     println!(
-        "  {label:<22} {:>5} points  {:>9} ({:>9} after warm-up, {:.2} of the grid's)  ended: {}",
+        "  {label:<22} {:>5} points  {:>9} ({:>9} after warm-up, {:.2} of the grid's; {:.0} s of wall time)  ended: {}",
         r.points,
         minutes(r.total_s),
         minutes(r.measuring_s),
         r.measuring_s / full.measuring_s,
+        r.wall_s,
         r.ended
     );
     println!(
