@@ -388,6 +388,11 @@ fn plan_says_how_a_rig_passes_the_source_and_refuses_what_its_axes_cannot_reach(
         out.contains("total        792 points") && out.contains("342 points on the far side"),
         "{out}"
     );
+    // Its estimate is by GSP's timing, and says so.
+    assert!(
+        out.contains("a GSP instrument's speeds, exposures and references: not this rig's own"),
+        "{out}"
+    );
     let text = std::fs::read_to_string(profile("lab-goniometer.toml")).unwrap();
     let passing = tmp.path().join("passing.toml");
     std::fs::write(

@@ -321,6 +321,12 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
         "estimate     {} of instrument time, with exposures and references, after the warm-up",
         hms(plan.total_s)
     );
+    if profile.is_some_and(|p| !p.is_gsp()) {
+        // The timing model is GSP's: a rig's stages and detector keep their own time.
+        outln!(
+            "             (by the plan's [timing], a GSP instrument's speeds, exposures and references: not this rig's own)"
+        );
+    }
     let (whites, darks) = plan.references;
     outln!(
         "references   {whites} whites and {darks} dark{}, {}",
