@@ -63,6 +63,11 @@ fn entry_s(line: &str) -> Option<f64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
+/// The seconds of a transcript's last entry: the instrument time of its session.
+fn last_entry_s(transcript: &str) -> f64 {
+    transcript.lines().filter_map(entry_s).fold(0.0, f64::max)
+}
+
 /// A `[table]` of `key = number` lines of a fit's summary.
 fn table(text: &str, name: &str) -> Vec<(String, f64)> {
     let mut out = Vec::new();
@@ -98,7 +103,7 @@ fn measure(dir: &Path, seed: u64, sim: Option<&Path>, plan: Option<&Path>, adapt
         run(gonio().arg("fit").arg(dir).args(["--models", model, "--mode", "joint"]));
     }
     let transcript = std::fs::read_to_string(dir.join("transcript.log")).expect("a transcript");
-    let total_s = transcript.lines().filter_map(entry_s).fold(0.0, f64::max);
+    let total_s = last_entry_s(&transcript);
     // The warm-up ends with the lamp's READY.
     let warm = transcript
         .lines()
@@ -140,8 +145,7 @@ fn rig_grid(dir: &Path, profile: &Path, plan: &Path) -> (f64, usize) {
         .arg("--out")
         .arg(dir));
     let transcript = std::fs::read_to_string(dir.join("transcript.log")).expect("a transcript");
-    let total_s = transcript.lines().filter_map(entry_s).fold(0.0, f64::max);
-    (total_s, rows_in(dir))
+    (last_entry_s(&transcript), rows_in(dir))
 }
 
 /// The rows of a session's `measurements.csv`.

@@ -424,6 +424,13 @@ impl<T: Transport> Pr655<T> {
         }
     }
 
+    /// How long the measurement sent at `started` took: until its reply, or,
+    /// when that reply was lost, until now.
+    fn measurement_ms(&self, started: Instant) -> f64 {
+        self.measured_ms
+            .unwrap_or_else(|| started.elapsed().as_secs_f64() * 1e3)
+    }
+
     /// The spectrum of a measurement's reply `lines` to `cmd`, on the session
     /// grid, its exposure having taken `ms`.
     fn spectrum(
@@ -510,10 +517,7 @@ impl<T: Transport> super::Detector for Pr655<T> {
         // The instrument does not report its exposure: this is the time from
         // `M5` to its reply (light, dark and overhead), or, when that reply was
         // lost, the time until it was read again.
-        let ms = self
-            .measured_ms
-            .unwrap_or_else(|| started.elapsed().as_secs_f64() * 1e3);
-        self.spectrum(cmd, &lines, &range, ms)
+        self.spectrum(cmd, &lines, &range, self.measurement_ms(started))
     }
 
     fn holds_spectrum(&self) -> bool {
@@ -550,10 +554,7 @@ impl<T: Transport> super::Detector for Pr655<T> {
                     false
                 }
             };
-            self.exposed_ms = Some(
-                self.measured_ms
-                    .unwrap_or_else(|| started.elapsed().as_secs_f64() * 1e3),
-            );
+            self.exposed_ms = Some(self.measurement_ms(started));
             return Ok(clean);
         }
         Err(self.rejected(cmd, Code::IllegalCommand))

@@ -449,8 +449,7 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
         if let Some(here) = self.exposed_at.take() {
             // Tried again after a port came back mid-fetch: the axes may be on
             // their way to `next`, and the spectrum is taken again where it belongs.
-            self.finish_once().await?;
-            self.move_once(here).await?;
+            self.back_to(here).await?;
         }
         let here = match self.pose {
             Some(p) if self.overlap && self.detector.holds_spectrum() => p,
@@ -480,8 +479,7 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
                 // The detector lost it (it reset): back where it was, and measured again.
                 tracing::warn!("the detector lost the spectrum it held; measuring again");
                 if moving {
-                    self.finish_once().await?;
-                    self.move_once(here).await?;
+                    self.back_to(here).await?;
                     moving = false;
                 }
                 self.measure_one().await?
@@ -490,6 +488,13 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
         self.exposed_at = None;
         avg.add(s);
         Ok((avg.reading()?, moving))
+    }
+
+    /// Finishes a move started during a fetch, then goes back to `here`, where
+    /// the spectrum was exposed.
+    async fn back_to(&mut self, here: Pose) -> Result<(), InstrumentError> {
+        self.finish_once().await?;
+        self.move_once(here).await
     }
 
     /// Starts the axes for `pose`, to be waited for by [`Rig::finish_once`].
