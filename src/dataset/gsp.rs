@@ -84,13 +84,13 @@ impl Columns {
         // The cells on the stack: no allocation per row.
         let mut cells = [""; 64];
         let mut count = 0;
-        for (slot, cell) in cells.iter_mut().zip(text.split(',')) {
-            *slot = cell.trim();
+        for (slot, cell) in cells.iter_mut().zip(table::cells(text)) {
+            *slot = cell;
             count += 1;
         }
         let many;
-        let f: &[&str] = if count == cells.len() && text.split(',').nth(cells.len()).is_some() {
-            many = text.split(',').map(str::trim).collect::<Vec<&str>>();
+        let f: &[&str] = if count == cells.len() && table::cells(text).nth(cells.len()).is_some() {
+            many = table::cells(text).collect::<Vec<&str>>();
             &many
         } else {
             &cells[..count]

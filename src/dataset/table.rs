@@ -63,6 +63,35 @@ pub fn without_bom(text: &str) -> &str {
     text.strip_prefix('\u{feff}').unwrap_or(text)
 }
 
+/// The cells of a CSV row, split at its commas and trimmed of white space.
+/// The row is scanned as bytes (a comma is one byte in UTF-8, so each cell is
+/// still text), and [`trim`] is mostly ASCII's: `str::split` and `str::trim`
+/// were a fifth of a large file's reading.
+pub fn cells(row: &str) -> impl Iterator<Item = &str> {
+    let mut rest = Some(row);
+    std::iter::from_fn(move || {
+        let text = rest?;
+        let (cell, after) = match text.as_bytes().iter().position(|b| *b == b',') {
+            Some(i) => (&text[..i], Some(&text[i + 1..])),
+            None => (text, None),
+        };
+        rest = after;
+        Some(trim(cell))
+    })
+}
+
+/// `text` without white space at either end, as `str::trim` gives it: ASCII
+/// white space first, then Unicode white space only at a non-ASCII end.
+fn trim(text: &str) -> &str {
+    let text = text.trim_ascii();
+    let plain = |b: Option<&u8>| b.is_none_or(u8::is_ascii);
+    if plain(text.as_bytes().first()) && plain(text.as_bytes().last()) {
+        text
+    } else {
+        text.trim()
+    }
+}
+
 /// A CSV file's text split into its header and rows.
 pub struct Csv<'a> {
     path: &'a Path,
@@ -133,7 +162,9 @@ impl<'a> Csv<'a> {
         let name = self.cols.get(i).copied().unwrap_or("");
         let cell = fields.get(i).copied().unwrap_or("");
         let bad = |what: String| UsageError(format!("{}:{line}: {name} is {what}", self.path.display()));
-        let x: f64 = cell.parse().map_err(|_| bad(format!("{cell:?}, not a number")))?;
+        // fast-float2: the same correctly rounded value as `str::parse`, in two
+        // thirds of its time, which is most of a large file's reading.
+        let x: f64 = fast_float2::parse(cell).map_err(|_| bad(format!("{cell:?}, not a number")))?;
         match self.domains.get(i).copied().flatten() {
             Some((_, true)) if x.is_nan() => Ok(x),
             Some((d, _)) if !d.contains(x) => Err(bad(format!("{cell}, not a number in {d}")).into()),
@@ -242,16 +273,29 @@ impl Stream {
             let path = &self.path;
             let parsed: Vec<Result<Vec<T>>> = pieces
                 .par_iter()
-                .map(|(first, bytes, _)| {
-                    let mut out = Vec::new();
-                    for (k, line) in bytes.split(|b| *b == b'\n').enumerate() {
-                        let n = first + k;
-                        let line = std::str::from_utf8(line).map_err(|_| not_utf8(path, n))?;
+                .map(|(first, bytes, count)| {
+                    let mut out = Vec::with_capacity(count + 1);
+                    let mut each = |n: usize, line: &str| -> Result<()> {
                         let line = line.strip_suffix('\r').unwrap_or(line);
-                        if line.starts_with('#') || line.trim().is_empty() {
-                            continue;
+                        if !line.starts_with('#') && !trim(line).is_empty() {
+                            out.push(parse(n, line)?);
                         }
-                        out.push(parse(n, line)?);
+                        Ok(())
+                    };
+                    // One check of the whole piece; a piece that fails it is
+                    // checked line by line, for the error to name the line.
+                    match std::str::from_utf8(bytes) {
+                        Ok(text) => {
+                            for (k, line) in text.split('\n').enumerate() {
+                                each(first + k, line)?;
+                            }
+                        }
+                        Err(_) => {
+                            for (k, line) in bytes.split(|b| *b == b'\n').enumerate() {
+                                let line = std::str::from_utf8(line).map_err(|_| not_utf8(path, first + k))?;
+                                each(first + k, line)?;
+                            }
+                        }
                     }
                     Ok(out)
                 })
@@ -319,6 +363,68 @@ mod tests {
         let csv = Csv::parse(Path::new("a.csv"), text).unwrap();
         assert_eq!(csv.geometry().unwrap(), [0, 1, 2, 3]);
         assert_eq!(csv.rows, [(2, "30,0,10,180,60")]);
+    }
+
+    #[test]
+    fn cells_read_as_str_split_and_trim_read_them_and_numbers_as_str_parse_does() {
+        for row in ["", "1", " 1 ,2,, 3\t", "\u{a0}4\u{a0}, é ,x\u{2003}", ",", "a,\u{3000}"] {
+            let want: Vec<&str> = row.split(',').map(str::trim).collect();
+            assert_eq!(cells(row).collect::<Vec<_>>(), want, "{row:?}");
+        }
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
+        let mut texts: Vec<String> = (0..100_000)
+            .map(|_| {
+                let x: f64 = rand::Rng::random_range(&mut rng, -1e3..1e3);
+                let e: i32 = rand::Rng::random_range(&mut rng, -30..30);
+                [
+                    x.to_string(),
+                    format!("{x:.4}"),
+                    format!("{x:e}"),
+                    format!("{}e{e}", x.trunc()),
+                ][rand::Rng::random_range(&mut rng, 0..4)]
+                .clone()
+            })
+            .collect();
+        for t in [
+            "nan",
+            "NaN",
+            "-nan",
+            "inf",
+            "-inf",
+            "+inf",
+            "infinity",
+            "Infinity",
+            "+3",
+            "-0",
+            "0.0",
+            ".5",
+            "5.",
+            "1e",
+            "e5",
+            "1e+5",
+            "1E-5",
+            "",
+            " ",
+            "-",
+            ".",
+            "1,0",
+            "0x10",
+            "1_000",
+            "1.2.3",
+            "١",
+            "1e400",
+            "4.9e-324",
+            "2.2250738585072011e-308",
+            "179769313486231570000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000000",
+        ] {
+            texts.push(t.to_string());
+        }
+        let csv = Csv::parse(Path::new("n.csv"), "value\n").unwrap();
+        for t in &texts {
+            let got = csv.number(2, &[t.as_str()], 0).ok();
+            let want = t.parse::<f64>().ok();
+            assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "{t:?}");
+        }
     }
 
     #[test]
