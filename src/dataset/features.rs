@@ -121,21 +121,17 @@ fn median(v: &mut [f64]) -> Option<f64> {
 /// The features of every incidence of `data` with enough samples (see the module).
 pub fn features(data: &Dataset) -> Vec<Features> {
     use rayon::prelude::*;
-    // Two passes, so a table of scattered geometries costs a count per group, not a
-    // list: the groups' sizes, then the samples of the largest groups. Keys are
-    // computed side by side a block at a time and counted in order.
+    // Two passes, so the samples are listed only for the groups kept: the
+    // groups' sizes, from every sample's key sorted side by side (8 bytes a
+    // sample for a moment; counted in a hash map, a table of scattered
+    // geometries took a cache miss per sample on one core), then the samples
+    // of the largest groups.
     const BLOCK: usize = 1 << 16;
-    let mut counts: rustc_hash::FxHashMap<u64, usize> = Default::default();
-    for batch in data.samples.chunks(BLOCK * 8) {
-        let keys: Vec<Vec<u64>> = batch
-            .par_chunks(BLOCK)
-            .map(|part| part.iter().map(key).collect())
-            .collect();
-        for k in keys.into_iter().flatten() {
-            *counts.entry(k).or_default() += 1;
-        }
-    }
-    let mut sizes: Vec<(u64, usize)> = counts.into_iter().filter(|(_, n)| *n >= MIN_SAMPLES).collect();
+    let mut keys: Vec<u64> = data.samples.par_iter().map(key).collect();
+    keys.par_sort_unstable();
+    let counts = keys.chunk_by(|a, b| a == b).map(|run| (run[0], run.len()));
+    let mut sizes: Vec<(u64, usize)> = counts.filter(|(_, n)| *n >= MIN_SAMPLES).collect();
+    drop(keys);
     sizes.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
     sizes.truncate(MAX_GROUPS);
     sizes.sort_by_key(|(k, _)| *k);

@@ -248,7 +248,7 @@ impl Context {
                     .map(|(f, at)| f.iter().zip(&weights).map(|(f, w)| f * w).sum::<f64>() - at),
             );
         }
-        let mut keys: std::collections::HashMap<(i64, i64), usize> = std::collections::HashMap::new();
+        let mut keys: rustc_hash::FxHashMap<(i64, i64), usize> = rustc_hash::FxHashMap::default();
         let reference = data
             .iter()
             .map(|s| {

@@ -467,14 +467,32 @@ fn write_predictions(
         }
         text
     };
-    // A few blocks per core at a time: formatted side by side, written in order.
-    for batch in data.samples.chunks(PREDICTION_BLOCK * 16) {
-        let texts: Vec<Vec<u8>> = batch.par_chunks(PREDICTION_BLOCK).map(block).collect();
-        for t in &texts {
-            out.write_all(t).map_err(&io)?;
+    // A few blocks per core at a time, formatted side by side and written in
+    // order by a thread of their own, so the next blocks are formatted while
+    // the last are written.
+    let (send, receive) = std::sync::mpsc::sync_channel::<Vec<Vec<u8>>>(1);
+    std::thread::scope(|scope| {
+        let writer = scope.spawn(move || -> std::io::Result<()> {
+            for texts in receive {
+                for t in &texts {
+                    out.write_all(t)?;
+                }
+            }
+            out.flush()
+        });
+        for batch in data.samples.chunks(PREDICTION_BLOCK * 16) {
+            let texts: Vec<Vec<u8>> = batch.par_chunks(PREDICTION_BLOCK).map(block).collect();
+            if send.send(texts).is_err() {
+                // The writer stopped on an error, which it returns.
+                break;
+            }
         }
-    }
-    out.flush().map_err(&io)?;
+        drop(send);
+        writer
+            .join()
+            .expect("the predictions' writer does not panic")
+            .map_err(&io)
+    })?;
     Ok(())
 }
 

@@ -317,16 +317,12 @@ pub fn value_uncertainty(
             if sigma == 0.0 {
                 return (*src, vec![0.0; data.len()]);
             }
-            let moved: Vec<Sample> = data
-                .iter()
-                .enumerate()
-                .map(|(i, s)| src.perturb(s, i, sigma, ctx))
-                .collect();
+            let moved = data.iter().enumerate().map(|(i, s)| src.perturb(s, i, sigma, ctx));
             let u = if src.turns_directions() {
-                let f = eval_pairs(m, p, moved.iter().map(|s| (s.l, s.v)));
+                let f = eval_pairs(m, p, moved.map(|s| (s.l, s.v)));
                 f.iter().zip(&at).map(|(a, b)| (a - b).abs()).collect()
             } else {
-                moved.iter().zip(data).map(|(a, b)| (a.y - b.y).abs()).collect()
+                moved.zip(data).map(|(a, b)| (a.y - b.y).abs()).collect()
             };
             (*src, u)
         })
