@@ -488,10 +488,11 @@ fn write_predictions(
             }
         }
         drop(send);
-        writer
-            .join()
-            .expect("the predictions' writer does not panic")
-            .map_err(&io)
+        match writer.join() {
+            Ok(written) => written.map_err(&io),
+            // A panic in the writer is the writer's: passed on as it was.
+            Err(panic) => std::panic::resume_unwind(panic),
+        }
     })?;
     Ok(())
 }
