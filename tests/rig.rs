@@ -388,9 +388,10 @@ fn plan_says_how_a_rig_passes_the_source_and_refuses_what_its_axes_cannot_reach(
         out.contains("total        792 points") && out.contains("342 points on the far side"),
         "{out}"
     );
-    // Its estimate is by GSP's timing, and says so.
+    // Its estimate is the rig's own, by a dry run; GSP's timing is named beside it.
     assert!(
-        out.contains("a GSP instrument's speeds, exposures and references: not this rig's own"),
+        out.contains("by a dry run of the plan on the rig's simulated devices")
+            && out.contains("by the plan's [timing], for a GSP instrument: 0:17:01"),
         "{out}"
     );
     let text = std::fs::read_to_string(profile("lab-goniometer.toml")).unwrap();
@@ -409,6 +410,26 @@ fn plan_says_how_a_rig_passes_the_source_and_refuses_what_its_axes_cannot_reach(
         out.contains("total        1134 points") && out.contains("moves pass the source straight"),
         "{out}"
     );
+    // And sweeps so: a move across the source goes straight, not round it by a
+    // tilt axis the rig lacks (which stopped the sweep at its first such move).
+    let across = tmp.path().join("across.toml");
+    std::fs::write(
+        &across,
+        "[geometry]\nincidence_deg = [30.0]\nview_deg = [-50.0, -10.0, 20.0]\norientation_deg = [0.0]\n[exposure]\navg = 1\n",
+    )
+    .unwrap();
+    let s = tmp.path().join("across");
+    let o = gonio()
+        .args(["sweep", "--sim", "--seed", "1", "--instrument"])
+        .arg(&passing)
+        .arg("--config")
+        .arg(&across)
+        .arg("--out")
+        .arg(&s)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(rows(&s).len(), 3);
     let narrow = tmp.path().join("narrow.toml");
     std::fs::write(
         &narrow,
@@ -553,6 +574,22 @@ fn a_rig_fetching_during_the_move_measures_what_it_does_moving_in_turn_sooner_an
     assert_eq!(m0(&in_turn), 0);
     let (t_during, t_in_turn) = (instrument_s(&during), instrument_s(&in_turn));
     assert!(t_during < t_in_turn, "{t_during} s against {t_in_turn} s");
+    // `gonio plan` estimates each by a dry run on the same simulated devices: to the second.
+    for (t, config) in [(t_during, None), (t_in_turn, Some(&off))] {
+        let mut plan = gonio();
+        plan.args(["plan", "--instrument"]).arg(profile(rig));
+        if let Some(c) = config {
+            plan.arg("--config").arg(c);
+        }
+        let out = String::from_utf8(plan.output().unwrap().stdout).unwrap();
+        let hms = out
+            .lines()
+            .find_map(|l| l.strip_prefix("estimate     "))
+            .and_then(|l| l.split_whitespace().next())
+            .unwrap_or_else(|| panic!("no estimate in {out}"));
+        let s = hms.split(':').fold(0.0, |a, x| a * 60.0 + x.parse::<f64>().unwrap());
+        assert!((s - t).abs() <= 0.5 + 1e-6, "estimated {hms}, measured {t} s");
+    }
     crate::common::assert_replays(&during, &tmp.path().join("during.replay"));
     // A rig session recorded before `[pipeline] rigs` existed was measured in turn, and replays so.
     let manifest = in_turn.join("manifest.toml");

@@ -317,17 +317,41 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
             0.0
         }
     );
-    outln!(
-        "estimate     {} of instrument time, with exposures and references, after the warm-up",
-        hms(plan.total_s)
-    );
-    if profile.is_some_and(|p| !p.is_gsp()) {
-        // The timing model is GSP's: a rig's stages and detector keep their own time.
-        outln!(
-            "             (by the plan's [timing], a GSP instrument's speeds, exposures and references: not this rig's own)"
-        );
+    let rig = match profile.filter(|p| !p.is_gsp()) {
+        // The plan's [timing] is GSP's; a rig's stages and detector keep their own
+        // time, which only running the plan on them tells: here on their simulators.
+        Some(p) => {
+            let full_grid = SweepConfig {
+                adaptive: Default::default(),
+                ..cfg.clone()
+            };
+            Some(runtime(true)?.block_on(rig::dry_run(p, &full_grid, &plan))?)
+        }
+        None => None,
+    };
+    match &rig {
+        None => outln!(
+            "estimate     {} of instrument time, with exposures and references, after the warm-up",
+            hms(plan.total_s)
+        ),
+        Some(run) => {
+            outln!(
+                "estimate     {} of instrument time{}, by a dry run of {} on the rig's simulated devices",
+                hms(run.total_s - run.warmup_s),
+                if run.warmup_s > 0.0 { " after the warm-up" } else { "" },
+                if cfg.adaptive.enabled {
+                    "the full grid"
+                } else {
+                    "the plan"
+                }
+            );
+            outln!(
+                "             (the devices at their factory settings, on the simulator's sample, whose light sets an adaptive exposure such as a PR-655's; by the plan's [timing], for a GSP instrument: {})",
+                hms(plan.total_s)
+            );
+        }
     }
-    let (whites, darks) = plan.references;
+    let (whites, darks) = rig.map_or(plan.references, |r| r.references);
     outln!(
         "references   {whites} whites and {darks} dark{}, {}",
         if darks == 1 { "" } else { "s" },

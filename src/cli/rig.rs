@@ -263,24 +263,13 @@ pub(super) async fn open_wire(
 /// `sim`, faults on every port), or its ports.
 pub(super) async fn open(profile: Profile, simulated: bool, sim: SimConfig, faults: DeviceFaults) -> Result<Source> {
     if simulated {
-        let (bench, devices) = simulate::simulators(&profile, &sim, &faults);
-        let ports = simulate::spawn_in_memory(devices)
-            .into_iter()
-            .map(|(name, io)| (name, Box::new(io) as BoxedTransport))
-            .collect();
         eprintln!("using the simulated {} (seed {})", profile.instrument.name, sim.seed);
         let link = format!("built-in simulator of {}, seed {}", profile.instrument.name, sim.seed);
         return Ok(Source {
             seed: Some(sim.seed),
             sim: toml::Table::try_from(&sim).ok(),
             link,
-            wire: Wire::Rig(Box::new(RigWire {
-                profile,
-                ports,
-                recordings: BTreeMap::new(),
-                hand: Box::new(BenchHand(bench)),
-                reopen: ReopenWith::Never,
-            })),
+            wire: Wire::Rig(Box::new(simulated_wire(profile, &sim, &faults))),
         });
     }
     let mut ports = BTreeMap::new();
@@ -311,6 +300,83 @@ pub(super) async fn open(profile: Profile, simulated: bool, sim: SimConfig, faul
             reopen: ReopenWith::Serial,
         })),
     })
+}
+
+/// `profile`'s simulated devices (physics from `sim`, `faults` on every port), in memory.
+fn simulated_wire(profile: Profile, sim: &SimConfig, faults: &DeviceFaults) -> RigWire {
+    let (bench, devices) = simulate::simulators(&profile, sim, faults);
+    let ports = simulate::spawn_in_memory(devices)
+        .into_iter()
+        .map(|(name, io)| (name, Box::new(io) as BoxedTransport))
+        .collect();
+    RigWire {
+        profile,
+        ports,
+        recordings: BTreeMap::new(),
+        hand: Box::new(BenchHand(bench)),
+        reopen: ReopenWith::Never,
+    }
+}
+
+/// What a dry run of a plan on a rig's simulated devices took.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct DryRun {
+    /// Instrument seconds from connecting to the park after the last point.
+    pub total_s: f64,
+    /// Of which waiting for the lamp to warm up.
+    pub warmup_s: f64,
+    /// Whites and darks taken.
+    pub references: (usize, usize),
+    /// Points measured.
+    pub points: usize,
+}
+
+/// Counts a dry run's events and notes when the warm-up ended.
+struct Tally {
+    start: tokio::time::Instant,
+    run: DryRun,
+}
+
+impl crate::sweep::event::Sink for Tally {
+    fn emit(&mut self, e: &crate::sweep::event::SweepEvent) -> Result<(), crate::sweep::event::SinkError> {
+        use crate::sweep::event::{ScanKind, SweepEvent};
+        match e {
+            SweepEvent::Warmup { .. } => self.run.warmup_s = self.start.elapsed().as_secs_f64(),
+            SweepEvent::Reference(r) if r.kind == ScanKind::White => self.run.references.0 += 1,
+            SweepEvent::Reference(_) => self.run.references.1 += 1,
+            SweepEvent::Point { .. } => self.run.points += 1,
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// Measures `plan` (already fitted to the rig) on `profile`'s simulated
+/// devices at their factory settings, with the simulator's default sample
+/// and no faults, on the virtual clock of a paused runtime: the same driver,
+/// rig and runner as a sweep, so the time holds every exchange, exposure,
+/// reference, overlap and detour the sweep would make, and nothing is written.
+pub(super) async fn dry_run(profile: &Profile, cfg: &crate::sweep::plan::SweepConfig, plan: &Plan) -> Result<DryRun> {
+    use crate::sweep::runner::{Runner, StopSignal};
+    let start = tokio::time::Instant::now();
+    let wire = simulated_wire(profile.clone(), &SimConfig::default(), &DeviceFaults::default());
+    let mut rig = wire.connect_untapped()?.with_overlap(cfg.pipeline.rigs);
+    identify(&mut rig).await?;
+    let mut tally = Tally {
+        start,
+        run: DryRun {
+            total_s: 0.0,
+            warmup_s: 0.0,
+            references: (0, 0),
+            points: 0,
+        },
+    };
+    Runner::new(&mut rig, cfg, plan, &mut tally, StopSignal::never())
+        .run(&crate::sweep::plan::Progress::default())
+        .await
+        .map_err(|e| anyhow::anyhow!("the dry run on the simulated rig stopped: {e}"))?;
+    tally.run.total_s = start.elapsed().as_secs_f64();
+    Ok(tally.run)
 }
 
 /// The line `gonio sim --instrument` prints after the profile it serves.

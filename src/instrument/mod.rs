@@ -143,6 +143,12 @@ pub trait Instrument {
     async fn dark(&mut self, nominal: Duration) -> Result<Option<Reading>, InstrumentError>;
     /// What this instrument's spectra are.
     fn spectrum_unit(&self) -> SpectrumUnit;
+    /// Whether a move whose straight path would pass the source goes round it
+    /// (the detector lifted on the tilt axis), as the caller routes it; false
+    /// where the arms pass each other in the plane. True by default.
+    fn goes_round_the_source(&self) -> bool {
+        true
+    }
     /// Puts the sample or the white standard in the beam.
     async fn holder(&mut self, slot: HolderSlot) -> Result<(), InstrumentError>;
 }

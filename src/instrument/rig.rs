@@ -143,6 +143,9 @@ pub struct Rig<M, D> {
     /// A motion was started and not seen to finish (an error cut its wait
     /// short): the axes may still be moving, and homing first stops them.
     unsettled: bool,
+    /// The arms pass each other in the plane (`arms_can_pass`, no tilt axis):
+    /// no move goes round the source.
+    passes_straight: bool,
 }
 
 /// A move started while a spectrum is fetched.
@@ -263,6 +266,7 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
             resend: None,
             exposed_at: None,
             unsettled: false,
+            passes_straight: profile.instrument.arms_can_pass && profile.axes.tilt.is_none(),
         })
     }
 
@@ -596,6 +600,10 @@ impl<M: MotionController, D: Detector> Instrument for Rig<M, D> {
 
     fn spectrum_unit(&self) -> SpectrumUnit {
         self.unit
+    }
+
+    fn goes_round_the_source(&self) -> bool {
+        !self.passes_straight
     }
 
     async fn holder(&mut self, slot: HolderSlot) -> Result<(), InstrumentError> {

@@ -145,6 +145,16 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         self.clock_model.clear()
     }
 
+    /// The waypoints round the source from `a` to `b`: none where the straight
+    /// path is clear, or where the instrument's arms pass each other.
+    fn route(&self, a: &[f64; 4], b: &[f64; 4]) -> Vec<[f64; 4]> {
+        if self.d.goes_round_the_source() {
+            route(a, b, self.clear(), self.cfg.geometry.detour_tilt_deg)
+        } else {
+            Vec::new()
+        }
+    }
+
     fn t(&self) -> f64 {
         match &self.clock {
             Some(c) => c.now(),
@@ -166,7 +176,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
                 return Ok(());
             }
         }
-        for w in route(&self.at, &target, self.clear(), self.cfg.geometry.detour_tilt_deg) {
+        for w in self.route(&self.at, &target) {
             self.d.move_to(Pose::from_array(w)).await?;
             self.at = w;
         }
@@ -379,9 +389,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
                 self.cfg.references.white_recheck_s,
             )
         });
-        self.cfg.pipeline.fetch_during_move
-            && fresh
-            && route(&p.pose(), &n.pose(), self.clear(), self.cfg.geometry.detour_tilt_deg).is_empty()
+        self.cfg.pipeline.fetch_during_move && fresh && self.route(&p.pose(), &n.pose()).is_empty()
     }
 
     /// Measures `p`; `next` is the point to be measured after it, if known.
