@@ -41,6 +41,15 @@ fn rows(session: &Path) -> Vec<String> {
         .collect()
 }
 
+/// Column `name` of a session's rows, as numbers.
+fn column(session: &Path, name: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(session.join("measurements.csv")).unwrap();
+    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let i = header.iter().position(|h| *h == name).unwrap();
+    lines.map(|l| l.split(',').nth(i).unwrap().parse().unwrap()).collect()
+}
+
 /// A row's measured values: everything from the orientation on but the integration time
 /// (a spectroradiometer's is the time its measurement took, which retries lengthen).
 fn measured(row: &str) -> Vec<String> {
@@ -559,6 +568,10 @@ fn a_rig_fetching_during_the_move_measures_what_it_does_moving_in_turn_sooner_an
     sweep(rig, &in_turn, &["--seed", "1", "--config", off.to_str().unwrap()]);
     let (a, b) = (rows(&during), rows(&in_turn));
     assert_eq!(a.len(), 792);
+    // A radiance's counting uncertainty is that of the counts its adaptive
+    // exposure gave (read as counts, the radiances made it some 30 000 %).
+    let u = column(&during, "u_beta_rel");
+    assert!(u.iter().all(|u| (0.001..0.02).contains(u)), "{u:?}");
     let differing = a.iter().zip(&b).filter(|(x, y)| measured(x) != measured(y)).count();
     assert_eq!(differing, 0, "rows measured differently");
     // `M0` (then `D5` during the move) where it overlapped; `M5` only otherwise.

@@ -18,6 +18,11 @@ pub const ELECTRONS_PER_COUNT: f64 = 4.0;
 pub const READ_NOISE: f64 = 8.0;
 /// Full scale of the converter.
 pub const FULL_SCALE: f64 = 65_535.0;
+/// Counts a spectroradiometer's adaptive exposure gives the spectrum's peak
+/// channel, for its counting uncertainty: an assumption (the maker publishes
+/// no level), the one the simulated PR-655 makes, about 70 % of a 16-bit
+/// converter, with the GSP detector's photo-electrons per count and read noise.
+pub const RADIANCE_PEAK_COUNTS: f64 = 45_000.0;
 /// The channel (560 nm) where the relative uncertainty is reported.
 pub const U_CHANNEL: usize = 18;
 
@@ -61,11 +66,27 @@ pub fn beta(sample: &RawScan, dark: &RawScan, white: &WhiteRef, cal: &PtfeWhite)
         })
         .collect();
     let i = U_CHANNEL.min(sample.counts.len().saturating_sub(1));
-    let s = sample.counts[i] - dark.counts[i];
-    let r = w.counts[i] - wd.counts[i];
-    let u = (variance(sample.counts[i], dark.counts[i], sample.avg) / (s * s)
-        + variance(w.counts[i], wd.counts[i], w.avg) / (r * r))
-        .sqrt();
+    let u = match sample.unit {
+        SpectrumUnit::Counts => {
+            let s = sample.counts[i] - dark.counts[i];
+            let r = w.counts[i] - wd.counts[i];
+            (variance(sample.counts[i], dark.counts[i], sample.avg) / (s * s)
+                + variance(w.counts[i], wd.counts[i], w.avg) / (r * r))
+                .sqrt()
+        }
+        SpectrumUnit::Radiance => {
+            // A spectroradiometer's counts stay inside it; each adaptive
+            // exposure fills its detector to about RADIANCE_PEAK_COUNTS at the
+            // spectrum's peak, so a channel held that share of them, with shot
+            // noise and the read noise of the light and dark exposures.
+            let rel = |scan: &RawScan| {
+                let peak = scan.counts.iter().copied().fold(0.0, f64::max);
+                let c = RADIANCE_PEAK_COUNTS * scan.counts[i] / peak;
+                variance(c, 0.0, scan.avg) / (c * c)
+            };
+            (rel(sample) + rel(w)).sqrt()
+        }
+    };
     (beta, u)
 }
 
@@ -171,5 +192,42 @@ mod tests {
         let (b, u) = beta(&s, &scan(ScanKind::Dark, 1500.0, 200, 1), &white, &cal);
         assert!((b[0] - 2.5).abs() < 1e-12, "{}", b[0]);
         assert!(u > 0.0 && u < 0.01);
+    }
+
+    #[test]
+    fn a_radiance_is_as_uncertain_as_the_counts_its_adaptive_exposure_gave_its_channel() {
+        let radiance = |kind, peak: f64, at_560: f64, avg| RawScan {
+            avg,
+            unit: SpectrumUnit::Radiance,
+            counts: (0..41).map(|i| if i == U_CHANNEL { at_560 } else { peak }).collect(),
+            ..scan(kind, 0.0, 100, 0)
+        };
+        let dark = radiance(ScanKind::Dark, 0.0, 0.0, 1);
+        let cal = PtfeWhite::default();
+        // Whatever the radiances' scale: flat spectra hold the peak's counts at 560 nm.
+        let rel = |c: f64| (c / ELECTRONS_PER_COUNT + 2.0 * READ_NOISE * READ_NOISE) / (c * c);
+        let flat = (2.0 * rel(RADIANCE_PEAK_COUNTS)).sqrt();
+        for scale in [1e-4, 1.0, 1e3] {
+            let white = WhiteRef {
+                id: 1,
+                white: radiance(ScanKind::White, 0.2 * scale, 0.2 * scale, 1),
+                dark: dark.clone(),
+            };
+            let s = radiance(ScanKind::Sample, 0.05 * scale, 0.05 * scale, 1);
+            let (b, u) = beta(&s, &dark, &white, &cal);
+            assert!(b[U_CHANNEL] > 0.0);
+            assert!((u - flat).abs() < 1e-12 * flat, "{u} against {flat}");
+        }
+        assert!((0.003..0.004).contains(&flat), "{flat}");
+        // A channel at a quarter of the sample's peak held a quarter of the counts;
+        // four averages halve the sample's part.
+        let white = WhiteRef {
+            id: 1,
+            white: radiance(ScanKind::White, 0.2, 0.2, 1),
+            dark: dark.clone(),
+        };
+        let (_, u) = beta(&radiance(ScanKind::Sample, 0.08, 0.02, 4), &dark, &white, &cal);
+        let want = (rel(RADIANCE_PEAK_COUNTS / 4.0) / 4.0 + rel(RADIANCE_PEAK_COUNTS)).sqrt();
+        assert!((u - want).abs() < 1e-12 * want, "{u} against {want}");
     }
 }
