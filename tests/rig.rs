@@ -400,7 +400,7 @@ fn plan_says_how_a_rig_passes_the_source_and_refuses_what_its_axes_cannot_reach(
     // Its estimate is the rig's own, by a dry run; GSP's timing is named beside it.
     assert!(
         out.contains("by a dry run of the plan on the rig's simulated devices")
-            && out.contains("by the plan's [timing], for a GSP instrument: 0:17:01"),
+            && out.contains("by the plan's [timing], for a GSP instrument: 0:11:20"),
         "{out}"
     );
     let text = std::fs::read_to_string(profile("lab-goniometer.toml")).unwrap();
@@ -633,4 +633,34 @@ fn devices_that_reset_mid_sweep_are_stopped_re_homed_and_the_sweep_completes_and
         assert!(log.matches("re-homing").count() >= 10, "{log}");
         crate::common::assert_replays(&s, &s.with_extension("replay"));
     }
+}
+
+#[test]
+fn an_adaptive_sweep_on_a_rig_keeps_its_time_budget_in_the_rig_s_own_seconds() {
+    // The plan's [timing] is a GSP instrument's, whose scans take a quarter of a
+    // second; a PR-655's take seconds. By it this budget ran to 1913 s.
+    let tmp = tempfile::tempdir().unwrap();
+    let plan = tmp.path().join("adaptive.toml");
+    std::fs::write(
+        &plan,
+        "[adaptive]\nenabled = true\nmodels = [\"lambert\"]\nmax_time_s = 600.0\n",
+    )
+    .unwrap();
+    let s = tmp.path().join("s");
+    sweep(
+        "lab-goniometer.toml",
+        &s,
+        &["--seed", "1", "--config", plan.to_str().unwrap()],
+    );
+    let manifest = std::fs::read_to_string(s.join("manifest.toml")).unwrap();
+    let scale: f64 = manifest
+        .lines()
+        .find_map(|l| l.strip_prefix("time_scale = "))
+        .unwrap_or_else(|| panic!("{manifest}"))
+        .parse()
+        .unwrap();
+    assert!(scale > 5.0, "{scale}");
+    let t = instrument_s(&s);
+    assert!((500.0..660.0).contains(&t), "{t} s of a 600 s budget");
+    crate::common::assert_replays(&s, &tmp.path().join("replay"));
 }

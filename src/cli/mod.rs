@@ -320,13 +320,7 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
     let rig = match profile.filter(|p| !p.is_gsp()) {
         // The plan's [timing] is GSP's; a rig's stages and detector keep their own
         // time, which only running the plan on them tells: here on their simulators.
-        Some(p) => {
-            let full_grid = SweepConfig {
-                adaptive: Default::default(),
-                ..cfg.clone()
-            };
-            Some(runtime(true)?.block_on(rig::dry_run(p, &full_grid, &plan))?)
-        }
+        Some(p) => Some(runtime(true)?.block_on(rig::dry_run(p, cfg, &plan))?),
         None => None,
     };
     match &rig {
@@ -347,7 +341,7 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
             );
             outln!(
                 "             (the devices at their factory settings, on the simulator's sample, whose light sets an adaptive exposure such as a PR-655's; by the plan's [timing], for a GSP instrument: {})",
-                hms(plan.total_s)
+                hms(rig::timing_model_s(cfg, &plan, 1.0))
             );
         }
     }
@@ -362,6 +356,14 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
         }
     );
     if cfg.adaptive.enabled {
+        // On a rig the budget is kept in its own seconds, as its sweep will keep it.
+        let mut scaled = cfg.clone();
+        if let Some(run) = &rig
+            && scaled.adaptive.time_scale == 0.0
+        {
+            scaled.adaptive.time_scale = rig::time_scale(run, cfg, &plan);
+        }
+        let cfg = &scaled;
         let a = &cfg.adaptive;
         let chooser =
             crate::sweep::adaptive::Chooser::new(cfg, &plan).map_err(|e| UsageError(format!("sweep plan: {e}")))?;

@@ -356,8 +356,14 @@ impl crate::sweep::event::Sink for Tally {
 /// and no faults, on the virtual clock of a paused runtime: the same driver,
 /// rig and runner as a sweep, so the time holds every exchange, exposure,
 /// reference, overlap and detour the sweep would make, and nothing is written.
+/// An adaptive plan is measured as its full grid.
 pub(super) async fn dry_run(profile: &Profile, cfg: &crate::sweep::plan::SweepConfig, plan: &Plan) -> Result<DryRun> {
     use crate::sweep::runner::{Runner, StopSignal};
+    let full_grid = crate::sweep::plan::SweepConfig {
+        adaptive: Default::default(),
+        ..cfg.clone()
+    };
+    let cfg = &full_grid;
     let start = tokio::time::Instant::now();
     let wire = simulated_wire(profile.clone(), &SimConfig::default(), &DeviceFaults::default());
     let mut rig = wire.connect_untapped()?.with_overlap(cfg.pipeline.rigs);
@@ -377,6 +383,26 @@ pub(super) async fn dry_run(profile: &Profile, cfg: &crate::sweep::plan::SweepCo
         .map_err(|e| anyhow::anyhow!("the dry run on the simulated rig stopped: {e}"))?;
     tally.run.total_s = start.elapsed().as_secs_f64();
     Ok(tally.run)
+}
+
+/// Instrument seconds of `plan`'s points, measured in order with their
+/// references, by the plan's `[timing]` (a GSP instrument's), its scans `k`
+/// times as long.
+pub(super) fn timing_model_s(cfg: &crate::sweep::plan::SweepConfig, plan: &Plan, k: f64) -> f64 {
+    use crate::sweep::references::{Clock, Timeline};
+    let mut t = Timeline::on(Clock::new(cfg).with_scans_scaled(k));
+    t.measure(&plan.steps.iter().map(|s| s.point).collect::<Vec<_>>());
+    t.park();
+    t.t
+}
+
+/// How many times longer than the plan's `[timing]` says a scan takes on
+/// `profile`'s rig: the factor that makes the model's time of `plan` (fitted
+/// to the rig) that of a dry run, its moves kept (the model's time is nearly
+/// linear in it). The adaptive sweep's `time_scale` there.
+pub(super) fn time_scale(run: &DryRun, cfg: &crate::sweep::plan::SweepConfig, plan: &Plan) -> f64 {
+    let (moves, scans) = (timing_model_s(cfg, plan, 0.0), timing_model_s(cfg, plan, 1.0));
+    ((run.total_s - run.warmup_s - moves) / (scans - moves)).max(0.0)
 }
 
 /// The line `gonio sim --instrument` prints after the profile it serves.

@@ -840,6 +840,14 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
         // The arms come no closer than the rig allows.
         let g = &mut cfg.geometry;
         g.occlusion_min_deg = g.occlusion_min_deg.max(p.instrument.occlusion_min_deg);
+        if cfg.adaptive.enabled && cfg.adaptive.time_scale == 0.0 {
+            // The budget in the rig's own seconds; the manifest keeps the scale
+            // for a resume and a replay.
+            let mut plan = cfg.plan().map_err(|e| UsageError(format!("sweep plan: {e}")))?;
+            p.fit_plan(&mut plan).map_err(UsageError)?;
+            let run = runtime(true)?.block_on(super::rig::dry_run(p, &cfg, &plan))?;
+            cfg.adaptive.time_scale = super::rig::time_scale(&run, &cfg, &plan);
+        }
     }
     let simulated = match &profile {
         Some(_) => link.sim,

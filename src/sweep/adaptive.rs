@@ -55,6 +55,12 @@ pub struct AdaptiveConfig {
     /// a batch is cut where it would pass the budget, and the sweep stops when
     /// nothing more fits.
     pub max_time_s: f64,
+    /// How many times longer a scan and its exchanges take than the plan's
+    /// timing model says, for the time budget and the candidates' costs.
+    /// 0: 1 on a GSP instrument; on a rig, whose detector the model does not
+    /// describe, what a dry run of the grid on its simulated devices finds
+    /// (the session records the value used).
+    pub time_scale: f64,
     /// Points per round after the coarse pass.
     pub batch: usize,
     /// Incidences of the coarse pass, spread over the grid's.
@@ -82,6 +88,7 @@ impl Default for AdaptiveConfig {
             target_rel_uncertainty: 0.02,
             max_points: 0,
             max_time_s: 0.0,
+            time_scale: 0.0,
             batch: 24,
             coarse_incidences: 3,
             coarse_views: 9,
@@ -105,6 +112,7 @@ impl AdaptiveConfig {
         }
         Interval::above(0.0, 1.0).check("adaptive.target_rel_uncertainty", self.target_rel_uncertainty)?;
         Interval::closed(0.0, 1e7).check("adaptive.max_time_s", self.max_time_s)?;
+        Interval::closed(0.0, 1e3).check("adaptive.time_scale", self.time_scale)?;
         Interval::closed(1.0, 1000.0).check("adaptive.batch", self.batch as f64)?;
         Interval::closed(1.0, 100.0).check("adaptive.coarse_incidences", self.coarse_incidences as f64)?;
         Interval::closed(2.0, 1000.0).check("adaptive.coarse_views", self.coarse_views as f64)?;
@@ -354,7 +362,6 @@ const REFERENCE_S: f64 = 3.0;
 pub struct Chooser<'a> {
     cfg: &'a AdaptiveConfig,
     plan: &'a Plan,
-    sweep: &'a SweepConfig,
     clock: Clock<'a>,
     models: Vec<&'static dyn Model>,
     /// u(Y)/u(β at the luminance peak).
@@ -375,8 +382,7 @@ impl<'a> Chooser<'a> {
         Ok(Chooser {
             cfg,
             plan,
-            sweep,
-            clock: Clock::new(sweep),
+            clock: Clock::new(sweep).with_scans_scaled(if cfg.time_scale > 0.0 { cfg.time_scale } else { 1.0 }),
             models,
             y_noise: crate::color::Weights::new(sweep.colorimetry).y_noise_factor(),
             max_theta: 85.0,
@@ -450,7 +456,7 @@ impl<'a> Chooser<'a> {
 
     /// The timeline after measuring `rounds`, each on its own, from home.
     fn measured(&self, rounds: &[Vec<Point>]) -> Timeline<'a> {
-        let mut t = Timeline::new(self.sweep);
+        let mut t = Timeline::on(self.clock);
         for r in rounds {
             t.measure(r);
         }

@@ -99,6 +99,17 @@ impl<'a> Clock<'a> {
         }
     }
 
+    /// This clock with its scans and their exchanges `k` times as long, the
+    /// moves as they were: the timing model fitted to a rig, whose detector
+    /// (a PR-655's adaptive exposures, light then dark) it does not describe.
+    pub fn with_scans_scaled(self, k: f64) -> Clock<'a> {
+        Clock {
+            scan_s: self.scan_s * k,
+            byte_s: self.byte_s * k,
+            ..self
+        }
+    }
+
     /// Closest the detector may come to the source, degrees.
     pub fn clear(&self) -> f64 {
         self.clear
@@ -212,8 +223,13 @@ pub struct Timeline<'a> {
 impl<'a> Timeline<'a> {
     /// A timeline at home, at time 0, with no references yet.
     pub fn new(cfg: &'a SweepConfig) -> Timeline<'a> {
+        Timeline::on(Clock::new(cfg))
+    }
+
+    /// [`Timeline::new`] on `clock`.
+    pub fn on(clock: Clock<'a>) -> Timeline<'a> {
         Timeline {
-            clock: Clock::new(cfg),
+            clock,
             t: 0.0,
             at: HOME,
             whites: HashMap::new(),
