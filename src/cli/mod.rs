@@ -320,13 +320,25 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
     let rig = match profile.filter(|p| !p.is_gsp()) {
         // The plan's [timing] is GSP's; a rig's stages and detector keep their own
         // time, which only running the plan on them tells: here on their simulators.
-        Some(p) => Some(runtime(true)?.block_on(rig::dry_run(p, cfg, &plan))?),
+        Some(p) => match runtime(true)?.block_on(rig::dry_run(p, cfg, &plan)) {
+            Ok(run) => Some(run),
+            Err(e) => {
+                // The plan is still worth showing; its estimate is then the model's.
+                outln!("estimate     none from the rig's simulated devices: {e:#}");
+                None
+            }
+        },
         None => None,
     };
     match &rig {
         None => outln!(
-            "estimate     {} of instrument time, with exposures and references, after the warm-up",
-            hms(plan.total_s)
+            "estimate     {} of instrument time, with exposures and references, after the warm-up{}",
+            hms(rig::timing_model_s(cfg, &plan, 1.0)),
+            if profile.is_some_and(|p| !p.is_gsp()) {
+                " (by the plan's [timing], a GSP instrument's)"
+            } else {
+                ""
+            }
         ),
         Some(run) => {
             outln!(

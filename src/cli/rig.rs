@@ -327,8 +327,6 @@ pub(super) struct DryRun {
     pub warmup_s: f64,
     /// Whites and darks taken.
     pub references: (usize, usize),
-    /// Points measured.
-    pub points: usize,
 }
 
 /// Counts a dry run's events and notes when the warm-up ended.
@@ -344,7 +342,6 @@ impl crate::sweep::event::Sink for Tally {
             SweepEvent::Warmup { .. } => self.run.warmup_s = self.start.elapsed().as_secs_f64(),
             SweepEvent::Reference(r) if r.kind == ScanKind::White => self.run.references.0 += 1,
             SweepEvent::Reference(_) => self.run.references.1 += 1,
-            SweepEvent::Point { .. } => self.run.points += 1,
             _ => {}
         }
         Ok(())
@@ -374,7 +371,6 @@ pub(super) async fn dry_run(profile: &Profile, cfg: &crate::sweep::plan::SweepCo
             total_s: 0.0,
             warmup_s: 0.0,
             references: (0, 0),
-            points: 0,
         },
     };
     Runner::new(&mut rig, cfg, plan, &mut tally, StopSignal::never())
@@ -396,13 +392,14 @@ pub(super) fn timing_model_s(cfg: &crate::sweep::plan::SweepConfig, plan: &Plan,
     t.t
 }
 
-/// How many times longer than the plan's `[timing]` says a scan takes on
-/// `profile`'s rig: the factor that makes the model's time of `plan` (fitted
-/// to the rig) that of a dry run, its moves kept (the model's time is nearly
-/// linear in it). The adaptive sweep's `time_scale` there.
+/// How many times longer than the plan's `[timing]` says a scan takes on a
+/// rig: the factor that makes the model's time of `plan` (fitted to the rig)
+/// that of its dry `run`, the moves kept (the model's time is nearly linear
+/// in it), within `[adaptive] time_scale`'s domain. The adaptive sweep's
+/// `time_scale` there.
 pub(super) fn time_scale(run: &DryRun, cfg: &crate::sweep::plan::SweepConfig, plan: &Plan) -> f64 {
     let (moves, scans) = (timing_model_s(cfg, plan, 0.0), timing_model_s(cfg, plan, 1.0));
-    ((run.total_s - run.warmup_s - moves) / (scans - moves)).max(0.0)
+    ((run.total_s - run.warmup_s - moves) / (scans - moves)).clamp(0.01, 1000.0)
 }
 
 /// The line `gonio sim --instrument` prints after the profile it serves.
