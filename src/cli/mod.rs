@@ -317,7 +317,8 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
             0.0
         }
     );
-    let rig = match profile.filter(|p| !p.is_gsp()) {
+    let on_a_rig = profile.is_some_and(|p| !p.is_gsp());
+    let rig = match profile.filter(|_| on_a_rig) {
         // The plan's [timing] is GSP's; a rig's stages and detector keep their own
         // time, which only running the plan on them tells: here on their simulators.
         Some(p) => match runtime(true)?.block_on(rig::dry_run(p, cfg, &plan)) {
@@ -331,14 +332,14 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
         None => None,
     };
     match &rig {
+        // A rig's plan may hold fewer points than the grid's estimate was made of.
+        None if on_a_rig => outln!(
+            "estimate     {} of instrument time, with exposures and references, after the warm-up (by the plan's [timing], a GSP instrument's)",
+            hms(rig::timing_model_s(cfg, &plan, 1.0))
+        ),
         None => outln!(
-            "estimate     {} of instrument time, with exposures and references, after the warm-up{}",
-            hms(rig::timing_model_s(cfg, &plan, 1.0)),
-            if profile.is_some_and(|p| !p.is_gsp()) {
-                " (by the plan's [timing], a GSP instrument's)"
-            } else {
-                ""
-            }
+            "estimate     {} of instrument time, with exposures and references, after the warm-up",
+            hms(plan.total_s)
         ),
         Some(run) => {
             outln!(

@@ -120,7 +120,7 @@ impl<'a> Csv<'a> {
         let Some((header_line, header)) = lines.next() else {
             return Err(UsageError(format!("{}: no header row", path.display())).into());
         };
-        let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+        let cols: Vec<&str> = cells(header).collect();
         Ok(Csv {
             path,
             header,

@@ -510,7 +510,7 @@ impl Profile {
         let mut fit = PlanFit::default();
         if self.near_side_only() {
             fit.far_side_left_out = plan.near_side_only();
-        } else if self.axes.tilt.is_none() && !self.is_gsp() {
+        } else if self.passes_source_straight() {
             // The arms pass each other in the plane: no detour is needed, none is possible.
             for s in &mut plan.steps {
                 fit.straight += usize::from(!s.via.is_empty());
@@ -539,6 +539,13 @@ impl Profile {
     /// can neither pass each other nor go round by the tilt axis.
     pub fn near_side_only(&self) -> bool {
         !self.is_gsp() && self.axes.tilt.is_none() && !self.instrument.arms_can_pass
+    }
+
+    /// True if the detector arm passes the source arm in the plane: a rig
+    /// whose arms may pass (`arms_can_pass`) and that has no tilt axis to go
+    /// round by. No move goes round the source.
+    pub fn passes_source_straight(&self) -> bool {
+        !self.is_gsp() && self.axes.tilt.is_none() && self.instrument.arms_can_pass
     }
 
     /// True if the instrument is a GSP ASCII one (all axes and the detector on one link).

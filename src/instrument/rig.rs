@@ -143,7 +143,7 @@ pub struct Rig<M, D> {
     /// A motion was started and not seen to finish (an error cut its wait
     /// short): the axes may still be moving, and homing first stops them.
     unsettled: bool,
-    /// The arms pass each other in the plane (`arms_can_pass`, no tilt axis):
+    /// The arms pass each other in the plane ([`Profile::passes_source_straight`]):
     /// no move goes round the source.
     passes_straight: bool,
 }
@@ -266,7 +266,7 @@ impl<M: MotionController, D: Detector> Rig<M, D> {
             resend: None,
             exposed_at: None,
             unsettled: false,
-            passes_straight: profile.instrument.arms_can_pass && profile.axes.tilt.is_none(),
+            passes_straight: profile.passes_source_straight(),
         })
     }
 
