@@ -9,6 +9,9 @@
 //! 3. on the fabric, `--adaptive` with a time budget of a third of the full
 //!    grid's measuring time (its defaults never stop there: no model fits the
 //!    fabric within the noise, see the table);
+//! 4. on the fabric, for reference, a plain sweep of the grid with its views
+//!    10° apart rather than 2° (what a coarser fixed grid gives in about as
+//!    little time);
 //!
 //! then fits each session jointly with the model the adaptive sweep judged by
 //! (`microcylinder` on the fabric, `silk-ward` on silk-ward) and prints, per
@@ -312,6 +315,15 @@ fn main() {
                 .expect("writable");
                 let third = measure(&dir.join("third"), seed, sim, Some(&plan), true, Some(model));
                 show("adaptive, 1/3 budget", &third, &full, t);
+                // For reference, not adaptive: the same grid with a view every 10° rather than 2°.
+                let coarse = dir.join("views-10.toml");
+                std::fs::write(
+                    &coarse,
+                    "[geometry]\nview_deg = { start = -80.0, stop = 80.0, step = 10.0 }\n",
+                )
+                .expect("writable");
+                let plain = measure(&dir.join("views-10"), seed, sim, Some(&coarse), false, Some(model));
+                show("plain, views 10° apart", &plain, &full, t);
             }
         }
     }

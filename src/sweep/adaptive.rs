@@ -14,7 +14,10 @@
 //!   the noise (Hunter and Reiner's criterion), per second;
 //! - **residual**: when even the best model does not fit (reduced χ² above
 //!   `misfit_chi2`), the model is wrong and its uncertainties mean little, so
-//!   the batch fills the grid where the residuals are largest instead.
+//!   the batch fills the grid where the residuals are largest instead;
+//! - **rest**: once such filling has left no open point further than four of
+//!   the grid's steps from a row, the residuals no longer find holes worth a
+//!   round, and the rest of the grid is measured in one pass.
 //!
 //! A round's choice is a function of the plan, the seed and the rows of the
 //! rounds before it, nothing else, so a resumed or replayed session chooses as
@@ -175,6 +178,14 @@ pub enum Reason {
         /// Distance to the nearest row, degrees.
         gap_deg: f64,
     },
+    /// The best model does not fit and no open point is further than
+    /// [`REST_STEPS`] of the grid's steps from a row: the rest of the grid, in one pass.
+    Rest {
+        /// |r/σ| of the nearest row.
+        z: f64,
+        /// Distance to the nearest row, degrees.
+        gap_deg: f64,
+    },
 }
 
 impl Reason {
@@ -185,6 +196,7 @@ impl Reason {
             Reason::Information { model, gain } => ("information", (*model).into(), *gain),
             Reason::Discriminate { best, second, score } => ("discriminate", format!("{best} vs {second}"), *score),
             Reason::Residual { z, gap_deg } => ("residual", format!("gap {gap_deg:.1} deg"), *z),
+            Reason::Rest { z, gap_deg } => ("rest", format!("gap {gap_deg:.1} deg"), *z),
         }
     }
 }
@@ -367,6 +379,8 @@ pub struct Chooser<'a> {
     /// u(Y)/u(β at the luminance peak).
     y_noise: f64,
     max_theta: f64,
+    /// The grid's step: the least distance between two of its points, degrees.
+    step_deg: f64,
 }
 
 impl<'a> Chooser<'a> {
@@ -386,6 +400,7 @@ impl<'a> Chooser<'a> {
             models,
             y_noise: crate::color::Weights::new(sweep.colorimetry).y_noise_factor(),
             max_theta: 85.0,
+            step_deg: grid_step(plan),
         })
     }
 
@@ -594,7 +609,7 @@ impl<'a> Chooser<'a> {
                 }
                 picks
             }
-            _ => self.residual(fits.first(), &observed, n, &mut batch),
+            _ => self.residual(fits.first(), &observed, n, budget - chosen.len(), &mut batch),
         };
         self.order(&mut picks, &at);
         if self.cfg.max_time_s > 0.0 {
@@ -811,19 +826,35 @@ impl<'a> Chooser<'a> {
     }
 
     /// Greedy picks that fill the grid where the best model's residuals are
-    /// largest: each candidate scored by |r/σ| of its nearest row times its
-    /// distance from it, per second; a pick counts as a row with its neighbour's
-    /// residual, so the next fills another gap.
-    fn residual(&self, best: Option<&Fitted>, observed: &[Observation], n: usize, batch: &mut Batch) -> Vec<Pick> {
+    /// largest: each candidate scored by |r/σ| of its nearest row times the
+    /// square of its distance from it, per second; a pick counts as a row with
+    /// its neighbour's residual, so the next fills another gap. Once no open
+    /// candidate is further than [`REST_STEPS`] grid steps from a row, the batch
+    /// is the rest of the grid (up to `limit`, the best scored): a round of
+    /// `n` picks would then cross the grid for points that all sit beside a
+    /// row, and the rounds left would cross it again and again.
+    ///
+    /// The square is the area of (incidence, view) the pick takes from the
+    /// hole around it. A model that does not fit ends where the rows put their
+    /// weight, so rows clustered where it fits worst drag it away from the fit
+    /// of the whole grid; by area, a pick goes to the largest holes first, and
+    /// the residuals choose between holes of like size.
+    fn residual(
+        &self,
+        best: Option<&Fitted>,
+        observed: &[Observation],
+        n: usize,
+        limit: usize,
+        batch: &mut Batch,
+    ) -> Vec<Pick> {
         // Without a fit (too few rows), every row counts alike.
         let mut known: Vec<(Point, f64)> = match best {
             Some(b) => b.z.clone(),
             None => observed.iter().map(|o| (o.point, 1.0)).collect(),
         };
-        let mut picks = Vec::new();
-        for _ in 0..n {
-            // The nearest row to each open candidate: its distance and residual.
-            let near: Vec<(usize, f64, f64)> = batch
+        // The nearest row to each open candidate: its distance and residual.
+        let nearest_rows = |known: &[(Point, f64)], batch: &Batch| -> Vec<(usize, f64, f64)> {
+            batch
                 .open()
                 .filter_map(|j| {
                     let p = &batch.cands[j].point;
@@ -833,10 +864,27 @@ impl<'a> Chooser<'a> {
                         .min_by(|a, b| a.0.total_cmp(&b.0))
                         .map(|(d, z)| (j, d, z))
                 })
+                .collect()
+        };
+        let score = |batch: &Batch, j: usize, d: f64, z: f64| z * d.min(90.0).powi(2) / batch.cost_s(self, j);
+        let near = nearest_rows(&known, batch);
+        if !known.is_empty() && near.iter().all(|&(_, d, _)| d <= REST_STEPS * self.step_deg + 1e-9) {
+            let mut rest: Vec<(usize, f64, f64, f64)> =
+                near.iter().map(|&(j, d, z)| (j, d, z, score(batch, j, d, z))).collect();
+            // Best first, ties in the grid's order: the same rest on every run.
+            rest.sort_by(|a, b| b.3.total_cmp(&a.3).then(a.0.cmp(&b.0)));
+            rest.truncate(limit);
+            rest.sort_by_key(|r| r.0);
+            return rest
+                .into_iter()
+                .map(|(j, d, z, _)| batch.take(self, j, Reason::Rest { z, gap_deg: d }))
                 .collect();
-            let scored = near
-                .iter()
-                .map(|&(j, d, z)| (j, z * d.min(90.0) / batch.cost_s(self, j)));
+        }
+        let mut picks = Vec::new();
+        let mut near = Some(near);
+        for _ in 0..n {
+            let near = near.take().unwrap_or_else(|| nearest_rows(&known, batch));
+            let scored = near.iter().map(|&(j, d, z)| (j, score(batch, j, d, z)));
             let Some((j, _)) = best_of(scored) else { break };
             let Some(&(_, d, z)) = near.iter().find(|n| n.0 == j) else {
                 break;
@@ -856,6 +904,15 @@ fn best_of(scores: impl Iterator<Item = (usize, f64)>) -> Option<(usize, f64)> {
     })
 }
 
+/// How many of the grid's steps from a row the furthest open point may be
+/// for a filling round to take the rest of the grid: holes then span at most
+/// three points (8° on the default grid), finer than the residuals' structure
+/// (lobes tens of degrees wide), so further rounds would only cross the grid
+/// again and again for points that each sit beside a row. On the default
+/// fabric the whole fill takes 1.63 of the plain sweep's time with 4, 1.79
+/// with 2, 1.95 without the rule (`docs/adaptive.md`).
+const REST_STEPS: f64 = 4.0;
+
 /// χ² by which the second model must trail the best for the two to count as told apart (5σ).
 const DECIDED_CHI2: f64 = 25.0;
 
@@ -865,6 +922,22 @@ fn key2(p: &Point) -> i64 {
     // Orientations and incidences are within ±360 000 and 0–85 000 mdeg: no collision, and never
     // equal to a bare orientation key (which is below 10⁶ in magnitude).
     10_000_000 * (o + 1_000_000) + i + 1
+}
+
+/// The least distance between two of `plan`'s points ([`distance`]), degrees
+/// (2 on the default grid); 0 for a grid of one point.
+fn grid_step(plan: &Plan) -> f64 {
+    let points: Vec<&Point> = plan.steps.iter().map(|s| &s.point).collect();
+    let mut step = f64::INFINITY;
+    for (i, a) in points.iter().enumerate() {
+        for b in &points[i + 1..] {
+            let d = distance(a, b);
+            if d > 1e-9 {
+                step = step.min(d);
+            }
+        }
+    }
+    if step.is_finite() { step } else { 0.0 }
 }
 
 /// Distance between two points on the grid, degrees: incidence and view
@@ -1152,6 +1225,44 @@ mod tests {
         zs.sort_by(f64::total_cmp);
         let quartile = all_z[3 * all_z.len() / 4];
         assert!(zs[zs.len() / 2] >= quartile, "{zs:?} vs upper quartile {quartile}");
+    }
+
+    #[test]
+    fn a_fill_that_has_covered_the_grid_takes_the_rest_of_it_in_one_round() {
+        // Lambert on silk-ward rows at two of every three grid points: each open point is a
+        // step from a row, so the round takes every one of them, as one pass.
+        let c = config(&["lambert"]);
+        let plan = c.plan().unwrap();
+        let ch = Chooser::new(&c, &plan).unwrap();
+        assert_eq!(ch.step_deg, 2.0);
+        let grid: Vec<Point> = plan.steps.iter().map(|s| s.point).collect();
+        let chosen: Vec<Point> = grid
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| i % 3 != 0)
+            .map(|(_, p)| *p)
+            .collect();
+        let observed = observe(any_model("silk-ward").unwrap(), &SILK, &chosen, 0.003, 9);
+        let r = ch.next(1, std::slice::from_ref(&chosen), &observed);
+        assert!(!r.fits, "{:?}", r.assessed);
+        let batch = picks(&r);
+        assert_eq!(batch.len(), grid.len() - chosen.len());
+        for p in &batch {
+            let Reason::Rest { gap_deg, .. } = p.reason else {
+                panic!("{:?}", p.reason)
+            };
+            assert!(gap_deg > 0.0 && gap_deg <= REST_STEPS * ch.step_deg, "{gap_deg}");
+        }
+        assert!(crate::session::adaptive::round(&r).contains("the rest of the grid in one pass"));
+        // Ordered as one serpentine: each orientation's points together, incidences ascending.
+        let keys: Vec<(i64, i64)> = batch.iter().map(|p| (p.point.key().0, p.point.key().1)).collect();
+        let runs = keys.windows(2).filter(|w| w[0] != w[1]).count() + 1;
+        assert_eq!(runs, 15, "{keys:?}");
+        // With a point budget, the rest is cut to it.
+        let mut c2 = config(&["lambert"]);
+        c2.adaptive.max_points = chosen.len() + 10;
+        let ch2 = Chooser::new(&c2, &plan).unwrap();
+        assert_eq!(picks(&ch2.next(1, std::slice::from_ref(&chosen), &observed)).len(), 10);
     }
 
     #[test]
