@@ -925,16 +925,27 @@ fn key2(p: &Point) -> i64 {
 }
 
 /// The least distance between two of `plan`'s points ([`distance`]), degrees
-/// (2 on the default grid); 0 for a grid of one point.
+/// (2 on the default grid); 0 for a grid of one point. Two points of one
+/// orientation are at least their incidences' difference apart, and exactly
+/// their views' at one incidence, so the least of those two kinds of
+/// neighbours' differences is it, found by sorting rather than over all pairs.
 fn grid_step(plan: &Plan) -> f64 {
-    let points: Vec<&Point> = plan.steps.iter().map(|s| &s.point).collect();
+    let mut keys: Vec<(i64, i64, i64)> = plan.steps.iter().map(|s| s.point.key()).collect();
+    keys.sort_unstable();
+    keys.dedup();
     let mut step = f64::INFINITY;
-    for (i, a) in points.iter().enumerate() {
-        for b in &points[i + 1..] {
-            let d = distance(a, b);
-            if d > 1e-9 {
-                step = step.min(d);
-            }
+    // Neighbours in (orientation, incidence, view) order: views at one incidence.
+    for w in keys.windows(2) {
+        if w[0].0 == w[1].0 && w[0].1 == w[1].1 {
+            step = step.min((w[1].2 - w[0].2) as f64 / 1000.0);
+        }
+    }
+    // The incidences of each orientation, in order.
+    let mut incs: Vec<(i64, i64)> = keys.iter().map(|k| (k.0, k.1)).collect();
+    incs.dedup();
+    for w in incs.windows(2) {
+        if w[0].0 == w[1].0 {
+            step = step.min((w[1].1 - w[0].1) as f64 / 1000.0);
         }
     }
     if step.is_finite() { step } else { 0.0 }
@@ -1235,6 +1246,13 @@ mod tests {
         let plan = c.plan().unwrap();
         let ch = Chooser::new(&c, &plan).unwrap();
         assert_eq!(ch.step_deg, 2.0);
+        // The least of the incidences' and the views' spacings, however uneven.
+        let mut uneven = config(&["lambert"]);
+        uneven.geometry.incidence_deg = AngleSet::List(vec![0.0, 30.0, 31.5]);
+        uneven.geometry.view_deg = AngleSet::List(vec![-70.0, -10.0, 40.0, 70.0]);
+        assert_eq!(grid_step(&uneven.plan().unwrap()), 1.5);
+        uneven.geometry.incidence_deg = AngleSet::List(vec![0.0, 30.0]);
+        assert_eq!(grid_step(&uneven.plan().unwrap()), 30.0);
         let grid: Vec<Point> = plan.steps.iter().map(|s| s.point).collect();
         let chosen: Vec<Point> = grid
             .iter()
