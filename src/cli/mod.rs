@@ -318,6 +318,8 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
         }
     );
     let on_a_rig = profile.is_some_and(|p| !p.is_gsp());
+    // A rig whose arms pass each other moves straight past the source, and its estimates with it.
+    let straight = profile.is_some_and(|p| p.passes_source_straight());
     let rig = match profile.filter(|_| on_a_rig) {
         // The plan's [timing] is GSP's; a rig's stages and detector keep their own
         // time, which only running the plan on them tells: here on their simulators.
@@ -335,7 +337,7 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
         // A rig's plan may hold fewer points than the grid's estimate was made of.
         None if on_a_rig => outln!(
             "estimate     {} of instrument time, with exposures and references, after the warm-up (by the plan's [timing], a GSP instrument's)",
-            hms(rig::timing_model_s(cfg, &plan, 1.0))
+            hms(rig::timing_model_s(cfg, &plan, 1.0, straight))
         ),
         None => outln!(
             "estimate     {} of instrument time, with exposures and references, after the warm-up",
@@ -354,7 +356,7 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
             );
             outln!(
                 "             (the devices at their factory settings, on the simulator's sample, whose light sets an adaptive exposure such as a PR-655's; by the plan's [timing], for a GSP instrument: {})",
-                hms(rig::timing_model_s(cfg, &plan, 1.0))
+                hms(rig::timing_model_s(cfg, &plan, 1.0, straight))
             );
         }
     }
@@ -374,12 +376,13 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
         if let Some(run) = &rig
             && scaled.adaptive.time_scale == 0.0
         {
-            scaled.adaptive.time_scale = rig::time_scale(run, cfg, &plan);
+            scaled.adaptive.time_scale = rig::time_scale(run, cfg, &plan, straight);
         }
         let cfg = &scaled;
         let a = &cfg.adaptive;
         let chooser =
             crate::sweep::adaptive::Chooser::new(cfg, &plan).map_err(|e| UsageError(format!("sweep plan: {e}")))?;
+        let chooser = if straight { chooser.going_straight() } else { chooser };
         let coarse = chooser.coarse();
         let points: Vec<_> = match &coarse.decision {
             crate::sweep::adaptive::Decision::Measure(p) => p.iter().map(|p| p.point).collect(),

@@ -383,10 +383,12 @@ pub(super) async fn dry_run(profile: &Profile, cfg: &crate::sweep::plan::SweepCo
 
 /// Instrument seconds of `plan`'s points, measured in order with their
 /// references, by the plan's `[timing]` (a GSP instrument's), its scans `k`
-/// times as long.
-pub(super) fn timing_model_s(cfg: &crate::sweep::plan::SweepConfig, plan: &Plan, k: f64) -> f64 {
+/// times as long, its moves straight past the source where `straight` (the
+/// rig's arms pass each other, [`Profile::passes_source_straight`]).
+pub(super) fn timing_model_s(cfg: &crate::sweep::plan::SweepConfig, plan: &Plan, k: f64, straight: bool) -> f64 {
     use crate::sweep::references::{Clock, Timeline};
-    let mut t = Timeline::on(Clock::new(cfg).with_scans_scaled(k));
+    let clock = Clock::new(cfg).with_scans_scaled(k);
+    let mut t = Timeline::on(if straight { clock.going_straight() } else { clock });
     t.measure(&plan.steps.iter().map(|s| s.point).collect::<Vec<_>>());
     t.park();
     t.t
@@ -397,8 +399,11 @@ pub(super) fn timing_model_s(cfg: &crate::sweep::plan::SweepConfig, plan: &Plan,
 /// that of its dry `run`, the moves kept (the model's time is nearly linear
 /// in it), within `[adaptive] time_scale`'s domain. The adaptive sweep's
 /// `time_scale` there.
-pub(super) fn time_scale(run: &DryRun, cfg: &crate::sweep::plan::SweepConfig, plan: &Plan) -> f64 {
-    let (moves, scans) = (timing_model_s(cfg, plan, 0.0), timing_model_s(cfg, plan, 1.0));
+pub(super) fn time_scale(run: &DryRun, cfg: &crate::sweep::plan::SweepConfig, plan: &Plan, straight: bool) -> f64 {
+    let (moves, scans) = (
+        timing_model_s(cfg, plan, 0.0, straight),
+        timing_model_s(cfg, plan, 1.0, straight),
+    );
     ((run.total_s - run.warmup_s - moves) / (scans - moves)).clamp(0.01, 1000.0)
 }
 

@@ -846,7 +846,7 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
             let mut plan = cfg.plan().map_err(|e| UsageError(format!("sweep plan: {e}")))?;
             p.fit_plan(&mut plan).map_err(UsageError)?;
             let run = runtime(true)?.block_on(super::rig::dry_run(p, &cfg, &plan))?;
-            cfg.adaptive.time_scale = super::rig::time_scale(&run, &cfg, &plan);
+            cfg.adaptive.time_scale = super::rig::time_scale(&run, &cfg, &plan, p.passes_source_straight());
         }
     }
     let simulated = match &profile {

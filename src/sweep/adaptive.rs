@@ -404,6 +404,16 @@ impl<'a> Chooser<'a> {
         })
     }
 
+    /// This chooser for an instrument whose arms pass each other: its
+    /// candidates' moves and its budget's timeline go straight past the source
+    /// ([`Clock::going_straight`]), as the runner moves them.
+    pub fn going_straight(self) -> Chooser<'a> {
+        Chooser {
+            clock: self.clock.going_straight(),
+            ..self
+        }
+    }
+
     /// The most points the sweep may measure.
     pub fn point_budget(&self) -> usize {
         match self.cfg.max_points {

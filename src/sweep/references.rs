@@ -83,6 +83,8 @@ pub struct Clock<'a> {
     clear: f64,
     scan_s: f64,
     byte_s: f64,
+    /// Whether a move that would pass the source goes round it (false where the arms pass each other).
+    round_the_source: bool,
 }
 
 impl<'a> Clock<'a> {
@@ -96,6 +98,27 @@ impl<'a> Clock<'a> {
                 0 => 0.0,
                 baud => 10.0 / f64::from(baud),
             },
+            round_the_source: true,
+        }
+    }
+
+    /// This clock for an instrument whose arms pass each other (a rig with
+    /// `arms_can_pass` and no tilt axis, [`crate::instrument::Instrument::goes_round_the_source`]
+    /// false): no move goes round the source, as the runner moves it.
+    pub fn going_straight(self) -> Clock<'a> {
+        Clock {
+            round_the_source: false,
+            ..self
+        }
+    }
+
+    /// The waypoints round the source from `a` to `b`: none where the straight
+    /// path is clear, or on an instrument whose arms pass each other.
+    pub fn route(&self, a: &[f64; 4], b: &[f64; 4]) -> Vec<[f64; 4]> {
+        if self.round_the_source {
+            route(a, b, self.clear, self.cfg.geometry.detour_tilt_deg)
+        } else {
+            Vec::new()
         }
     }
 
@@ -127,10 +150,10 @@ impl<'a> Clock<'a> {
 
     /// Seconds of motion from `a` to `b`, round the source where the straight path would pass it.
     pub fn travel_s(&self, a: &[f64; 4], b: &[f64; 4]) -> f64 {
-        let (t, tilt) = (&self.cfg.timing, self.cfg.geometry.detour_tilt_deg);
+        let t = &self.cfg.timing;
         let mut s = 0.0;
         let mut from = *a;
-        for w in route(a, b, self.clear, tilt) {
+        for w in self.route(a, b) {
             s += move_time(t, &from, &w);
             from = w;
         }
@@ -300,8 +323,7 @@ impl<'a> Timeline<'a> {
             self.take_white(p.inc);
         }
         // The last point's fetch, overlapped with this move where it needs no detour.
-        let tilt = self.clock.cfg.geometry.detour_tilt_deg;
-        if self.fetch_s > 0.0 && route(&self.at, &p.pose(), self.clock.clear, tilt).is_empty() {
+        if self.fetch_s > 0.0 && self.clock.route(&self.at, &p.pose()).is_empty() {
             self.t -= self.fetch_s.min(self.clock.travel_s(&self.at, &p.pose()));
         }
         self.go(p.pose());
@@ -347,6 +369,27 @@ mod tests {
         assert_eq!(whites_due(&clock, HOME, &run, 100.0, taken), vec![0.0, 30.0, 60.0]);
         let taken = |k| (k == white_key(30.0)).then_some(100.0);
         assert_eq!(whites_due(&clock, HOME, &run, 100.0, taken), vec![0.0, 60.0]);
+    }
+
+    #[test]
+    fn a_clock_going_straight_moves_past_the_source_as_a_rig_whose_arms_pass_does() {
+        let cfg = SweepConfig::default();
+        let (round, straight) = (Clock::new(&cfg), Clock::new(&cfg).going_straight());
+        // From the source's side to the specular side at 30°: the detector crosses the source.
+        let (a, b) = ([30.0, -50.0, 0.0, 0.0], [30.0, 20.0, 0.0, 0.0]);
+        assert!(!round.route(&a, &b).is_empty());
+        assert!(straight.route(&a, &b).is_empty());
+        assert_eq!(straight.travel_s(&a, &b), move_time(&cfg.timing, &a, &b));
+        assert!(round.travel_s(&a, &b) > straight.travel_s(&a, &b) + 0.5);
+        // The timeline of such points (a white pass, then across the source and back) follows it.
+        let run = [point(0.0, 30.0, -50.0), point(0.0, 30.0, 20.0), point(0.0, 30.0, -40.0)];
+        let (mut tr, mut ts) = (Timeline::on(round), Timeline::on(straight));
+        tr.measure(&run);
+        ts.measure(&run);
+        assert!(tr.t > ts.t + 1.0, "{} {}", tr.t, ts.t);
+        // Clear of the source, both move alike.
+        let c = [30.0, 40.0, 0.0, 0.0];
+        assert_eq!(round.travel_s(&b, &c), straight.travel_s(&b, &c));
     }
 
     #[test]

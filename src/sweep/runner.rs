@@ -15,7 +15,7 @@ use tokio::time::Instant;
 
 use super::adaptive::{Chooser, Decision, Observation, StopReason};
 use super::event::{Flag, RawScan, ScanKind, Sink, SinkError, SweepEvent};
-use super::plan::{ExposureMode, HOME, Plan, Point, SweepConfig, WarmupPolicy, route};
+use super::plan::{ExposureMode, HOME, Plan, Point, SweepConfig, WarmupPolicy};
 use super::reduce::{self, WhiteRef};
 use super::references::{AGE_MARGIN_S, Clock, ReferenceSchedule, fresh, runs, white_key, whites_due};
 use crate::brdf::PtfeWhite;
@@ -109,10 +109,16 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         sink: &'a mut S,
         stop: impl Into<StopSignal>,
     ) -> Self {
+        // The model's moves are the runner's: round the source, or straight where the arms pass.
+        let clock_model = if d.goes_round_the_source() {
+            Clock::new(cfg)
+        } else {
+            Clock::new(cfg).going_straight()
+        };
         Runner {
             d,
             cfg,
-            clock_model: Clock::new(cfg),
+            clock_model,
             plan,
             sink,
             stop: stop.into(),
@@ -148,11 +154,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
     /// The waypoints round the source from `a` to `b`: none where the straight
     /// path is clear, or where the instrument's arms pass each other.
     fn route(&self, a: &[f64; 4], b: &[f64; 4]) -> Vec<[f64; 4]> {
-        if self.d.goes_round_the_source() {
-            route(a, b, self.clear(), self.cfg.geometry.detour_tilt_deg)
-        } else {
-            Vec::new()
-        }
+        self.clock_model.route(a, b)
     }
 
     fn t(&self) -> f64 {
@@ -461,6 +463,11 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         self.next_ref = progress.next_ref.max(1);
         let r = if self.cfg.adaptive.enabled {
             let chooser = Chooser::new(self.cfg, self.plan)?;
+            let chooser = if self.d.goes_round_the_source() {
+                chooser
+            } else {
+                chooser.going_straight()
+            };
             let total = chooser.point_budget();
             self.emit(SweepEvent::Started {
                 total,
