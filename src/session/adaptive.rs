@@ -12,7 +12,7 @@ use std::path::Path;
 
 use super::SessionError;
 
-use crate::sweep::adaptive::{Decision, Reason, Round};
+use crate::sweep::adaptive::{Decision, REST_STEPS, Reason, Round};
 
 /// The file name inside a session.
 pub const FILE: &str = "adaptive.csv";
@@ -36,14 +36,15 @@ pub fn round(r: &Round) -> String {
             "# round {}: {}",
             r.index,
             match (&r.decision, r.fits) {
-                (Decision::Stop(_), true) => "the best model fits within the noise",
-                (Decision::Stop(_), false) => "no model fits within the noise",
-                (Decision::Measure(_), true) => "the best model fits within the noise: choosing by information",
-                (Decision::Measure(p), false) if p.iter().any(|p| matches!(p.reason, Reason::Rest { .. })) => {
-                    "no model fits within the noise, and no open point is further than four grid steps from a row: the rest of the grid in one pass"
-                }
+                (Decision::Stop(_), true) => "the best model fits within the noise".to_string(),
+                (Decision::Stop(_), false) => "no model fits within the noise".to_string(),
+                (Decision::Measure(_), true) =>
+                    "the best model fits within the noise: choosing by information".to_string(),
+                (Decision::Measure(p), false) if p.iter().any(|p| matches!(p.reason, Reason::Rest { .. })) => format!(
+                    "no model fits within the noise, and no open point is further than {REST_STEPS} grid steps from a row: the rest of the grid in one pass"
+                ),
                 (Decision::Measure(_), false) => {
-                    "no model fits within the noise: filling the grid where the residuals are largest"
+                    "no model fits within the noise: filling the grid where the residuals are largest".to_string()
                 }
             }
         );

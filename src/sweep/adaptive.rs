@@ -921,7 +921,7 @@ fn best_of(scores: impl Iterator<Item = (usize, f64)>) -> Option<(usize, f64)> {
 /// again and again for points that each sit beside a row. On the default
 /// fabric the whole fill takes 1.63 of the plain sweep's time with 4, 1.79
 /// with 2, 1.95 without the rule (`docs/adaptive.md`).
-const REST_STEPS: f64 = 4.0;
+pub const REST_STEPS: f64 = 4.0;
 
 /// χ² by which the second model must trail the best for the two to count as told apart (5σ).
 const DECIDED_CHI2: f64 = 25.0;
