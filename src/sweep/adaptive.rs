@@ -629,6 +629,23 @@ impl<'a> Chooser<'a> {
                 t.measure(&picks.iter().map(|p| p.point).collect::<Vec<_>>());
                 Self::parked_s(t)
             };
+            if picks.iter().any(|p| matches!(p.reason, Reason::Rest { .. })) && with(&picks) > self.cfg.max_time_s {
+                // The rest cut by its holes, not its order: the most of the best that fit,
+                // from every orientation, rather than the first orientations' whole runs.
+                let mut ranked = std::mem::take(&mut picks);
+                ranked.sort_by(|a, b| rest_score(b).total_cmp(&rest_score(a)));
+                let (mut lo, mut hi) = (0, ranked.len());
+                while lo < hi {
+                    let k = (lo + hi).div_ceil(2);
+                    let mut trial = ranked[..k].to_vec();
+                    self.order(&mut trial, &at);
+                    if with(&trial) <= self.cfg.max_time_s {
+                        (lo, picks) = (k, trial);
+                    } else {
+                        hi = k - 1;
+                    }
+                }
+            }
             while !picks.is_empty() && with(&picks) > self.cfg.max_time_s {
                 picks.pop();
             }
@@ -903,6 +920,16 @@ impl<'a> Chooser<'a> {
             picks.push(batch.take(self, j, Reason::Residual { z, gap_deg: d }));
         }
         picks
+    }
+}
+
+/// What a rest pick is worth when a time budget cuts the rest: |r/σ| of its
+/// nearest row times the area of its hole, as the fill scores it, without the
+/// seconds (which depend on the picks around it).
+fn rest_score(p: &Pick) -> f64 {
+    match p.reason {
+        Reason::Rest { z, gap_deg } => z * gap_deg.min(90.0).powi(2),
+        _ => 0.0,
     }
 }
 
@@ -1291,6 +1318,27 @@ mod tests {
         c2.adaptive.max_points = chosen.len() + 10;
         let ch2 = Chooser::new(&c2, &plan).unwrap();
         assert_eq!(picks(&ch2.next(1, std::slice::from_ref(&chosen), &observed)).len(), 10);
+        // With a time budget that holds a tenth of it, the rest keeps its best holes, wherever
+        // they are (cut in measuring order, only the first orientation would keep any), and
+        // ends within the budget.
+        let so_far = ch.estimate_s(std::slice::from_ref(&chosen));
+        let whole = ch.estimate_s(&[chosen.clone(), points(&r)]);
+        let mut c3 = config(&["lambert"]);
+        c3.adaptive.max_time_s = so_far + 0.1 * (whole - so_far);
+        let ch3 = Chooser::new(&c3, &plan).unwrap();
+        let cut = ch3.next(1, std::slice::from_ref(&chosen), &observed);
+        let kept: BTreeSet<(i64, i64, i64)> = picks(&cut).iter().map(|p| p.point.key()).collect();
+        let (inside, outside): (Vec<&Pick>, Vec<&Pick>) = batch.iter().partition(|p| kept.contains(&p.point.key()));
+        let worst_kept = inside.iter().map(|p| rest_score(p)).fold(f64::INFINITY, f64::min);
+        assert!(
+            outside.iter().all(|p| rest_score(p) <= worst_kept),
+            "a dropped hole outscores a kept one"
+        );
+        let cut = points(&cut);
+        assert!(!cut.is_empty() && cut.len() < batch.len() / 4, "{}", cut.len());
+        let orientations: BTreeSet<i64> = cut.iter().map(|p| p.key().0).collect();
+        assert!(orientations.len() > 1, "{cut:?}");
+        assert!(ch3.estimate_s(&[chosen.clone(), cut]) <= c3.adaptive.max_time_s);
     }
 
     #[test]
