@@ -380,9 +380,9 @@ fn print_plan(cfg: &SweepConfig, profile: Option<&crate::instrument::profile::Pr
         }
         let cfg = &scaled;
         let a = &cfg.adaptive;
-        let chooser =
-            crate::sweep::adaptive::Chooser::new(cfg, &plan).map_err(|e| UsageError(format!("sweep plan: {e}")))?;
-        let chooser = if straight { chooser.going_straight() } else { chooser };
+        let chooser = crate::sweep::adaptive::Chooser::new(cfg, &plan)
+            .map_err(|e| UsageError(format!("sweep plan: {e}")))?
+            .going_straight(straight);
         let coarse = chooser.coarse();
         let points: Vec<_> = match &coarse.decision {
             crate::sweep::adaptive::Decision::Measure(p) => p.iter().map(|p| p.point).collect(),

@@ -387,8 +387,7 @@ pub(super) async fn dry_run(profile: &Profile, cfg: &crate::sweep::plan::SweepCo
 /// rig's arms pass each other, [`Profile::passes_source_straight`]).
 pub(super) fn timing_model_s(cfg: &crate::sweep::plan::SweepConfig, plan: &Plan, k: f64, straight: bool) -> f64 {
     use crate::sweep::references::{Clock, Timeline};
-    let clock = Clock::new(cfg).with_scans_scaled(k);
-    let mut t = Timeline::on(if straight { clock.going_straight() } else { clock });
+    let mut t = Timeline::on(Clock::new(cfg).with_scans_scaled(k).going_straight(straight));
     t.measure(&plan.steps.iter().map(|s| s.point).collect::<Vec<_>>());
     t.park();
     t.t

@@ -404,12 +404,12 @@ impl<'a> Chooser<'a> {
         })
     }
 
-    /// This chooser for an instrument whose arms pass each other: its
-    /// candidates' moves and its budget's timeline go straight past the source
-    /// ([`Clock::going_straight`]), as the runner moves them.
-    pub fn going_straight(self) -> Chooser<'a> {
+    /// This chooser with its candidates' moves and its budget's timeline
+    /// straight past the source where `straight` (an instrument whose arms
+    /// pass each other, [`Clock::going_straight`]), as the runner moves them.
+    pub fn going_straight(self, straight: bool) -> Chooser<'a> {
         Chooser {
-            clock: self.clock.going_straight(),
+            clock: self.clock.going_straight(straight),
             ..self
         }
     }
@@ -893,7 +893,7 @@ impl<'a> Chooser<'a> {
                 })
                 .collect()
         };
-        let score = |batch: &Batch, j: usize, d: f64, z: f64| z * d.min(90.0).powi(2) / batch.cost_s(self, j);
+        let score = |batch: &Batch, j: usize, d: f64, z: f64| hole_score(z, d) / batch.cost_s(self, j);
         let near = nearest_rows(&known, batch);
         if !known.is_empty() && near.iter().all(|&(_, d, _)| d <= REST_STEPS * self.step_deg + 1e-9) {
             let mut rest: Vec<(usize, f64, f64, f64)> =
@@ -923,12 +923,18 @@ impl<'a> Chooser<'a> {
     }
 }
 
-/// What a rest pick is worth when a time budget cuts the rest: |r/σ| of its
-/// nearest row times the area of its hole, as the fill scores it, without the
-/// seconds (which depend on the picks around it).
+/// What filling a hole is worth, before its seconds: |r/σ| of the nearest row
+/// times the area the pick takes from the hole, the square of its distance
+/// `gap_deg` from that row (see [`Chooser::residual`]).
+fn hole_score(z: f64, gap_deg: f64) -> f64 {
+    z * gap_deg.min(90.0).powi(2)
+}
+
+/// What a rest pick is worth when a time budget cuts the rest: its
+/// [`hole_score`], without the seconds (which depend on the picks around it).
 fn rest_score(p: &Pick) -> f64 {
     match p.reason {
-        Reason::Rest { z, gap_deg } => z * gap_deg.min(90.0).powi(2),
+        Reason::Rest { z, gap_deg } => hole_score(z, gap_deg),
         _ => 0.0,
     }
 }

@@ -102,12 +102,13 @@ impl<'a> Clock<'a> {
         }
     }
 
-    /// This clock for an instrument whose arms pass each other (a rig with
-    /// `arms_can_pass` and no tilt axis, [`crate::instrument::Instrument::goes_round_the_source`]
-    /// false): no move goes round the source, as the runner moves it.
-    pub fn going_straight(self) -> Clock<'a> {
+    /// This clock with moves that go straight past the source where `straight`:
+    /// an instrument whose arms pass each other (a rig with `arms_can_pass` and
+    /// no tilt axis, [`crate::instrument::Instrument::goes_round_the_source`]
+    /// false), as the runner moves it; round it otherwise.
+    pub fn going_straight(self, straight: bool) -> Clock<'a> {
         Clock {
-            round_the_source: false,
+            round_the_source: !straight,
             ..self
         }
     }
@@ -374,7 +375,7 @@ mod tests {
     #[test]
     fn a_clock_going_straight_moves_past_the_source_as_a_rig_whose_arms_pass_does() {
         let cfg = SweepConfig::default();
-        let (round, straight) = (Clock::new(&cfg), Clock::new(&cfg).going_straight());
+        let (round, straight) = (Clock::new(&cfg), Clock::new(&cfg).going_straight(true));
         // From the source's side to the specular side at 30°: the detector crosses the source.
         let (a, b) = ([30.0, -50.0, 0.0, 0.0], [30.0, 20.0, 0.0, 0.0]);
         assert!(!round.route(&a, &b).is_empty());

@@ -110,11 +110,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         stop: impl Into<StopSignal>,
     ) -> Self {
         // The model's moves are the runner's: round the source, or straight where the arms pass.
-        let clock_model = if d.goes_round_the_source() {
-            Clock::new(cfg)
-        } else {
-            Clock::new(cfg).going_straight()
-        };
+        let clock_model = Clock::new(cfg).going_straight(!d.goes_round_the_source());
         Runner {
             d,
             cfg,
@@ -462,12 +458,7 @@ impl<'a, I: Instrument, S: Sink> Runner<'a, I, S> {
         self.seq = progress.next_seq.max(1);
         self.next_ref = progress.next_ref.max(1);
         let r = if self.cfg.adaptive.enabled {
-            let chooser = Chooser::new(self.cfg, self.plan)?;
-            let chooser = if self.d.goes_round_the_source() {
-                chooser
-            } else {
-                chooser.going_straight()
-            };
+            let chooser = Chooser::new(self.cfg, self.plan)?.going_straight(!self.d.goes_round_the_source());
             let total = chooser.point_budget();
             self.emit(SweepEvent::Started {
                 total,
