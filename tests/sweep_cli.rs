@@ -385,6 +385,46 @@ fn chosen(dir: &Path) -> Vec<String> {
 }
 
 #[test]
+fn an_adaptive_sweep_without_a_budget_measures_the_rest_of_the_grid_in_one_pass_once_no_model_fits() {
+    // Without `max_points`, nothing stops the sweep before the grid's end: once
+    // silk-ward is seen not to fit the fabric, the rest follows the coarse pass at once.
+    let base = tempfile::tempdir().unwrap();
+    let plan = base.path().join("plan.toml");
+    std::fs::write(&plan, ADAPTIVE_PLAN.replace("max_points = 129\n", "")).unwrap();
+    let dir = base.path().join("s");
+    let out = gonio()
+        .args(["sweep", "--config"])
+        .arg(&plan)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(rows(&dir.join("measurements.csv")).len(), 1146);
+    let picks = chosen(&dir);
+    assert_eq!(picks.len(), 1146);
+    assert!(
+        picks[..81]
+            .iter()
+            .all(|p| p.starts_with("0,") && p.ends_with(",coarse")),
+        "{picks:?}"
+    );
+    assert!(
+        picks[81..].iter().all(|p| p.starts_with("1,") && p.ends_with(",rest")),
+        "{picks:?}"
+    );
+    let log = std::fs::read_to_string(dir.join("adaptive.csv")).unwrap();
+    assert!(
+        log.contains(
+            "# round 1: no model fits within the noise, and no budget can stop the sweep before the grid's end"
+        ),
+        "{log}"
+    );
+    let manifest = std::fs::read_to_string(dir.join("manifest.toml")).unwrap();
+    assert!(manifest.contains("every point of the grid is measured"), "{manifest}");
+}
+
+#[test]
 fn a_killed_adaptive_sweep_resumes_to_the_points_an_uninterrupted_one_chooses() {
     let base = tempfile::tempdir().unwrap();
     let (plan, sim) = (base.path().join("plan.toml"), base.path().join("sim.toml"));

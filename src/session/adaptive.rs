@@ -40,6 +40,12 @@ pub fn round(r: &Round) -> String {
                 (Decision::Stop(_), false) => "no model fits within the noise".to_string(),
                 (Decision::Measure(_), true) =>
                     "the best model fits within the noise: choosing by information".to_string(),
+                (Decision::Measure(p), false)
+                    if p.iter()
+                        .any(|p| matches!(p.reason, Reason::Rest { unbudgeted: true, .. })) =>
+                {
+                    "no model fits within the noise, and no budget can stop the sweep before the grid's end: the rest of the grid in one pass".to_string()
+                }
                 (Decision::Measure(p), false) if p.iter().any(|p| matches!(p.reason, Reason::Rest { .. })) => format!(
                     "no model fits within the noise, and no open point is further than {REST_STEPS} grid steps from a row: the rest of the grid in one pass"
                 ),

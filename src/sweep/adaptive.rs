@@ -17,7 +17,9 @@
 //!   the batch fills the grid where the residuals are largest instead;
 //! - **rest**: once such filling has left no open point further than four of
 //!   the grid's steps from a row, the residuals no longer find holes worth a
-//!   round, and the rest of the grid is measured in one pass.
+//!   round, and the rest of the grid is measured in one pass; without a
+//!   budget that could stop the sweep first, at once (the sweep will measure
+//!   every point whatever their order, so rounds would buy only longer moves).
 //!
 //! A round's choice is a function of the plan, the seed and the rows of the
 //! rounds before it, nothing else, so a resumed or replayed session chooses as
@@ -178,13 +180,16 @@ pub enum Reason {
         /// Distance to the nearest row, degrees.
         gap_deg: f64,
     },
-    /// The best model does not fit and no open point is further than
-    /// [`REST_STEPS`] of the grid's steps from a row: the rest of the grid, in one pass.
+    /// The best model does not fit, and either no budget can stop the sweep
+    /// before the grid's end or no open point is further than [`REST_STEPS`]
+    /// of the grid's steps from a row: the rest of the grid, in one pass.
     Rest {
         /// |r/σ| of the nearest row.
         z: f64,
         /// Distance to the nearest row, degrees.
         gap_deg: f64,
+        /// Taken because no budget can stop the sweep (else because the holes are closed).
+        unbudgeted: bool,
     },
 }
 
@@ -196,7 +201,7 @@ impl Reason {
             Reason::Information { model, gain } => ("information", (*model).into(), *gain),
             Reason::Discriminate { best, second, score } => ("discriminate", format!("{best} vs {second}"), *score),
             Reason::Residual { z, gap_deg } => ("residual", format!("gap {gap_deg:.1} deg"), *z),
-            Reason::Rest { z, gap_deg } => ("rest", format!("gap {gap_deg:.1} deg"), *z),
+            Reason::Rest { z, gap_deg, .. } => ("rest", format!("gap {gap_deg:.1} deg"), *z),
         }
     }
 }
@@ -859,7 +864,10 @@ impl<'a> Chooser<'a> {
     /// candidate is further than [`REST_STEPS`] grid steps from a row, the batch
     /// is the rest of the grid (up to `limit`, the best scored): a round of
     /// `n` picks would then cross the grid for points that all sit beside a
-    /// row, and the rounds left would cross it again and again.
+    /// row, and the rounds left would cross it again and again. Without a
+    /// time budget and with `limit` holding every open point, the batch is
+    /// the rest of the grid at once: the sweep will measure all of it, and
+    /// one pass is the quickest order.
     ///
     /// The square is the area of (incidence, view) the pick takes from the
     /// hole around it. A model that does not fit ends where the rows put their
@@ -895,16 +903,27 @@ impl<'a> Chooser<'a> {
         };
         let score = |batch: &Batch, j: usize, d: f64, z: f64| hole_score(z, d) / batch.cost_s(self, j);
         let near = nearest_rows(&known, batch);
-        if !known.is_empty() && near.iter().all(|&(_, d, _)| d <= REST_STEPS * self.step_deg + 1e-9) {
+        let unbudgeted = self.unbudgeted(limit, near.len());
+        if !known.is_empty() && (unbudgeted || self.holes_closed(&near)) {
             let mut rest: Vec<(usize, f64, f64, f64)> =
                 near.iter().map(|&(j, d, z)| (j, d, z, score(batch, j, d, z))).collect();
             // Best first, ties in the grid's order: the same rest on every run.
             rest.sort_by(|a, b| b.3.total_cmp(&a.3).then(a.0.cmp(&b.0)));
             rest.truncate(limit);
             rest.sort_by_key(|r| r.0);
+            // Not `Batch::take`: no pick's cost follows from another here (they are
+            // scored above and ordered after), and extending the path by each of a
+            // thousand picks costs a million routes.
             return rest
                 .into_iter()
-                .map(|(j, d, z, _)| batch.take(self, j, Reason::Rest { z, gap_deg: d }))
+                .map(|(j, d, z, _)| Pick {
+                    point: batch.cands[j].point,
+                    reason: Reason::Rest {
+                        z,
+                        gap_deg: d,
+                        unbudgeted,
+                    },
+                })
                 .collect();
         }
         let mut picks = Vec::new();
@@ -923,6 +942,23 @@ impl<'a> Chooser<'a> {
     }
 }
 
+impl Chooser<'_> {
+    /// True when neither budget can stop the sweep before the `open` points
+    /// left: with `limit` more points allowed and no time budget, the sweep
+    /// will measure every one of them, so the order of a fill buys nothing
+    /// and one pass is the quickest. (A misfit only grows plainer with more
+    /// rows, so a fill is not undone by a later fit.)
+    fn unbudgeted(&self, limit: usize, open: usize) -> bool {
+        self.cfg.max_time_s == 0.0 && limit >= open
+    }
+
+    /// True when no open candidate of `near` (index, distance to its nearest
+    /// row, that row's |r/σ|) is further than [`REST_STEPS`] grid steps from a row.
+    fn holes_closed(&self, near: &[(usize, f64, f64)]) -> bool {
+        near.iter().all(|&(_, d, _)| d <= REST_STEPS * self.step_deg + 1e-9)
+    }
+}
+
 /// What filling a hole is worth, before its seconds: |r/σ| of the nearest row
 /// times the area the pick takes from the hole, the square of its distance
 /// `gap_deg` from that row (see [`Chooser::residual`]).
@@ -934,7 +970,7 @@ fn hole_score(z: f64, gap_deg: f64) -> f64 {
 /// [`hole_score`], without the seconds (which depend on the picks around it).
 fn rest_score(p: &Pick) -> f64 {
     match p.reason {
-        Reason::Rest { z, gap_deg } => hole_score(z, gap_deg),
+        Reason::Rest { z, gap_deg, .. } => hole_score(z, gap_deg),
         _ => 0.0,
     }
 }
@@ -951,9 +987,12 @@ fn best_of(scores: impl Iterator<Item = (usize, f64)>) -> Option<(usize, f64)> {
 /// for a filling round to take the rest of the grid: holes then span at most
 /// three points (8° on the default grid), finer than the residuals' structure
 /// (lobes tens of degrees wide), so further rounds would only cross the grid
-/// again and again for points that each sit beside a row. On the default
-/// fabric the whole fill takes 1.63 of the plain sweep's time with 4, 1.79
-/// with 2, 1.95 without the rule (`docs/adaptive.md`).
+/// again and again for points that each sit beside a row. Measured on the
+/// default fabric (`docs/adaptive.md`): the whole fill took 1.63 of the plain
+/// sweep's time with 4, 1.79 with 2, 1.95 without the rule (before a sweep
+/// without a budget took the rest at once); with 8, a budget of half the
+/// time left the fit 1.65–1.73 u from the full grid's, against 0.91–1.30 u
+/// with 4, and with 10 a third of the time left it 70 u away.
 pub const REST_STEPS: f64 = 4.0;
 
 /// χ² by which the second model must trail the best for the two to count as told apart (5σ).
@@ -1245,10 +1284,24 @@ mod tests {
     #[test]
     fn a_model_that_does_not_fit_fills_the_grid_beside_its_largest_residuals() {
         // Silk-ward rows fitted by Lambert: the lobe and the retro peak are misfits.
-        let c = config(&["lambert"]);
+        // A time budget, so that the order of the fill matters.
+        let mut c = config(&["lambert"]);
+        c.adaptive.max_time_s = 3600.0;
         let plan = c.plan().unwrap();
         let ch = Chooser::new(&c, &plan).unwrap();
         let (chosen, observed) = coarse_rows(&ch, &SILK, 0.003, 7);
+        // Without a budget the sweep will measure the whole grid whatever the
+        // order: the rest of it, in one pass, at once.
+        let c0 = config(&["lambert"]);
+        let ch0 = Chooser::new(&c0, &plan).unwrap();
+        let r0 = ch0.next(1, std::slice::from_ref(&chosen), &observed);
+        let rest = picks(&r0);
+        assert_eq!(rest.len(), plan.steps.len() - chosen.len());
+        assert!(
+            rest.iter()
+                .all(|p| matches!(p.reason, Reason::Rest { unbudgeted: true, .. }))
+        );
+        assert!(crate::session::adaptive::round(&r0).contains("no budget can stop the sweep"));
         let r = ch.next(1, std::slice::from_ref(&chosen), &observed);
         assert!(
             !r.fits && r.assessed[0].chi2_red > c.adaptive.misfit_chi2,
@@ -1284,8 +1337,10 @@ mod tests {
     #[test]
     fn a_fill_that_has_covered_the_grid_takes_the_rest_of_it_in_one_round() {
         // Lambert on silk-ward rows at two of every three grid points: each open point is a
-        // step from a row, so the round takes every one of them, as one pass.
-        let c = config(&["lambert"]);
+        // step from a row, so the round takes every one of them, as one pass, even
+        // with a budget (one the rest fits in).
+        let mut c = config(&["lambert"]);
+        c.adaptive.max_time_s = 1e6;
         let plan = c.plan().unwrap();
         let ch = Chooser::new(&c, &plan).unwrap();
         assert_eq!(ch.step_deg, 2.0);
@@ -1309,12 +1364,19 @@ mod tests {
         let batch = picks(&r);
         assert_eq!(batch.len(), grid.len() - chosen.len());
         for p in &batch {
-            let Reason::Rest { gap_deg, .. } = p.reason else {
+            let Reason::Rest {
+                gap_deg,
+                unbudgeted: false,
+                ..
+            } = p.reason
+            else {
                 panic!("{:?}", p.reason)
             };
             assert!(gap_deg > 0.0 && gap_deg <= REST_STEPS * ch.step_deg, "{gap_deg}");
         }
-        assert!(crate::session::adaptive::round(&r).contains("the rest of the grid in one pass"));
+        assert!(
+            crate::session::adaptive::round(&r).contains("grid steps from a row: the rest of the grid in one pass")
+        );
         // Ordered as one serpentine: each orientation's points together, incidences ascending.
         let keys: Vec<(i64, i64)> = batch.iter().map(|p| (p.point.key().0, p.point.key().1)).collect();
         let runs = keys.windows(2).filter(|w| w[0] != w[1]).count() + 1;
