@@ -14,6 +14,8 @@ use std::f64::consts::PI;
 use super::models::{Model, Param, p};
 use crate::units::Vec3;
 
+mod gradient;
+
 /// Width of the shadowing–masking blend between the product and the minimum, radians (20°).
 const SIGMA: f64 = 20.0 * PI / 180.0;
 
@@ -233,10 +235,12 @@ struct SetTerms {
     norm_v: f64,
 }
 
-/// One distinct sampled thread section: tangent t, normal n and binormal b in
-/// the sample frame, and how many samples of the curve share it.
+/// One distinct sampled thread section: its tangent offset ψ (radians),
+/// tangent t, normal n and binormal b in the sample frame, and how many
+/// samples of the curve share it.
 #[derive(Debug, Clone)]
 struct Frame {
+    psi: f64,
     t: Vec3,
     n: Vec3,
     b: Vec3,
@@ -255,24 +259,22 @@ impl SampledFabric {
             let ts = &f.sets[j];
             let u = dirs[j];
             let offsets = ts.samples();
-            let mut frames: Vec<(f64, Frame)> = Vec::new();
+            let mut frames: Vec<Frame> = Vec::new();
             for psi in &offsets {
-                if let Some((_, fr)) = frames.iter_mut().find(|(o, _)| o == psi) {
+                if let Some(fr) = frames.iter_mut().find(|fr| fr.psi == *psi) {
                     fr.count += 1.0;
                     continue;
                 }
                 let (sp, cp) = psi.sin_cos();
                 let t = u.scale(cp).plus(z.scale(sp));
                 let n = u.scale(-sp).plus(z.scale(cp));
-                frames.push((
-                    *psi,
-                    Frame {
-                        t,
-                        n,
-                        b: t.cross(n),
-                        count: 1.0,
-                    },
-                ));
+                frames.push(Frame {
+                    psi: *psi,
+                    t,
+                    n,
+                    b: t.cross(n),
+                    count: 1.0,
+                });
             }
             let (gs, gv) = (ts.gamma_s_deg.to_radians(), ts.gamma_v_deg.to_radians());
             let root = (2.0 * PI).sqrt();
@@ -289,7 +291,7 @@ impl SampledFabric {
                 norm_s: 1.0 / (gs * root),
                 norm_v: 1.0 / (gv * root),
             };
-            (terms, frames.into_iter().map(|(_, f)| f).collect())
+            (terms, frames)
         });
         SampledFabric {
             eta: f.eta,
@@ -318,15 +320,7 @@ impl SampledFabric {
     /// session's fits, same bits). This is the one implementation, used one
     /// geometry at a time too.
     pub fn parts_of(&self, pairs: impl Iterator<Item = (Vec3, Vec3)>) -> Vec<Parts> {
-        let mut dirs = Columns::default();
-        for (l, v) in pairs {
-            dirs.lx.push(l.x);
-            dirs.ly.push(l.y);
-            dirs.lz.push(l.z);
-            dirs.vx.push(v.x);
-            dirs.vy.push(v.y);
-            dirs.vz.push(v.z);
-        }
+        let dirs = Columns::of(pairs);
         let n = dirs.lx.len();
         let mut sums = [
             [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
@@ -338,21 +332,31 @@ impl SampledFabric {
                 sections_dispatch(self.eta, terms, fr, &dirs, s, vol, q);
             }
         }
-        let (w1, w2) = (self.sets[0].0.weight, self.sets[1].0.weight);
         (0..n)
             .map(|k| {
-                let (lz, vz) = (dirs.lz[k], dirs.vz[k]);
-                let q = self.gap * vz + w1 * sums[0][2][k] + w2 * sums[1][2][k];
-                if lz <= 0.0 || vz <= 0.0 || q <= 0.0 {
-                    return Parts::default();
-                }
-                let c = 1.0 / (q * lz);
-                Parts {
-                    surface: (w1 * sums[0][0][k] + w2 * sums[1][0][k]) * c,
-                    volume: [w1 * sums[0][1][k] * c, w2 * sums[1][1][k] * c],
-                }
+                let at = |j: usize| sums[j].each_ref().map(|c| c[k]);
+                self.parts_at(dirs.lz[k], dirs.vz[k], [at(0), at(1)])
+                    .map_or_else(Parts::default, |(p, _, _)| p)
             })
             .collect()
+    }
+
+    /// The parts at one geometry (cos θi `lz`, cos θo `vz`) from each set's
+    /// sums over its sections (surface, volume, P(ωr)), with q (the visible
+    /// projected area, of which f_r is a ratio) and c = 1/(q cos θi); None
+    /// where f_r is 0 (either direction below the horizon, or nothing seen).
+    fn parts_at(&self, lz: f64, vz: f64, sums: [[f64; 3]; 2]) -> Option<(Parts, f64, f64)> {
+        let (w1, w2) = (self.sets[0].0.weight, self.sets[1].0.weight);
+        let q = self.gap * vz + w1 * sums[0][2] + w2 * sums[1][2];
+        if lz <= 0.0 || vz <= 0.0 || q <= 0.0 {
+            return None;
+        }
+        let c = 1.0 / (q * lz);
+        let parts = Parts {
+            surface: (w1 * sums[0][0] + w2 * sums[1][0]) * c,
+            volume: [w1 * sums[0][1] * c, w2 * sums[1][1] * c],
+        };
+        Some((parts, q, c))
     }
 }
 
@@ -367,16 +371,22 @@ struct Columns {
     vz: Vec<f64>,
 }
 
-/// Adds one section's terms at every geometry, `count` times: to `surface`
-/// f_s · M · P · cos θi(t) / cos² θd, to `volume` the same of f_v per unit
-/// albedo, and to `q` P(ωr).
-///
-/// The angles of `docs/cloth.md` §1 enter only through differences, sums and
-/// cosines, so each difference is one `atan2` of the two directions'
-/// coordinates (a rotation's angle) and cosines of single angles are ratios of
-/// coordinates. Where the spec sets a term to zero (P = 0, cos² θd or
-/// cos θi + cos θr below 1e-12) the term is computed anyway and masked, so the
-/// loop has no branch.
+impl Columns {
+    /// The columns of `pairs` (L, V).
+    fn of(pairs: impl Iterator<Item = (Vec3, Vec3)>) -> Columns {
+        let mut dirs = Columns::default();
+        for (l, v) in pairs {
+            dirs.lx.push(l.x);
+            dirs.ly.push(l.y);
+            dirs.lz.push(l.z);
+            dirs.vx.push(v.x);
+            dirs.vy.push(v.y);
+            dirs.vz.push(v.z);
+        }
+        dirs
+    }
+}
+
 /// [`sections`], compiled a second time for AVX2 and chosen at run time where
 /// the processor has it: the loop is the same code, vectorised four geometries
 /// wide. Without FMA (which would round differently) and without reordering,
@@ -392,18 +402,23 @@ fn sections_dispatch(
     q: &mut [f64],
 ) {
     #[cfg(target_arch = "x86_64")]
-    {
-        #[cfg(test)]
-        let allowed = !tests::SCALAR_ONLY.load(std::sync::atomic::Ordering::Relaxed);
-        #[cfg(not(test))]
-        let allowed = true;
-        if allowed && std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the processor has AVX2, checked just above.
-            unsafe { sections_avx2(eta, st, fr, d, surface, volume, q) };
-            return;
-        }
+    if use_avx2() {
+        // SAFETY: the processor has AVX2 (`use_avx2`).
+        unsafe { sections_avx2(eta, st, fr, d, surface, volume, q) };
+        return;
     }
     sections(eta, st, fr, d, surface, volume, q)
+}
+
+/// Whether the loops compiled twice take their AVX2 compilation: where the
+/// processor has it, unless a test asks for the baseline one.
+#[cfg(target_arch = "x86_64")]
+fn use_avx2() -> bool {
+    #[cfg(test)]
+    let allowed = !tests::SCALAR_ONLY.load(std::sync::atomic::Ordering::Relaxed);
+    #[cfg(not(test))]
+    let allowed = true;
+    allowed && std::arch::is_x86_feature_detected!("avx2")
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -420,9 +435,11 @@ fn sections_avx2(
     sections(eta, st, fr, d, surface, volume, q)
 }
 
+/// Adds one section's terms at every geometry, `count` times: to `surface`
+/// f_s · M · P · cos θi(t) / cos² θd, to `volume` the same of f_v per unit
+/// albedo, and to `q` P(ωr) ([`section`]).
 #[inline(always)]
 fn sections(eta: f64, st: &SetTerms, fr: &Frame, d: &Columns, surface: &mut [f64], volume: &mut [f64], q: &mut [f64]) {
-    let (t, nv, b) = (fr.t, fr.n, fr.b);
     let n = surface.len();
     // Every column cut to one length up front, so the loop carries no bounds checks
     // (which would keep it from being vectorised).
@@ -430,45 +447,142 @@ fn sections(eta: f64, st: &SetTerms, fr: &Frame, d: &Columns, surface: &mut [f64
     let (cx, cy, cz) = (&d.lx[..n], &d.ly[..n], &d.lz[..n]);
     let (wx, wy, wz) = (&d.vx[..n], &d.vy[..n], &d.vz[..n]);
     for k in 0..n {
-        let (lx, ly, lz) = (cx[k], cy[k], cz[k]);
-        let (vx, vy, vz) = (wx[k], wy[k], wz[k]);
-        let (ti, tr) = (lx * t.x + ly * t.y + lz * t.z, vx * t.x + vy * t.y + vz * t.z);
-        let (ni, nr) = (lx * nv.x + ly * nv.y + lz * nv.z, vx * nv.x + vy * nv.y + vz * nv.z);
-        let (bi, br) = (lx * b.x + ly * b.y + lz * b.z, vx * b.x + vy * b.y + vz * b.z);
-        // P(ω) = max(cos ψ, 0), ψ = atan2(ω·t, ω·n).
-        let p_i = unit(ni, ti).0.max(0.0);
-        let p_r = unit(nr, tr).0.max(0.0);
-        // ψd = ψi − ψr, both in [−π/2, π/2] where P ≠ 0: the angle of (ti, ni) turned back by (tr, nr).
-        let psi_d = atan2(ti * nr - ni * tr, ni * nr + ti * tr);
-        let p = blend(psi_d, p_i, p_r);
-        // θ = asin(ω·t), cos θ = √(1 − (ω·t)²) ≥ 0; cos² θd = (1 + cos(θi − θr)) / 2.
-        let cos_i = (1.0 - ti * ti).max(0.0).sqrt();
-        let cos_r = (1.0 - tr * tr).max(0.0).sqrt();
-        let cos2_d = 0.5 * (1.0 + cos_i * cos_r + ti * tr);
-        let theta_h = 0.5 * atan2(ti * cos_r + cos_i * tr, cos_i * cos_r - ti * tr);
-        // φ = atan2(ω·b, ω·n), in the plane across t where ω's projection has length cos θ.
-        // φd = φi − φr wrapped to (−π, π] enters only as φd² and cos(φd/2), so its sign at ±π does not matter.
-        let (ui, ur) = (unit(ni, bi), unit(nr, br));
-        let phi_d = atan2(bi * nr - ni * br, ni * nr + bi * br);
-        let m = blend(phi_d, ui.0.max(0.0), ur.0.max(0.0));
-        // cos(φd/2) = |u_i + u_r| / 2 for the unit projections u: accurate even near φd = ±π.
-        let (sx, sy) = (ui.0 + ur.0, ui.1 + ur.1);
-        let half_phi = (0.5 * (sx * sx + sy * sy).sqrt()).min(1.0);
-        let f = fresnel(eta, cos2_d.max(0.0).sqrt() * half_phi);
-        let h2 = theta_h * theta_h;
-        let f_s = f * half_phi * st.norm_s * exp(-h2 * st.inv2_s);
-        let sum_cos = cos_i + cos_r;
-        let f_v =
-            (1.0 - f) * (1.0 - f) * ((1.0 - st.kd) * st.norm_v * exp(-h2 * st.inv2_v) + st.kd) / sum_cos.max(1e-300);
-        let keep = p > 0.0 && cos2_d >= 1e-12 && sum_cos >= 1e-12;
-        let w = if keep {
-            fr.count * m * p * cos_i / cos2_d.max(1e-300)
-        } else {
-            0.0
-        };
-        surface[k] += f_s * w;
-        volume[k] += f_v * w;
-        q[k] += fr.count * p_r;
+        let s = section(eta, st, fr, [cx[k], cy[k], cz[k]], [wx[k], wy[k], wz[k]]);
+        surface[k] += s.f_s * s.w;
+        volume[k] += s.f_v * s.w;
+        q[k] += fr.count * s.p_r;
+    }
+}
+
+/// One section's terms at one pair of directions, with the intermediates
+/// their derivatives take ([`gradient`]); the loop of [`sections`] keeps only
+/// `f_s`, `f_v`, `w` and `p_r`, and the compiler drops the rest.
+#[derive(Debug, Clone, Copy)]
+struct Section {
+    /// ω·t, ω·n and ω·b of L (i) and V (r).
+    ti: f64,
+    tr: f64,
+    ni: f64,
+    nr: f64,
+    bi: f64,
+    br: f64,
+    /// The unit vectors along (ω·n, ω·t): (cos ψ, sin ψ) of L and V.
+    ai: (f64, f64),
+    ar: (f64, f64),
+    /// P(ωi), P(ωr) and their blend P.
+    p_i: f64,
+    p_r: f64,
+    psi_d: f64,
+    p: f64,
+    /// cos θi, cos θr, cos² θd and θh.
+    cos_i: f64,
+    cos_r: f64,
+    cos2_d: f64,
+    theta_h: f64,
+    /// The unit vectors along (ω·n, ω·b): (cos φ, sin φ) of L and V, φd and the masking M.
+    ui: (f64, f64),
+    ur: (f64, f64),
+    phi_d: f64,
+    m: f64,
+    /// u_i + u_r, and cos(φd/2).
+    sx: f64,
+    sy: f64,
+    half_phi: f64,
+    /// Fresnel's F, θh², the lobes' exponentials and the two terms f_s, f_v.
+    f: f64,
+    h2: f64,
+    e_s: f64,
+    f_s: f64,
+    sum_cos: f64,
+    e_v: f64,
+    f_v: f64,
+    /// Whether the spec keeps the term, and its weight count · M · P · cos θi / cos² θd (0 if not).
+    keep: bool,
+    w: f64,
+}
+
+/// [`Section`] of frame `fr` at directions `l`, `v` (sample frame).
+///
+/// The angles of `docs/cloth.md` §1 enter only through differences, sums and
+/// cosines, so each difference is one `atan2` of the two directions'
+/// coordinates (a rotation's angle) and cosines of single angles are ratios of
+/// coordinates. Where the spec sets a term to zero (P = 0, cos² θd or
+/// cos θi + cos θr below 1e-12) the term is computed anyway and masked, so a
+/// loop over it has no branch.
+#[inline(always)]
+fn section(eta: f64, st: &SetTerms, fr: &Frame, l: [f64; 3], v: [f64; 3]) -> Section {
+    let (t, nv, b) = (fr.t, fr.n, fr.b);
+    let [lx, ly, lz] = l;
+    let [vx, vy, vz] = v;
+    let (ti, tr) = (lx * t.x + ly * t.y + lz * t.z, vx * t.x + vy * t.y + vz * t.z);
+    let (ni, nr) = (lx * nv.x + ly * nv.y + lz * nv.z, vx * nv.x + vy * nv.y + vz * nv.z);
+    let (bi, br) = (lx * b.x + ly * b.y + lz * b.z, vx * b.x + vy * b.y + vz * b.z);
+    // P(ω) = max(cos ψ, 0), ψ = atan2(ω·t, ω·n).
+    let (ai, ar) = (unit(ni, ti), unit(nr, tr));
+    let p_i = ai.0.max(0.0);
+    let p_r = ar.0.max(0.0);
+    // ψd = ψi − ψr, both in [−π/2, π/2] where P ≠ 0: the angle of (ti, ni) turned back by (tr, nr).
+    let psi_d = atan2(ti * nr - ni * tr, ni * nr + ti * tr);
+    let p = blend(psi_d, p_i, p_r);
+    // θ = asin(ω·t), cos θ = √(1 − (ω·t)²) ≥ 0; cos² θd = (1 + cos(θi − θr)) / 2.
+    let cos_i = (1.0 - ti * ti).max(0.0).sqrt();
+    let cos_r = (1.0 - tr * tr).max(0.0).sqrt();
+    let cos2_d = 0.5 * (1.0 + cos_i * cos_r + ti * tr);
+    let theta_h = 0.5 * atan2(ti * cos_r + cos_i * tr, cos_i * cos_r - ti * tr);
+    // φ = atan2(ω·b, ω·n), in the plane across t where ω's projection has length cos θ.
+    // φd = φi − φr wrapped to (−π, π] enters only as φd² and cos(φd/2), so its sign at ±π does not matter.
+    let (ui, ur) = (unit(ni, bi), unit(nr, br));
+    let phi_d = atan2(bi * nr - ni * br, ni * nr + bi * br);
+    let m = blend(phi_d, ui.0.max(0.0), ur.0.max(0.0));
+    // cos(φd/2) = |u_i + u_r| / 2 for the unit projections u: accurate even near φd = ±π.
+    let (sx, sy) = (ui.0 + ur.0, ui.1 + ur.1);
+    let half_phi = (0.5 * (sx * sx + sy * sy).sqrt()).min(1.0);
+    let f = fresnel(eta, cos2_d.max(0.0).sqrt() * half_phi);
+    let h2 = theta_h * theta_h;
+    let e_s = exp(-h2 * st.inv2_s);
+    let f_s = f * half_phi * st.norm_s * e_s;
+    let sum_cos = cos_i + cos_r;
+    let e_v = exp(-h2 * st.inv2_v);
+    let f_v = (1.0 - f) * (1.0 - f) * ((1.0 - st.kd) * st.norm_v * e_v + st.kd) / sum_cos.max(1e-300);
+    let keep = p > 0.0 && cos2_d >= 1e-12 && sum_cos >= 1e-12;
+    let w = if keep {
+        fr.count * m * p * cos_i / cos2_d.max(1e-300)
+    } else {
+        0.0
+    };
+    Section {
+        ti,
+        tr,
+        ni,
+        nr,
+        bi,
+        br,
+        ai,
+        ar,
+        p_i,
+        p_r,
+        psi_d,
+        p,
+        cos_i,
+        cos_r,
+        cos2_d,
+        theta_h,
+        ui,
+        ur,
+        phi_d,
+        m,
+        sx,
+        sy,
+        half_phi,
+        f,
+        h2,
+        e_s,
+        f_s,
+        sum_cos,
+        e_v,
+        f_v,
+        keep,
+        w,
     }
 }
 
@@ -675,6 +789,17 @@ impl Model for Microcylinder {
             *o = q.with_albedos(a);
         }
     }
+    fn grad_batch(&self, p: &[f64], g: &[super::Geom], f: &mut [f64], df: &mut [f64]) -> bool {
+        // At a yarn tilt ψj = 0 the curve is symmetric, so f_r is even in ψj and its
+        // derivative there is exactly 0: the polish, steered by first derivatives,
+        // would stay on that bound even where the cost falls away from it. There it
+        // takes finite differences instead, whose one-sided step sees the fall.
+        if p[6] == 0.0 || p[7] == 0.0 {
+            return false;
+        }
+        gradient::microcylinder(p, g, f, df);
+        true
+    }
     fn reciprocal(&self) -> bool {
         false
     }
@@ -774,6 +899,19 @@ mod tests {
                 assert_eq!(bits(a), bits(b), "{name}");
             }
         }
+        // And microcylinder's gradient, whose loops are compiled twice alike.
+        let geoms: Vec<super::super::Geom> = pairs.iter().map(|(l, v)| super::super::Geom::new(*l, *v)).collect();
+        let p = [0.6, 0.3, 0.2, 0.3, 12.0, 20.0, 25.0, 10.0, 5.0];
+        let run = || {
+            let (mut f, mut df) = (vec![0.0; geoms.len()], vec![0.0; geoms.len() * 9]);
+            assert!(Microcylinder.grad_batch(&p, &geoms, &mut f, &mut df));
+            f.iter().chain(&df).map(|x| x.to_bits()).collect::<Vec<u64>>()
+        };
+        let dispatched = run();
+        SCALAR_ONLY.store(true, std::sync::atomic::Ordering::Relaxed);
+        let scalar = run();
+        SCALAR_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
+        assert_eq!(dispatched, scalar, "microcylinder's gradient");
     }
 
     /// `docs/cloth.md` §6: (θi, φi, θo, φo) in degrees.
@@ -845,6 +983,25 @@ mod tests {
                 assert_rel(f.eval(l, v), w);
             }
         }
+    }
+
+    #[test]
+    fn microcylinder_leaves_a_flat_yarn_to_differences_where_its_tilt_derivative_vanishes() {
+        // ψ2 = 0: f_r is even in ψ2, so its derivative there is 0 whatever the cost does.
+        let mut p = [0.6, 0.3, 0.2, 0.3, 12.0, 20.0, 25.0, 0.0, 5.0];
+        let (l, v) = at([30.0, 0.0, 40.0, 170.0]);
+        let geoms = [super::super::Geom::new(l, v)];
+        let (mut f, mut df) = ([0.0], [0.0; 9]);
+        assert!(!Microcylinder.grad_batch(&p, &geoms, &mut f, &mut df));
+        let h = 1e-4;
+        p[7] = h;
+        let up = Microcylinder.eval(&p, l, v);
+        p[7] = -h;
+        let down = Microcylinder.eval(&p, l, v);
+        assert!((up - down).abs() <= 1e-12 * up.abs(), "{up} {down}");
+        p[7] = 1.0;
+        assert!(Microcylinder.grad_batch(&p, &geoms, &mut f, &mut df));
+        assert!(df[7] != 0.0);
     }
 
     #[test]

@@ -45,8 +45,8 @@ pub trait Model: Send + Sync {
     }
     /// f_r at each geometry into `f` and its gradient into `df` (row i holds
     /// ∂f_i/∂p_j for every parameter j), for an analytic Jacobian; false, with
-    /// nothing written, where the model has no analytic gradient (the polish then
-    /// takes finite differences).
+    /// nothing written, where the model offers no analytic gradient at `p` (the
+    /// polish then takes finite differences).
     fn grad_batch(&self, p: &[f64], g: &[Geom], f: &mut [f64], df: &mut [f64]) -> bool {
         let _ = (p, g, f, df);
         false
@@ -920,8 +920,8 @@ mod tests {
         }
         assert_eq!(
             with_gradient,
-            20 * (MODELS.len() + 1),
-            "every closed-form model and sheen have their gradient"
+            20 * (MODELS.len() + CLOTH_MODELS.len()),
+            "every model has its gradient"
         );
     }
 
