@@ -39,6 +39,7 @@ fn data() -> Vec<Sample> {
                 y: m.eval(&TRUTH, l, v),
                 orientation: p.orientation,
                 xyz: None,
+                weight: 1.0,
             }
         })
         .collect()

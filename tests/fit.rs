@@ -206,6 +206,7 @@ fn default_plan_silk_ward(truth: &[f64], noise: f64, seed: u64) -> Vec<gonio::fi
                 y: m.eval(truth, l, v) * (1.0 + noise * z),
                 orientation: p.orientation,
                 xyz: None,
+                weight: 1.0,
             }
         })
         .collect()
@@ -522,4 +523,74 @@ fn a_set_of_fits_reports_its_progress_fit_by_fit() {
     }
     assert_eq!(seen[0].2, Some(("lambert".to_string(), Some(0.0))));
     assert_eq!(seen[5].2, Some(("ward-iso".to_string(), None)));
+}
+
+/// The fitted parameters and their uncertainties in `summary.toml` of `dir`.
+fn fitted(dir: &std::path::Path) -> (toml::Table, toml::Table, toml::Table) {
+    let text = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
+    let summary: toml::Table = toml::from_str(&text).unwrap();
+    let fit = summary["fits"].as_array().unwrap()[0].as_table().unwrap().clone();
+    let input = summary["input"].as_table().unwrap().clone();
+    (
+        fit["params"].as_table().unwrap().clone(),
+        fit["u"].as_table().unwrap().clone(),
+        input,
+    )
+}
+
+#[test]
+fn an_adaptive_sessions_rows_are_weighted_by_their_grid_shares_so_its_fit_lands_near_the_full_grids() {
+    // No model fits the fabric, so where a third of the time puts its rows
+    // decides the fit: weighted by the share of the grid each row stands for,
+    // the fit lands within its uncertainty of the full grid's, and fitted
+    // alike it does not.
+    let base = tempfile::tempdir().unwrap();
+    let plan = base.path().join("third.toml");
+    std::fs::write(&plan, "[adaptive]\nenabled = true\nmax_time_s = 343\n").unwrap();
+    let (full, third) = (base.path().join("full"), base.path().join("third"));
+    for (dir, extra) in [(&full, None), (&third, Some(&plan))] {
+        let mut cmd = gonio();
+        cmd.args(["sweep", "--seed", "1", "--out"]).arg(dir);
+        if let Some(plan) = extra {
+            cmd.arg("--config").arg(plan);
+        }
+        let out = cmd.output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    let fit = |dir: &std::path::Path, out: &str, extra: &[&str]| {
+        let out_dir = base.path().join(out);
+        let run = gonio()
+            .arg("fit")
+            .arg(dir)
+            .args(["--models", "microcylinder", "--mode", "joint", "--out"])
+            .arg(&out_dir)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        (String::from_utf8(run.stdout).unwrap(), fitted(&out_dir))
+    };
+    let (full_text, (truth, _, full_input)) = fit(&full, "full-fit", &[]);
+    assert!(
+        !full_text.contains("weights:") && !full_input.contains_key("weights"),
+        "{full_text}"
+    );
+    let (text, (weighted, u, input)) = fit(&third, "weighted", &[]);
+    assert!(
+        text.contains("weights: each row by its share of the adaptive sweep's grid of 1146 points"),
+        "{text}"
+    );
+    assert!(input["weights"].as_str().unwrap().contains("(mean 1)"), "{input:?}");
+    let (text, (alike, u_alike, input)) = fit(&third, "alike", &["--equal-weights"]);
+    assert!(!text.contains("weights:") && !input.contains_key("weights"), "{text}");
+    let worst = |p: &toml::Table, u: &toml::Table| {
+        p.iter()
+            .map(|(k, v)| (v.as_float().unwrap() - truth[k].as_float().unwrap()).abs() / u[k].as_float().unwrap())
+            .fold(0.0, f64::max)
+    };
+    let (w, a) = (worst(&weighted, &u), worst(&alike, &u_alike));
+    assert!(
+        w < 1.0 && a > 1.0 && w < a,
+        "weighted {w:.2} u, alike {a:.2} u from the full grid's fit"
+    );
 }

@@ -403,10 +403,26 @@ fn replay_speed_needs_fit_and_a_positive_factor() {
 fn an_adaptive_session_replays_byte_for_byte_with_the_same_rounds() {
     let tmp = tempfile::tempdir().unwrap();
     let s = tmp.path().join("s");
-    crate::common::adaptive_session(&s, 110, 10, &["--seed", "4"]);
+    crate::common::adaptive_session(&s, 110, 10, &["--seed", "4", "--fit", "lambert"]);
     let r = tmp.path().join("r");
-    let out = replay(&s, &r);
+    let out = gonio()
+        .arg("replay")
+        .arg(&s)
+        .args(["--fit", "lambert", "--out"])
+        .arg(&r)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // The fits after the sweep and after its replay weigh the rows by their grid shares alike.
+    let input = |d: &Path| {
+        let text = std::fs::read_to_string(d.join("fit/summary.toml")).unwrap();
+        let t: toml::Table = toml::from_str(&text).unwrap();
+        t["input"]["weights"].as_str().unwrap_or("none").to_string()
+    };
+    let swept = input(&s);
+    assert!(swept.contains("share of the adaptive sweep's grid"), "{swept}");
+    assert_eq!(swept, input(&r));
     for f in ["measurements.csv", "adaptive.csv"] {
         let (a, b) = (std::fs::read(s.join(f)).unwrap(), std::fs::read(r.join(f)).unwrap());
         assert!(a == b, "{f} differs");

@@ -98,6 +98,10 @@ pub struct FitArgs {
     /// parameter (slower on large data; for checking what the subsample finds).
     #[arg(long)]
     pub full_search: bool,
+    /// Fit an adaptive session's rows alike, rather than each weighted by its
+    /// share of the plan's grid (the default, so the fit estimates the full grid's).
+    #[arg(long)]
+    pub equal_weights: bool,
 }
 
 /// A value parser for a whole number in `range`: clap's error then names the option.
@@ -333,6 +337,19 @@ fn fit_one_observed(
     }
     std::fs::create_dir_all(out).map_err(|e| UsageError(format!("--out {}: {e}", out.display())))?;
     let mut input = crate::dataset::read(path, args.max_theta)?;
+    if !args.equal_weights
+        && let Some(dir) = session_of(path)
+    {
+        // A manifest that cannot be read costs the weights, not the fit.
+        match crate::session::manifest::Manifest::load(&dir.join(crate::session::MANIFEST)) {
+            Ok(manifest) => {
+                if let Some(w) = super::grid_weights::weigh(&mut input.data, &manifest, &dir, args.max_theta)? {
+                    input.source.weights = Some(w.describe());
+                }
+            }
+            Err(e) => eprintln!("{e}: its rows are fitted alike, not by their shares of a grid"),
+        }
+    }
     input.data.group_by_orientation();
     let fits = fit_all_observed(&input.data, &args.models, args.mode, args.seed, cfg, progress)?;
     let found = features(&input.data);
@@ -353,12 +370,28 @@ fn fit_one_observed(
     })
 }
 
+/// The session directory `path` names: the directory itself, or the one
+/// holding `path` when it is a session's `measurements.csv`.
+fn session_of(path: &Path) -> Option<PathBuf> {
+    let dir = if path.is_dir() {
+        path.to_path_buf()
+    } else if path.file_name().is_some_and(|n| n == crate::session::MEASUREMENTS) {
+        path.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+    } else {
+        return None;
+    };
+    dir.join(crate::session::MANIFEST).is_file().then_some(dir)
+}
+
 /// Prints what `gonio fit` says of one fitted input.
 fn report(d: &Done, args: &FitArgs) -> Result<()> {
     let Input { data, source } = &d.input;
     outln!("input: {} ({} rows)", source.format, source.rows);
     outln!("channel: {}", source.channel);
     outln!("units: {}", source.units);
+    if let Some(w) = &source.weights {
+        outln!("weights: {w} (--equal-weights fits them alike)");
+    }
     outln!(
         "fitted {} samples ({} left out as invalid, {} beyond {}°), seed {}",
         data.samples.len(),

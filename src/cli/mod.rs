@@ -29,6 +29,7 @@ macro_rules! out {
 
 mod eval;
 pub mod fit;
+mod grid_weights;
 mod interrupt;
 pub mod live_fit;
 pub mod log;

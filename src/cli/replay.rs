@@ -543,6 +543,11 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
         let mut data = crate::dataset::dataset_from_events(&collect.0, 80.0);
         let white = crate::color::Weights::new(manifest.config.colorimetry).white;
         data.white = Some([white.x, white.y, white.z]);
+        // An adaptive session's rows by their shares of its grid, as `gonio fit` weighs them.
+        let weighed = super::grid_weights::weigh(&mut data, &manifest, session, 80.0)?;
+        if let Some(w) = &weighed {
+            outln!("weights: {}", w.describe());
+        }
         let fits = crate::fit::run::fit_all(&data, models, crate::fit::run::Mode::Joint, 1)?;
         let source = crate::dataset::Source {
             path: session.display().to_string(),
@@ -550,6 +555,7 @@ pub fn run_replay(args: ReplayArgs) -> Result<()> {
             channel: format!("Y, {}", manifest.config.colorimetry),
             units: "f_r = Y/100/π, sr⁻¹, no cosine factor".into(),
             rows: collect.0.iter().filter_map(crate::dataset::row_of).count(),
+            weights: weighed.map(|w| w.describe()),
         };
         let found = crate::dataset::features::features(&data);
         crate::fit::results::write_results(

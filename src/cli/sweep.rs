@@ -897,7 +897,13 @@ pub fn run_sweep(args: SweepArgs) -> Result<()> {
 
 /// Fits `models` jointly to the session in `dir` right after acquisition, prints the ranking and writes `fit/`.
 fn fit_session(dir: &Path, models: &str) -> Result<()> {
-    let input = crate::dataset::gsp::read(&dir.join(crate::session::MEASUREMENTS), 80.0)?;
+    let mut input = crate::dataset::gsp::read(&dir.join(crate::session::MEASUREMENTS), 80.0)?;
+    // An adaptive session's rows by their shares of its grid, as `gonio fit` weighs them.
+    let manifest = Manifest::load(&dir.join(MANIFEST))?;
+    if let Some(w) = super::grid_weights::weigh(&mut input.data, &manifest, dir, 80.0)? {
+        input.source.weights = Some(w.describe());
+        outln!("weights: {}", w.describe());
+    }
     let data = input.data;
     let start = std::time::Instant::now();
     let fits = crate::fit::run::fit_all(&data, models, crate::fit::run::Mode::Joint, 1)?;

@@ -374,6 +374,7 @@ pub fn parse(path: &Path, text: &str, max_theta: f64) -> Result<Input> {
             },
             units: units(output, inferred),
             rows: n,
+            weights: None,
         },
     })
 }

@@ -113,6 +113,7 @@ pub fn parse(path: &Path, text: &str, max_theta: f64) -> Result<Input> {
                 "f_r (the BRDF column), sr⁻¹, no cosine factor".into()
             },
             rows: n,
+            weights: None,
         },
     })
 }

@@ -303,6 +303,7 @@ mod tests {
                     y: f(v),
                     orientation: 0.0,
                     xyz: None,
+                    weight: 1.0,
                 });
             }
         }

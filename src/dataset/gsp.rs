@@ -186,6 +186,7 @@ pub fn read_stream(path: &Path, s: table::Stream, max_theta: f64) -> Result<Inpu
             channel,
             units: format!("{units}, no cosine factor"),
             rows: n,
+            weights: None,
         },
     })
 }

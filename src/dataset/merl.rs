@@ -192,6 +192,7 @@ pub fn read(path: &Path, max_theta: f64) -> Result<Input> {
             channel: "Y from RGB (linear sRGB, D65)".into(),
             units: "f_r, sr⁻¹ (the standard scales applied), no cosine factor".into(),
             rows: CELLS,
+            weights: None,
         },
     })
 }

@@ -47,6 +47,10 @@ pub struct Source {
     pub units: String,
     /// Rows (samples, or a MERL table's cells) read, before any is left out.
     pub rows: usize,
+    /// How the samples were weighted, when not alike (an adaptive session's
+    /// rows by their shares of the plan's grid).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub weights: Option<String>,
 }
 
 /// A data set and what it was read from.

@@ -331,6 +331,7 @@ mod tests {
                 y: 0.3,
                 orientation: o,
                 xyz: None,
+                weight: 1.0,
             };
             let (l2, v2) = sample_directions(30.1, 20.0, 0.0, o);
             let (l3, v3) = sample_directions(30.0, 20.1, 0.0, o);
@@ -358,6 +359,7 @@ mod tests {
             v: Vec3::from_polar_deg(30.0, 0.0),
             y: 0.1,
             orientation: 0.0,
+            weight: 1.0,
             xyz: Some([0.1, 0.1, 0.1]),
         };
         let y = |src: Source, xi: f64| src.perturb(&s, 0, xi, &ctx).y;

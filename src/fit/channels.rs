@@ -255,6 +255,7 @@ mod tests {
                     y,
                     orientation: 0.0,
                     xyz: Some([0.9 * y, y, 0.7 * y]),
+                    weight: 1.0,
                 }
             })
             .collect();

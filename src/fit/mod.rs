@@ -43,6 +43,10 @@ pub struct Sample {
     pub orientation: f64,
     /// f_r of the X, Y and Z channels, sr⁻¹ (X/100/π, …), when the input has them.
     pub xyz: Option<[f64; 3]>,
+    /// Its weight in the objective, the metrics and the uncertainties: 1, or
+    /// for a row of an adaptive session the share of the plan's grid it stands
+    /// for (`sweep::adaptive::grid_shares`), so the fit estimates the full grid's.
+    pub weight: f64,
 }
 
 /// One measured row as read from a file.
@@ -99,6 +103,7 @@ impl Dataset {
                 y: r.fr,
                 orientation: r.orientation,
                 xyz: r.xyz.filter(|v| v.iter().all(|y| valid(*y))),
+                weight: 1.0,
             })
         }
     }
@@ -267,12 +272,13 @@ const BLOCK: usize = 8192;
 /// block on each pass, so their memory stays what the samples take.
 pub const CACHED_SAMPLES: usize = 1 << 18;
 
-/// The geometry terms, cosine weights and log targets of a data set.
+/// The geometry terms, cosine weights, log targets and samples' weights of a data set.
 #[derive(Debug, Clone, Default)]
 struct Terms {
     geoms: Vec<Geom>,
     cos: Vec<f64>,
     target: Vec<f64>,
+    weight: Vec<f64>,
 }
 
 impl Terms {
@@ -294,6 +300,8 @@ impl Terms {
         self.target.clear();
         self.target.extend(data.iter().map(|d| 1.0 + value.of(d) * d.l.z));
         lanes::ln_in_place(&mut self.target);
+        self.weight.clear();
+        self.weight.extend(data.iter().map(|d| d.weight));
     }
 }
 
@@ -305,6 +313,9 @@ pub struct Prepared<'a> {
     samples: &'a [Sample],
     value: Value,
     cached: Option<Terms>,
+    /// Σ of the samples' weights (their number when every weight is 1), by
+    /// which the sums are divided.
+    total_weight: f64,
 }
 
 /// What a block of data adds to the normal equations of the objective's residuals.
@@ -369,6 +380,7 @@ impl<'a> Prepared<'a> {
             samples: data,
             value,
             cached: (data.len() <= CACHED_SAMPLES).then(|| Terms::new(data, value, Needs::ALL)),
+            total_weight: total_weight(data),
         }
     }
 
@@ -379,6 +391,7 @@ impl<'a> Prepared<'a> {
             samples: data,
             value,
             cached: None,
+            total_weight: total_weight(data),
         }
     }
 
@@ -394,7 +407,7 @@ impl<'a> Prepared<'a> {
 
     /// `f` of each block's terms (geometry terms as far as `needs` goes), in
     /// block order; blocks side by side when there are several.
-    fn blocks<T: Send>(&self, needs: Needs, f: impl Fn(&[Geom], &[f64], &[f64]) -> T + Sync) -> Vec<T> {
+    fn blocks<T: Send>(&self, needs: Needs, f: impl Fn(&[Geom], &[f64], &[f64], &[f64]) -> T + Sync) -> Vec<T> {
         let n = self.samples.len();
         let range = |b: usize| b * BLOCK..((b + 1) * BLOCK).min(n);
         let blocks = n.div_ceil(BLOCK);
@@ -402,7 +415,12 @@ impl<'a> Prepared<'a> {
             Some(t) => {
                 let one = |b: usize| {
                     let r = range(b);
-                    f(&t.geoms[r.clone()], &t.cos[r.clone()], &t.target[r])
+                    f(
+                        &t.geoms[r.clone()],
+                        &t.cos[r.clone()],
+                        &t.target[r.clone()],
+                        &t.weight[r],
+                    )
                 };
                 if blocks <= 1 {
                     (0..blocks).map(one).collect()
@@ -415,31 +433,44 @@ impl<'a> Prepared<'a> {
                 .into_par_iter()
                 .map_init(Terms::default, |t, b| {
                     t.fill(&self.samples[range(b)], self.value, needs);
-                    f(&t.geoms, &t.cos, &t.target)
+                    f(&t.geoms, &t.cos, &t.target, &t.weight)
                 })
                 .collect(),
         }
     }
 
     /// The objective: the log metric of Löw et al. (2012) on cosine-weighted values,
-    /// mean of [ln(1 + f cos θi) − ln(1 + y cos θi)]².
+    /// the mean of [ln(1 + f cos θi) − ln(1 + y cos θi)]² weighted by the samples' weights.
     pub fn log_metric(&self, m: &dyn Model, p: &[f64]) -> f64 {
-        let sums = self.blocks(m.needs(), |geoms, cos, target| {
+        let sums = self.blocks(m.needs(), |geoms, cos, target, weight| {
             let mut s = 0.0;
             let mut f = [0.0; CHUNK];
-            let chunks = geoms.chunks(CHUNK).zip(cos.chunks(CHUNK)).zip(target.chunks(CHUNK));
-            for ((g, cos), target) in chunks {
+            let chunks = geoms
+                .chunks(CHUNK)
+                .zip(cos.chunks(CHUNK))
+                .zip(target.chunks(CHUNK).zip(weight.chunks(CHUNK)));
+            for ((g, cos), (target, weight)) in chunks {
                 let f = &mut f[..g.len()];
                 m.eval_batch(p, g, f);
                 log1_cos(f, cos);
-                for (f, t) in f.iter().zip(target) {
+                for ((f, t), w) in f.iter().zip(target).zip(weight) {
                     let r = f - t;
-                    s += r * r;
+                    s += w * r * r;
                 }
             }
             s
         });
-        sums.iter().sum::<f64>() / self.samples.len().max(1) as f64
+        sums.iter().sum::<f64>() / self.scale_base()
+    }
+
+    /// What the sums are divided by: the samples' total weight (at least 1, so
+    /// an empty set gives 0 rather than NaN).
+    fn scale_base(&self) -> f64 {
+        if self.samples.is_empty() {
+            1.0
+        } else {
+            self.total_weight
+        }
     }
 
     /// The normal equations of the objective's residuals (ln(1 + f cos θi) − ln(1 +
@@ -448,13 +479,16 @@ impl<'a> Prepared<'a> {
     /// unknown it stands for.
     pub fn normal(&self, m: &dyn Model, p: &[f64], steps: &[(Vec<f64>, f64)]) -> Normal {
         let k = steps.len();
-        let scale = 1.0 / self.samples.len().max(1) as f64;
-        let sums = self.blocks(m.needs(), |geoms, cos, target| {
+        let scale = 1.0 / self.scale_base();
+        let sums = self.blocks(m.needs(), |geoms, cos, target, weight| {
             let mut acc = Normal::zeros(k);
             let (mut f0, mut fj) = ([0.0; CHUNK], [0.0; CHUNK]);
             let mut cols = vec![[0.0; CHUNK]; k];
-            let chunks = geoms.chunks(CHUNK).zip(cos.chunks(CHUNK)).zip(target.chunks(CHUNK));
-            for ((g, cos), target) in chunks {
+            let chunks = geoms
+                .chunks(CHUNK)
+                .zip(cos.chunks(CHUNK))
+                .zip(target.chunks(CHUNK).zip(weight.chunks(CHUNK)));
+            for ((g, cos), (target, weight)) in chunks {
                 let len = g.len();
                 m.eval_batch(p, g, &mut f0[..len]);
                 log1_cos(&mut f0[..len], cos);
@@ -467,11 +501,14 @@ impl<'a> Prepared<'a> {
                     }
                 }
                 for i in 0..len {
-                    acc.cost += r0[i] * r0[i];
+                    // Each sum weighted by the sample's weight (exact when it is 1).
+                    let (w, wr) = (weight[i], weight[i] * r0[i]);
+                    acc.cost += wr * r0[i];
                     for a in 0..k {
-                        acc.jtr[a] += cols[a][i] * r0[i];
-                        for b in a..k {
-                            acc.jtj[a * k + b] += cols[a][i] * cols[b][i];
+                        acc.jtr[a] += cols[a][i] * wr;
+                        let wa = w * cols[a][i];
+                        for (b, col) in cols.iter().enumerate().skip(a) {
+                            acc.jtj[a * k + b] += wa * col[i];
                         }
                     }
                 }
@@ -521,14 +558,17 @@ impl Prepared<'_> {
             return None;
         }
         let np = p.len();
-        let scale = 1.0 / self.samples.len().max(1) as f64;
-        let sums = self.blocks(m.needs(), |geoms, cos, target| {
+        let scale = 1.0 / self.scale_base();
+        let sums = self.blocks(m.needs(), |geoms, cos, target, weight| {
             let mut acc = Normal::zeros(k);
             let (mut f, mut logs) = ([0.0; CHUNK], [0.0; CHUNK]);
             let mut df = vec![0.0; CHUNK * np];
             let mut row = vec![0.0; k];
-            let chunks = geoms.chunks(CHUNK).zip(cos.chunks(CHUNK)).zip(target.chunks(CHUNK));
-            for ((g, cos), target) in chunks {
+            let chunks = geoms
+                .chunks(CHUNK)
+                .zip(cos.chunks(CHUNK))
+                .zip(target.chunks(CHUNK).zip(weight.chunks(CHUNK)));
+            for ((g, cos), (target, weight)) in chunks {
                 let len = g.len();
                 m.grad_batch(p, g, &mut f[..len], &mut df[..len * np]);
                 // ln(1 + f cos θi) at the point whose residuals these are.
@@ -545,12 +585,15 @@ impl Prepared<'_> {
                         row[j] += drdf * df[i * np + q] * rate;
                     }
                     let r = logs[i] - target[i];
-                    acc.jtr.iter_mut().zip(&row).for_each(|(t, v)| *t += v * r);
+                    // Each sum weighted by the sample's weight (exact when it is 1).
+                    let (w, wr) = (weight[i], weight[i] * r);
+                    acc.jtr.iter_mut().zip(&row).for_each(|(t, v)| *t += v * wr);
                     if at.is_none() {
-                        acc.cost += r * r;
+                        acc.cost += wr * r;
                         for a in 0..k {
-                            for b in a..k {
-                                acc.jtj[a * k + b] += row[a] * row[b];
+                            let wa = w * row[a];
+                            for (b, rb) in row.iter().enumerate().skip(a) {
+                                acc.jtj[a * k + b] += wa * rb;
                             }
                         }
                     }
@@ -560,6 +603,11 @@ impl Prepared<'_> {
         });
         Some(Normal::total(k, &sums, scale))
     }
+}
+
+/// The samples' total weight, summed in order.
+fn total_weight(data: &[Sample]) -> f64 {
+    data.iter().map(|s| s.weight).sum()
 }
 
 /// Each value f of `f` made ln(1 + f cos θi) with the cosines `cos`, the
@@ -577,7 +625,7 @@ pub fn log_metric(m: &dyn Model, p: &[f64], data: &[Sample]) -> f64 {
     Prepared::new(data).log_metric(m, p)
 }
 
-/// The metrics every fit reports.
+/// The metrics every fit reports; each mean is weighted by the samples' weights.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Metrics {
     /// The objective (Löw's log metric on cosine-weighted values).
@@ -597,13 +645,13 @@ pub fn metrics(m: &dyn Model, p: &[f64], data: &[Sample]) -> Metrics {
 
 /// All metrics of parameters `p` on the values `value` picks from `data`.
 pub fn metrics_of(m: &dyn Model, p: &[f64], data: &[Sample], value: Value) -> Metrics {
-    let n = data.len().max(1) as f64;
+    let n = if data.is_empty() { 1.0 } else { total_weight(data) };
     let block = |part: &[Sample]| {
         let (mut a, mut b, mut mx) = (0.0, 0.0, 0.0f64);
         for d in part {
             let (f, y) = (m.eval(p, d.l, d.v), value.of(d));
-            a += ((f - y) * d.l.z).powi(2);
-            b += (f.cbrt() - y.cbrt()).powi(2);
+            a += d.weight * ((f - y) * d.l.z).powi(2);
+            b += d.weight * (f.cbrt() - y.cbrt()).powi(2);
             mx = mx.max((f - y).abs());
         }
         (a, b, mx)
@@ -969,6 +1017,7 @@ mod tests {
                         y: m.eval(p, l, v),
                         orientation: o,
                         xyz: None,
+                        weight: 1.0,
                     });
                 }
             }
@@ -1021,6 +1070,7 @@ mod tests {
                     y: m.eval(&truth, l, v) * (1.0 + 0.01 * z),
                     orientation: 0.0,
                     xyz: None,
+                    weight: 1.0,
                 });
             }
         }
@@ -1056,7 +1106,19 @@ mod tests {
                     y: m.eval(&p, l, v) * (1.0 + 0.01 * rng.random::<f64>()),
                     orientation: [0.0, 45.0, 90.0][i * 3 / n],
                     xyz: Some([0.1, 0.2, 0.3]),
+                    weight: 1.0,
                 }
+            })
+            .collect()
+    }
+
+    /// Forward-difference steps of 1e-6 in each parameter of `p`.
+    fn forward_steps(p: &[f64]) -> Vec<(Vec<f64>, f64)> {
+        (0..p.len())
+            .map(|j| {
+                let mut q = p.to_vec();
+                q[j] += 1e-6;
+                (q, 1e-6)
             })
             .collect()
     }
@@ -1066,13 +1128,7 @@ mod tests {
         let data = scattered(3 * BLOCK + 17);
         let m = model("silk-ward").unwrap();
         let p = [0.4, 0.9, 1.0, 0.2, 0.08, 0.2, 0.3, 5.0];
-        let steps: Vec<(Vec<f64>, f64)> = (0..p.len())
-            .map(|j| {
-                let mut q = p.to_vec();
-                q[j] += 1e-6;
-                (q, 1e-6)
-            })
-            .collect();
+        let steps = forward_steps(&p);
         let run = |threads: usize, cached: bool| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
@@ -1091,6 +1147,52 @@ mod tests {
         // The normal equations' cost is the objective.
         assert_eq!(want.1.cost.to_bits(), want.0.to_bits());
         assert!(want.1.jtj.iter().all(|v| v.is_finite()) && want.1.jtj[0] > 0.0);
+    }
+
+    #[test]
+    fn a_sample_of_weight_two_counts_as_two_in_the_objective_its_jacobian_and_the_uncertainties() {
+        let m = model("silk-ward").unwrap();
+        let p = [0.4, 0.9, 1.0, 0.2, 0.08, 0.2, 0.3, 5.0];
+        let once = scattered(300);
+        // Every third sample twice, and the same data with those weighing 2.
+        let twice: Vec<Sample> = once
+            .iter()
+            .enumerate()
+            .flat_map(|(i, s)| std::iter::repeat_n(*s, if i % 3 == 0 { 2 } else { 1 }))
+            .collect();
+        let weighed: Vec<Sample> = once
+            .iter()
+            .enumerate()
+            .map(|(i, s)| Sample {
+                weight: if i % 3 == 0 { 2.0 } else { 1.0 },
+                ..*s
+            })
+            .collect();
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs());
+        let (a, b) = (Prepared::new(&twice), Prepared::new(&weighed));
+        assert!(close(a.log_metric(m, &p), b.log_metric(m, &p)));
+        let map: Vec<(usize, usize, f64)> = (0..p.len()).map(|j| (j, j, 1.0)).collect();
+        let (na, nb) = (
+            a.normal_analytic(m, &p, &map, p.len()).unwrap(),
+            b.normal_analytic(m, &p, &map, p.len()).unwrap(),
+        );
+        assert!(close(na.cost, nb.cost));
+        assert!(na.jtj.iter().zip(&nb.jtj).all(|(x, y)| close(*x, *y)));
+        assert!(na.jtr.iter().zip(&nb.jtr).all(|(x, y)| close(*x, *y)));
+        let steps = forward_steps(&p);
+        let (da, db) = (a.normal(m, &p, &steps), b.normal(m, &p, &steps));
+        assert!(da.jtj.iter().zip(&db.jtj).all(|(x, y)| close(*x, *y)));
+        let (ma, mb) = (metrics(m, &p, &twice), metrics(m, &p, &weighed));
+        assert!(close(ma.rms_cos, mb.rms_cos) && close(ma.rms_cbrt, mb.rms_cbrt) && ma.max_err == mb.max_err);
+        // Weights all 2 are weights all 1: the same optimum and uncertainties.
+        let doubled: Vec<Sample> = once.iter().map(|s| Sample { weight: 2.0, ..*s }).collect();
+        let ties = vec![Tie::Free; p.len()];
+        let spec = Spec { model: m, ties: &ties };
+        let ctx = |d: &[Sample]| budget::Context::new(m, &p, d, &budget::Budget::default());
+        let u = |d: &[Sample]| uncertainty::propagate(spec, d, d.len(), &p, &[], &[], &ctx(d), 1);
+        for (x, y) in u(&once).iter().zip(u(&doubled)) {
+            assert!((x.u - y.u).abs() <= 1e-9 * x.u, "{} against {}", x.u, y.u);
+        }
     }
 
     #[test]

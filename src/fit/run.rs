@@ -58,7 +58,7 @@ fn colour_difference(m: &dyn Model, f: &Fit, samples: &[Sample], white: [f64; 3]
             z: v[2] * k,
         }
     };
-    let des: Vec<f64> = samples
+    let des: Vec<(f64, f64)> = samples
         .iter()
         .filter_map(|s| {
             let measured = s.xyz?;
@@ -68,13 +68,14 @@ fn colour_difference(m: &dyn Model, f: &Fit, samples: &[Sample], white: [f64; 3]
                 None => return None,
             };
             let (a, b): (Lab, Lab) = (lab(to_xyz(measured), white), lab(to_xyz(predicted), white));
-            Some(delta_e00(a, b))
+            Some((delta_e00(a, b), s.weight))
         })
         .collect();
     (!des.is_empty()).then(|| {
+        // The mean weighted by the samples' weights, as every metric is.
         (
-            des.iter().sum::<f64>() / des.len() as f64,
-            des.iter().copied().fold(0.0, f64::max),
+            des.iter().map(|(d, w)| w * d).sum::<f64>() / des.iter().map(|(_, w)| w).sum::<f64>(),
+            des.iter().map(|(d, _)| *d).fold(0.0, f64::max),
         )
     })
 }

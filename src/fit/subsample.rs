@@ -110,6 +110,7 @@ mod tests {
                         y: 0.1,
                         orientation: o,
                         xyz: None,
+                        weight: 1.0,
                     });
                 }
             }

@@ -14,6 +14,11 @@
 //! (JᵀJ)⁺Jᵀ, and JᵀJ and each source's Jᵀd are summed over the data in chunks,
 //! so memory does not grow with the number of samples. Parameters pinned at a bound are left out of the linearisation
 //! (their value is the bound's) and reported with no uncertainty.
+//!
+//! Samples with weights other than 1 (an adaptive session's grid shares) are a
+//! weighted least-squares fit: JᵀJ becomes JᵀWJ, a source moves the optimum by
+//! −(JᵀWJ)⁺JᵀW d, and the scatter's covariance is s²·(JᵀWJ)⁺ JᵀW²J (JᵀWJ)⁺
+//! with s² the weighted mean square residual over n − k degrees of freedom.
 
 use nalgebra::DMatrix;
 use rand::SeedableRng;
@@ -131,6 +136,7 @@ pub fn propagate(
     // unit ξ (central differences at ±1σ) reduce to JᵀJ, Jᵀd and Σr².
     const H: f64 = 1e-6;
     const CHUNK: usize = 2048;
+    let weighted = data.iter().any(|s| s.weight != 1.0);
     let refs = ctx.references;
     let slots: Vec<usize> = active
         .iter()
@@ -141,7 +147,7 @@ pub fn propagate(
         let part = &data[range.clone()];
         let mut acc = Sums::new(k, &slots);
         let r0 = residuals(spec, params, part);
-        acc.rr = r0.iter().map(|r| r * r).sum();
+        acc.rr = r0.iter().zip(part).map(|(r, s)| s.weight * r * r).sum();
         let jac: Vec<Vec<f64>> = (0..k)
             .map(|j| {
                 let (mut up, mut down) = (g0.clone(), g0.clone());
@@ -154,9 +160,21 @@ pub fn propagate(
                 a.iter().zip(&b).map(|(a, b)| (a - b) / (2.0 * H)).collect()
             })
             .collect();
+        // The rows weighted by the samples' weights: JᵀW J, JᵀW² J and JᵀW d.
+        let scaled: Vec<Vec<f64>> = if weighted {
+            jac.iter()
+                .map(|col| col.iter().zip(part).map(|(x, s)| x * s.weight).collect())
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let wjac = if weighted { &scaled } else { &jac };
         for a in 0..k {
             for b in 0..k {
-                acc.jtj[a * k + b] = jac[a].iter().zip(&jac[b]).map(|(x, y)| x * y).sum();
+                acc.jtj[a * k + b] = wjac[a].iter().zip(&jac[b]).map(|(x, y)| x * y).sum();
+                if weighted {
+                    acc.jtwwj[a * k + b] = wjac[a].iter().zip(&wjac[b]).map(|(x, y)| x * y).sum();
+                }
             }
         }
         for (si, src) in active.iter().enumerate() {
@@ -174,7 +192,7 @@ pub fn propagate(
                 let d = (up[row] - down[row]) / (2.0 * sigma);
                 // A per-reference source sums per reference; the others over all.
                 let slot = if src.per_reference() { ctx.reference[i] } else { 0 };
-                for (j, col) in jac.iter().enumerate() {
+                for (j, col) in wjac.iter().enumerate() {
                     acc.jtd[si][slot * k + j] += col[row] * d;
                 }
             }
@@ -217,12 +235,24 @@ pub fn propagate(
         free.iter().map(|i| bootstrap_sd[*i]).collect()
     } else {
         // JᵀJ of all the samples is about represents/n times the subsample's.
-        let mut s2 = total.rr / (n - k) as f64;
+        let mut s2 = if weighted {
+            // The weighted mean square residual, with the n − k degrees of freedom.
+            total.rr / data.iter().map(|s| s.weight).sum::<f64>() * n as f64 / (n - k) as f64
+        } else {
+            total.rr / (n - k) as f64
+        };
         if represents > n {
             s2 *= n as f64 / represents as f64;
         }
+        // Weighted least squares: s²·(JᵀWJ)⁺ JᵀW²J (JᵀWJ)⁺, which is s²·(JᵀJ)⁺ when every weight is 1.
+        let variance = if weighted {
+            let meat = DMatrix::from_row_slice(k, k, &total.jtwwj);
+            &inverse * meat * &inverse
+        } else {
+            inverse.clone()
+        };
         (0..k)
-            .map(|j| (s2 * inverse[(j, j)]).max(0.0).sqrt() * slopes[j].abs())
+            .map(|j| (s2 * variance[(j, j)]).max(0.0).sqrt() * slopes[j].abs())
             .collect()
     };
     // Each source's parameter shift per unit ξ (per reference for the lamp): −(JᵀJ)⁺ Jᵀd.
@@ -347,11 +377,13 @@ pub fn value_uncertainty_rms(per_source: &[(Source, Vec<f64>)], data: &[Sample])
 
 /// What one chunk of the data contributes to the linearisation.
 struct Sums {
-    /// JᵀJ, row-major, k × k.
+    /// JᵀWJ, row-major, k × k (W the samples' weights).
     jtj: Vec<f64>,
+    /// JᵀW²J, row-major, k × k; zeros when every weight is 1.
+    jtwwj: Vec<f64>,
     /// Per active source, Jᵀd per slot (one slot, or one per reference), k each.
     jtd: Vec<Vec<f64>>,
-    /// Σ r².
+    /// Σ w r².
     rr: f64,
 }
 
@@ -360,6 +392,7 @@ impl Sums {
     fn new(k: usize, slots: &[usize]) -> Sums {
         Sums {
             jtj: vec![0.0; k * k],
+            jtwwj: vec![0.0; k * k],
             jtd: slots.iter().map(|s| vec![0.0; k * s.max(&1)]).collect(),
             rr: 0.0,
         }
@@ -367,6 +400,7 @@ impl Sums {
 
     fn add(&mut self, o: &Sums) {
         self.jtj.iter_mut().zip(&o.jtj).for_each(|(a, b)| *a += b);
+        self.jtwwj.iter_mut().zip(&o.jtwwj).for_each(|(a, b)| *a += b);
         for (a, b) in self.jtd.iter_mut().zip(&o.jtd) {
             a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
         }

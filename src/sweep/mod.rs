@@ -12,3 +12,4 @@ pub mod plan;
 pub mod reduce;
 pub mod references;
 pub mod runner;
+pub mod shares;
