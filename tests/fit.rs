@@ -557,6 +557,8 @@ fn an_adaptive_sessions_rows_are_weighted_by_their_grid_shares_so_its_fit_lands_
         let out = cmd.output().unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     }
+    let manifest = std::fs::read_to_string(third.join("manifest.toml")).unwrap();
+    assert!(manifest.contains("the time budget is spent"), "{manifest}");
     let fit = |dir: &std::path::Path, out: &str, extra: &[&str]| {
         let out_dir = base.path().join(out);
         let run = gonio()
