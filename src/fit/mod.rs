@@ -45,7 +45,7 @@ pub struct Sample {
     pub xyz: Option<[f64; 3]>,
     /// Its weight in the objective, the metrics and the uncertainties: 1, or
     /// for a row of an adaptive session the share of the plan's grid it stands
-    /// for (`sweep::adaptive::grid_shares`), so the fit estimates the full grid's.
+    /// for (`sweep::shares::grid_shares`), so the fit estimates the full grid's.
     pub weight: f64,
 }
 
@@ -445,11 +445,7 @@ impl<'a> Prepared<'a> {
         let sums = self.blocks(m.needs(), |geoms, cos, target, weight| {
             let mut s = 0.0;
             let mut f = [0.0; CHUNK];
-            let chunks = geoms
-                .chunks(CHUNK)
-                .zip(cos.chunks(CHUNK))
-                .zip(target.chunks(CHUNK).zip(weight.chunks(CHUNK)));
-            for ((g, cos), (target, weight)) in chunks {
+            for (g, cos, target, weight) in chunks(geoms, cos, target, weight) {
                 let f = &mut f[..g.len()];
                 m.eval_batch(p, g, f);
                 log1_cos(f, cos);
@@ -484,11 +480,7 @@ impl<'a> Prepared<'a> {
             let mut acc = Normal::zeros(k);
             let (mut f0, mut fj) = ([0.0; CHUNK], [0.0; CHUNK]);
             let mut cols = vec![[0.0; CHUNK]; k];
-            let chunks = geoms
-                .chunks(CHUNK)
-                .zip(cos.chunks(CHUNK))
-                .zip(target.chunks(CHUNK).zip(weight.chunks(CHUNK)));
-            for ((g, cos), (target, weight)) in chunks {
+            for (g, cos, target, weight) in chunks(geoms, cos, target, weight) {
                 let len = g.len();
                 m.eval_batch(p, g, &mut f0[..len]);
                 log1_cos(&mut f0[..len], cos);
@@ -564,11 +556,7 @@ impl Prepared<'_> {
             let (mut f, mut logs) = ([0.0; CHUNK], [0.0; CHUNK]);
             let mut df = vec![0.0; CHUNK * np];
             let mut row = vec![0.0; k];
-            let chunks = geoms
-                .chunks(CHUNK)
-                .zip(cos.chunks(CHUNK))
-                .zip(target.chunks(CHUNK).zip(weight.chunks(CHUNK)));
-            for ((g, cos), (target, weight)) in chunks {
+            for (g, cos, target, weight) in chunks(geoms, cos, target, weight) {
                 let len = g.len();
                 m.grad_batch(p, g, &mut f[..len], &mut df[..len * np]);
                 // ln(1 + f cos θi) at the point whose residuals these are.
@@ -605,8 +593,23 @@ impl Prepared<'_> {
     }
 }
 
+/// A block's terms `CHUNK` samples at a time: geometry terms, cosines, log
+/// targets and weights side by side.
+fn chunks<'t>(
+    geoms: &'t [Geom],
+    cos: &'t [f64],
+    target: &'t [f64],
+    weight: &'t [f64],
+) -> impl Iterator<Item = (&'t [Geom], &'t [f64], &'t [f64], &'t [f64])> {
+    geoms
+        .chunks(CHUNK)
+        .zip(cos.chunks(CHUNK))
+        .zip(target.chunks(CHUNK).zip(weight.chunks(CHUNK)))
+        .map(|((g, c), (t, w))| (g, c, t, w))
+}
+
 /// The samples' total weight, summed in order.
-fn total_weight(data: &[Sample]) -> f64 {
+pub(crate) fn total_weight(data: &[Sample]) -> f64 {
     data.iter().map(|s| s.weight).sum()
 }
 
@@ -645,7 +648,8 @@ pub fn metrics(m: &dyn Model, p: &[f64], data: &[Sample]) -> Metrics {
 
 /// All metrics of parameters `p` on the values `value` picks from `data`.
 pub fn metrics_of(m: &dyn Model, p: &[f64], data: &[Sample], value: Value) -> Metrics {
-    let n = if data.is_empty() { 1.0 } else { total_weight(data) };
+    let prepared = Prepared::with_value(data, value);
+    let n = prepared.scale_base();
     let block = |part: &[Sample]| {
         let (mut a, mut b, mut mx) = (0.0, 0.0, 0.0f64);
         for d in part {
@@ -669,7 +673,7 @@ pub fn metrics_of(m: &dyn Model, p: &[f64], data: &[Sample], value: Value) -> Me
         mx = mx.max(s.2);
     }
     Metrics {
-        log: Prepared::with_value(data, value).log_metric(m, p),
+        log: prepared.log_metric(m, p),
         rms_cos: (a / n).sqrt(),
         rms_cbrt: (b / n).sqrt(),
         max_err: mx,

@@ -28,7 +28,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::budget::{Context, Source};
-use super::{Sample, Spec, Tie, from_gene, gene_slope};
+use super::{Sample, Spec, Tie, from_gene, gene_slope, total_weight};
 use crate::brdf::models::{Param, eval_pairs};
 
 /// One parameter's standard uncertainty and where it comes from.
@@ -237,7 +237,7 @@ pub fn propagate(
         // JᵀJ of all the samples is about represents/n times the subsample's.
         let mut s2 = if weighted {
             // The weighted mean square residual, with the n − k degrees of freedom.
-            total.rr / data.iter().map(|s| s.weight).sum::<f64>() * n as f64 / (n - k) as f64
+            total.rr / total_weight(data) * n as f64 / (n - k) as f64
         } else {
             total.rr / (n - k) as f64
         };

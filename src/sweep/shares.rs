@@ -79,7 +79,7 @@ pub fn grid_shares(plan: &Plan, samples: &[Sample], max_theta_deg: f64) -> Share
 
 /// |a − b|².
 fn gap(a: Vec3, b: Vec3) -> f64 {
-    let d = Vec3::new(a.x - b.x, a.y - b.y, a.z - b.z);
+    let d = a.plus(b.scale(-1.0));
     d.dot(d)
 }
 
